@@ -1,0 +1,179 @@
+"""The binary frame codec: round trips, arbitrary chunking, and corruption counted and dropped, never delivered."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from console.link import protocol as p
+
+u16 = st.integers(0, 0xFFFF)
+byte = st.integers(0, 0xFF)
+six = st.lists(u16, min_size=6, max_size=6).map(tuple)
+
+messages = st.one_of(
+    st.builds(p.SetTargets, six, u16),
+    st.just(p.Stop()),
+    st.just(p.Limp()),
+    st.just(p.StatusRequest()),
+    st.just(p.Heartbeat()),
+    st.builds(p.WatchdogConfig, u16),
+    st.just(p.Ack()),
+    st.builds(p.Nak, byte),
+    st.builds(
+        p.Status,
+        pulses=six,
+        targets=six,
+        flags=byte,
+        watchdog_ms=u16,
+        frames_ok=u16,
+        crc_errors=u16,
+        other_errors=u16,
+        ascii_errors=u16,
+        frame_count=u16,
+        version=st.tuples(byte, byte, byte),
+    ),
+)
+frames = st.builds(p.Frame, st.integers(0, 255), messages)
+
+
+def encode_all(items: list[p.Frame]) -> bytes:
+    return b"".join(p.encode(f.message, f.seq) for f in items)
+
+
+def feed_in_chunks(decoder: p.FrameDecoder, data: bytes, cuts: list[int]) -> list[p.Frame]:
+    out: list[p.Frame] = []
+    points = sorted({c % (len(data) + 1) for c in cuts} | {0, len(data)})
+    for a, b in zip(points, points[1:]):
+        out.extend(decoder.feed(data[a:b]))
+    return out
+
+
+def test_crc_matches_the_ccitt_false_check_value():
+    # The standard check value of CRC-16/CCITT-FALSE for the ASCII string "123456789".
+    assert p.crc16_ccitt(b"123456789") == 0x29B1
+
+
+def test_frame_layout_is_sync_len_seq_type_payload_crc_little_endian():
+    wire = p.encode(p.WatchdogConfig(500), seq=7)
+    assert wire[:4] == bytes([0xA5, 2, 7, 0x06])
+    assert wire[4:6] == (500).to_bytes(2, "little")
+    crc = p.crc16_ccitt(wire[1:6])
+    assert wire[6:] == bytes([crc & 0xFF, crc >> 8])
+    assert p.frame_size(p.WatchdogConfig(500)) == len(wire)
+
+
+def test_status_payload_fits_the_length_limit():
+    status = p.Status((1500,) * 6, (1500,) * 6, 0x1F, 500, 1, 2, 3, 4, 5, (1, 2, 3))
+    assert len(status.payload()) <= p.MAX_PAYLOAD
+    assert status.moving and status.started and status.watchdog_enabled and status.watchdog_tripped
+    assert status.limp and status.version_text == "1.2.3"
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: p.SetTargets((1500,) * 5, 0),
+        lambda: p.SetTargets((1500,) * 6, 70000),
+        lambda: p.SetTargets((1500, 1500, 1500, 1500, 1500, -1), 0),
+        lambda: p.WatchdogConfig(-5),
+        lambda: p.Nak(300),
+    ],
+)
+def test_messages_refuse_values_the_wire_cannot_carry(build):
+    with pytest.raises(ValueError):
+        build()
+
+
+@given(frames)
+def test_decode_of_encode_is_identity(frame):
+    decoder = p.FrameDecoder()
+    assert decoder.feed(p.encode(frame.message, frame.seq)) == [frame]
+    assert decoder.stats.dropped == 0 and decoder.stats.noise_bytes == 0
+
+
+@given(st.lists(frames, max_size=8), st.lists(st.integers(0, 10_000), max_size=20))
+def test_any_chunking_yields_the_same_frames(items, cuts):
+    decoder = p.FrameDecoder()
+    assert feed_in_chunks(decoder, encode_all(items), cuts) == items
+    assert decoder.stats.frames == len(items)
+
+
+@settings(max_examples=300)
+@given(st.binary(max_size=600), st.lists(st.integers(0, 10_000), max_size=30))
+def test_arbitrary_bytes_never_raise(data, cuts):
+    decoder = p.FrameDecoder()
+    out = feed_in_chunks(decoder, data, cuts)
+    assert all(isinstance(f, p.Frame) for f in out)
+
+
+@settings(max_examples=300)
+@given(
+    st.lists(frames, min_size=1, max_size=6),
+    st.data(),
+)
+def test_a_corrupted_frame_is_counted_and_dropped_and_its_neighbours_survive(items, data):
+    victim = data.draw(st.integers(0, len(items) - 1))
+    encoded = [p.encode(f.message, f.seq) for f in items]
+    wire = bytearray(encoded[victim])
+    position = data.draw(st.integers(0, len(wire) - 1))
+    flip = data.draw(st.integers(1, 255))
+    wire[position] ^= flip
+    # Pad with a byte that is not a sync so a truncated/garbled frame cannot pull in its neighbour's
+    # bytes: a real link does that (and the transport retries), this test checks detection itself.
+    stream = b"".join(encoded[:victim]) + bytes(wire) + b"\x00" * 60 + b"".join(encoded[victim + 1 :])
+    decoder = p.FrameDecoder()
+    out = decoder.feed(stream)
+    expected = items[:victim] + items[victim + 1 :]
+    assert out == expected, "the corrupted frame must never be delivered, the others always"
+    stats = decoder.stats
+    if position == 0:
+        # A corrupted sync byte turns the whole frame into noise (the transport's ack timeout catches it).
+        assert stats.noise_bytes >= len(wire)
+    else:
+        assert stats.dropped >= 1
+
+
+def test_a_corrupted_length_does_not_swallow_the_next_frame():
+    good = p.encode(p.SetTargets((1000, 1100, 1200, 1300, 1400, 1500), 20), 1)
+    nxt = p.encode(p.SetTargets((2000,) * 6, 40), 2)
+    bad = bytearray(good)
+    bad[1] = 40  # claims a 40-byte payload: the decoder will read into the next frame
+    decoder = p.FrameDecoder()
+    out = decoder.feed(bytes(bad) + nxt + b"\x00" * 40)
+    assert [f.seq for f in out] == [2]
+    assert decoder.stats.crc_errors == 1
+
+
+def test_an_oversized_length_is_a_length_error():
+    decoder = p.FrameDecoder()
+    assert decoder.feed(bytes([p.SYNC, p.MAX_PAYLOAD + 1, 0, 0]) + p.encode(p.Heartbeat(), 9)) == [
+        p.Frame(9, p.Heartbeat())
+    ]
+    assert decoder.stats.length_errors == 1
+
+
+def test_unknown_type_and_wrong_payload_size_are_counted_even_with_a_good_crc():
+    def raw(seq: int, type_byte: int, payload: bytes) -> bytes:
+        body = bytes([len(payload), seq, type_byte]) + payload
+        crc = p.crc16_ccitt(body)
+        return bytes([p.SYNC]) + body + bytes([crc & 0xFF, crc >> 8])
+
+    decoder = p.FrameDecoder()
+    out = decoder.feed(raw(1, 0x42, b"") + raw(2, p.MsgType.SET_TARGETS, b"\x01\x02") + raw(3, 0x80, b""))
+    assert out == [p.Frame(3, p.Ack())]
+    assert decoder.stats.type_errors == 1 and decoder.stats.payload_errors == 1
+
+
+def test_random_line_noise_between_frames_is_survived():
+    rng = random.Random(4)
+    items = [p.Frame(i, p.SetTargets(tuple(rng.randrange(500, 2500) for _ in range(6)), i)) for i in range(1, 40)]
+    stream = bytearray()
+    for f in items:
+        stream += bytes(rng.randrange(0, 0x80) for _ in range(rng.randrange(0, 5)))  # ASCII-range noise
+        stream += p.encode(f.message, f.seq)
+    decoder = p.FrameDecoder()
+    assert feed_in_chunks(decoder, bytes(stream), [rng.randrange(0, len(stream)) for _ in range(50)]) == items
