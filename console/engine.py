@@ -1,0 +1,1184 @@
+"""The engine: one asyncio orchestrator that owns the console's tasks and its one ArmState.
+
+Data flows one way (DESIGN.md section 1): audio -> recognizer -> intents -> planner -> executor -> link,
+and every step publishes an Event. The TUI, the headless printer and the tests are all just listeners;
+the engine imports no UI.
+
+Threads and the loop. Everything that decides runs on one asyncio loop. Blocking work runs in threads:
+the recognizer (``_VoicePipeline``: a bounded queue of audio in, ``call_soon_threadsafe`` out, partial
+results coalesced to the latest), the serial I/O (inside ArmLink) and the simulated arm's start-up
+(``asyncio.to_thread``). Nothing here blocks the loop.
+
+Safety decisions (documented in docs/engine.md):
+* **Emergency stop** (key, "emergency stop" / the stop word heard in *any* recognizer result, partials
+  included) bypasses every queue: ``executor.stop()`` and ``link.stop()`` run at once, queued commands
+  are dropped, and the engine *latches*: no motion is accepted until ``resume()``.
+* **Plain "stop"** halts the current motion where it is (hold) and drops queued voice commands, but does
+  not latch: the next command is accepted. It is the everyday "that's enough"; e-stop is "something is
+  wrong".
+* A **key press** (jog, gripper, home, go to pose) overrides a voice or script motion in progress: that
+  motion is stopped, the queued voice commands are dropped (each with a ``rejected`` event), then the key
+  acts.
+* Every refusal (link down, e-stopped, not understood, out of reach, ...) is a ``rejected`` or ``error``
+  event with a reason. Nothing moves on input the parser did not turn into an Intent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from console.events import Event, EventBus
+from console.state import JOINTS, ArmState, TipState
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ArmState", "Engine", "Event", "Refused"]
+
+STATE_EVENT_PERIOD_S = 0.1  # `state` events are coalesced to 10 Hz during motion (frames go out at 50 Hz)
+LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled for `link` events
+CONFIRM_TIMEOUT_S = 10.0  # a plan that needs confirmation is cancelled after this long without an answer
+COMMAND_QUEUE_LIMIT = 8  # queued voice/script commands; more than this and the operator is told "busy"
+
+# Intents that act at once, never waiting behind a motion (they control the motion itself).
+IMMEDIATE_INTENTS = frozenset(
+    {"stop", "emergency_stop", "resume", "listen", "status", "speed", "confirm", "yes", "cancel", "no"}
+)
+CONFIRM_WORDS = frozenset({"confirm", "yes"})
+CANCEL_WORDS = frozenset({"cancel", "no"})
+LISTEN_MODES = ("on", "off", "push_to_talk")
+
+
+class Refused(Exception):
+    """An action that does not apply right now; ``str()`` is the reason shown to the operator."""
+
+
+@dataclass
+class _Command:
+    """One voice/script/keyboard command on its way to the arm."""
+
+    text: str
+    source: str
+    intent: Any
+    done: asyncio.Future[bool]
+
+
+@dataclass
+class _Pending:
+    """A plan waiting for the operator's yes/cancel."""
+
+    reason: str
+    answer: asyncio.Future[bool]
+    timeout_s: float
+
+
+def _cfg(config: Any, dotted: str, default: Any) -> Any:
+    """Read ``config.a.b`` tolerating a missing section/key, so the engine runs on any config age."""
+    node = config
+    for part in dotted.split("."):
+        if node is None:
+            return default
+        node = node.get(part) if isinstance(node, dict) else getattr(node, part, None)
+    return default if node is None else node
+
+
+class Engine:
+    """The orchestrator. Create it, ``subscribe`` listeners, ``await start()``, act, ``await stop()``.
+
+    ``port``: a serial port or pyserial URL for a real board (overrides the config). ``sim``: start the
+    simulated arm (firmware/build/armsim) and connect to it; ``None`` means "simulate when no port is
+    configured", the default no-hardware mode. ``wav_files``/``script`` are remembered for the headless
+    runner (``console.headless``), which drives them through ``play_wav`` and ``execute``.
+    """
+
+    def __init__(
+        self,
+        config: Any = None,
+        *,
+        port: str | None = None,
+        sim: bool | None = None,
+        wav_files: Iterable[str | Path] = (),
+        script: str | Path | None = None,
+        listen: str | None = None,
+        interactive: bool = True,
+    ) -> None:
+        if config is None:
+            config = _default_config()
+        self.config = config
+        self.port = port or _cfg(config, "link.port", None) or None
+        self.sim = (self.port is None) if sim is None else bool(sim)
+        if self.sim and port is None:
+            self.port = None
+        self.wav_files = tuple(Path(p) for p in wav_files)
+        self.script = Path(script) if script else None
+        self._listen_mode = listen if listen is not None else str(_cfg(config, "voice.listen", "off"))
+        self._interactive = interactive  # False in headless runs: no spoken replies on "auto"
+        self._bus = EventBus()
+        self._state = ArmState()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._started = False
+        self._stopping = False
+
+        # Parts, created in start() (their modules import lazily so a missing layer degrades, not crashes).
+        self.model: Any = None
+        self.limits: Any = None
+        self.grammar: Any = None
+        self._poses: Any = None
+        self._link: Any = None
+        self._link_task: asyncio.Task[Any] | None = None
+        self._sim_arm: Any = None
+        self._executor: Any = None
+        self._voice: Any = None
+        self._speaker: Any = None
+
+        self._queue: asyncio.Queue[_Command] | None = None
+        self._tasks: list[asyncio.Task[Any]] = []
+        self._motion: asyncio.Task[bool] | None = None
+        self._motion_source: str | None = None
+        self._pending: _Pending | None = None
+        self._state_flush: asyncio.TimerHandle | None = None
+        self._last_link_view: tuple[Any, ...] = ()
+        self._frame_times: list[float] = []  # send times of setpoints (benchmarks read it)
+        self.record_frame_times = False
+
+    # ------------------------------------------------------------------ listeners and state
+
+    def subscribe(self, callback: Callable[[Event], None]) -> Callable[[], None]:
+        """Call ``callback(event)`` on the engine's loop for every event; returns an unsubscribe function."""
+        return self._bus.subscribe(callback)
+
+    @property
+    def state(self) -> ArmState:
+        return self._state
+
+    @property
+    def poses(self) -> Any:
+        """The PoseStore (console.arm.poses) the pose editor edits; None until start()."""
+        return self._poses
+
+    @property
+    def link(self) -> Any:
+        return self._link
+
+    @property
+    def sim_arm(self) -> Any:
+        """The running SimArm when simulating (tests compare its report with our state), else None."""
+        return self._sim_arm
+
+    def emit(self, type_: str, **data: Any) -> Event:
+        event = Event(type_, time.monotonic(), data)
+        self._bus.publish(event)
+        return event
+
+    # ------------------------------------------------------------------ life cycle
+
+    async def start(self) -> None:
+        """Build the parts, connect the link (starting the simulated arm by default), start voice."""
+        if self._started:
+            return
+        self._loop = asyncio.get_running_loop()
+        self._queue = asyncio.Queue(maxsize=COMMAND_QUEUE_LIMIT)
+        self._build_core()
+        self._started = True
+        self._tasks.append(asyncio.create_task(self._command_worker(), name="engine-commands"))
+        self._tasks.append(asyncio.create_task(self._link_monitor(), name="engine-link-monitor"))
+        await self.connect(self.port)
+        self._start_speaker()
+        await self.set_listening(self._listen_mode)
+        self._publish_state(now=True)
+
+    async def stop(self) -> None:
+        """Leave the arm safe and release everything: stop motion, hold, limp if configured, close the sim.
+
+        Safe to call twice and from a signal handler's task.
+        """
+        if self._stopping or not self._started:
+            return
+        self._stopping = True
+        self._drop_queued("the console is shutting down")
+        await self._halt_motion()
+        if self._pending is not None and not self._pending.answer.done():
+            self._pending.answer.set_result(False)
+        if self._voice is not None:
+            await self._voice.close()
+            self._voice = None
+        await self._close_link(limp=bool(_cfg(self.config, "link.limp_on_exit", False)))
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks.clear()
+        if self._speaker is not None:
+            with contextlib.suppress(Exception):
+                self._speaker.close()
+        self._started = False
+
+    def _build_core(self) -> None:
+        """The pure parts: arm model, limits, grammar, pose store, planner. Missing layers degrade."""
+        from console.arm.model import ArmModel
+
+        try:
+            self.model = ArmModel.from_config(self.config)
+        except Exception:  # noqa: BLE001 - an old/partial config object: the nominal arm is the safe default
+            self.model = ArmModel.lynx6()
+        home = tuple(float(v) for v in self.model.home)
+        self._state.joints = home
+        self._state.targets = home
+        self._state.speed_percent = int(round(float(_cfg(self.config, "motion.speed_percent", 50))))
+        self._update_tip()
+        self.limits = self._make_limits()
+        try:
+            from console.voice.grammar import load_grammar
+
+            extra = [Path(p) for p in _cfg(self.config, "voice.grammar_files", ()) or ()]
+            self.grammar = load_grammar(extra)
+        except ImportError:
+            self.grammar = None
+        try:
+            from console.arm.poses import PoseStore
+
+            self._poses = PoseStore(Path(_cfg(self.config, "poses.file", "") or _default_pose_path()))
+        except ImportError:
+            self._poses = None
+
+    def _make_limits(self) -> Any:
+        from console.arm import motion
+
+        scale = max(0.01, min(1.0, self._state.speed_percent / 100.0))
+        section = _cfg(self.config, "motion", None)
+        limits = motion.MotionLimits.from_config(section) if section is not None else motion.MotionLimits()
+        return limits.with_scale(scale)
+
+    def _start_speaker(self) -> None:
+        import os
+
+        enabled = str(_cfg(self.config, "speech.enabled", "off"))
+        if enabled == "off" or (enabled == "auto" and (os.environ.get("SSH_CONNECTION") or not self._interactive)):
+            return
+        with contextlib.suppress(Exception):
+            from console.voice.speech_out import Speaker
+
+            self._speaker = Speaker(self.config)
+
+    # ------------------------------------------------------------------ link
+
+    async def connect(self, port: str | None = None) -> bool:
+        """Connect to ``port`` (a real board), or start and connect the simulated arm when none is given.
+
+        Returns True when a link task is running (it reconnects by itself); refusals are ``error`` events.
+        """
+        if self._link is not None:
+            await self._close_link(limp=False)
+        try:
+            from console.link.serial_link import ArmLink
+        except ImportError as err:
+            self._fail(f"the serial link layer is not available ({err}); motion is disabled")
+            return False
+        url = port or self.port
+        simulated = False
+        if url is None:
+            if not self.sim:
+                self._fail("no serial port configured: pass --port PORT or use the simulated arm (--sim)")
+                return False
+            try:
+                from console.link.virtual import start_sim
+
+                baud = _cfg(self.config, "link.baud", None)
+                self._sim_arm = await asyncio.to_thread(start_sim, None, baud)
+            except Exception as err:  # noqa: BLE001 - UserError or a missing build: tell the operator
+                self._fail(f"cannot start the simulated arm: {err}")
+                return False
+            url = str(self._sim_arm.path)
+            simulated = True
+        baud = int(_cfg(self.config, "link.baud", 115200))
+        board = str(_cfg(self.config, "link.board", "binary"))
+        try:
+            self._link = _make_link(ArmLink, url, baud, board, self.config, self._on_link_event)
+        except Exception as err:  # noqa: BLE001
+            self._fail(f"cannot open the link to {url}: {err}")
+            await self._close_sim()
+            return False
+        info = self._state.link
+        info.port, info.baud, info.board, info.simulated = url, baud, board, simulated
+        self._link_task = asyncio.create_task(self._link.run(), name="engine-link")
+        self._executor = self._make_executor()
+        await self._wait_link_up(float(_cfg(self.config, "link.connect_timeout_s", 5.0)))
+        self._poll_link(force=True)
+        return True
+
+    async def disconnect(self) -> None:
+        """Stop motion, hold, and close the link (the simulated arm too). Motion is refused until connect()."""
+        self._drop_queued("disconnected")
+        await self._halt_motion()
+        await self._close_link(limp=False)
+        self._poll_link(force=True)
+
+    async def _wait_link_up(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._link_state() in ("up", "degraded"):
+                return
+            if self._link_task is not None and self._link_task.done():
+                break
+            await asyncio.sleep(0.02)
+        if self._link_task is not None and self._link_task.done() and not self._link_task.cancelled():
+            err = self._link_task.exception()
+            if err is not None:
+                self._fail(f"link to {self._state.link.port} failed: {err}")
+
+    async def _close_link(self, *, limp: bool) -> None:
+        link, task = self._link, self._link_task
+        self._executor = None
+        if link is not None:
+            with contextlib.suppress(Exception):
+                link.stop()
+            if limp:
+                with contextlib.suppress(Exception):
+                    link.limp()
+            await asyncio.sleep(0.1)  # let the stop/limp frames reach the wire before the port closes
+            closer = getattr(link, "close", None)
+            if closer is not None:
+                with contextlib.suppress(Exception):
+                    result = closer()
+                    if asyncio.iscoroutine(result):
+                        await result
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._link, self._link_task = None, None
+        await self._close_sim()
+        self._state.link.state = "disconnected"
+
+    async def _close_sim(self) -> None:
+        if self._sim_arm is not None:
+            sim, self._sim_arm = self._sim_arm, None
+            with contextlib.suppress(Exception):
+                await asyncio.to_thread(sim.stop)
+
+    def _make_executor(self) -> Any:
+        try:
+            from console.execution import Executor
+        except ImportError:
+            return None
+        frame_s = self._frame_s()
+        return Executor(_TappedLink(self._link, self._on_frame), self.model, frame_s=frame_s)
+
+    def _link_state(self) -> str:
+        if self._link is None:
+            return "disconnected"
+        state = getattr(self._link, "state", None)
+        name = getattr(state, "value", None) or getattr(state, "name", None) or str(state)
+        return str(name).lower()
+
+    def _on_link_event(self, *args: Any, **kwargs: Any) -> None:
+        """ArmLink's callback (it may run in the link's thread): just resample on the loop."""
+        if self._loop is not None and not self._loop.is_closed():
+            with contextlib.suppress(RuntimeError):
+                self._loop.call_soon_threadsafe(self._poll_link)
+
+    async def _link_monitor(self) -> None:
+        while True:
+            await asyncio.sleep(LINK_POLL_PERIOD_S)
+            self._poll_link()
+
+    def _poll_link(self, force: bool = False) -> None:
+        info = self._state.link
+        was_up = info.up
+        info.state = self._link_state()
+        stats = _as_dict(getattr(self._link, "stats", None)) if self._link is not None else {}
+        info.stats = stats
+        rtt = stats.get("rtt_last")
+        if isinstance(rtt, (int, float)) and (not info.rtt_ms or info.rtt_ms[-1] != rtt):
+            info.rtt_ms.append(float(rtt))
+        status = getattr(self._link, "last_status", None) if self._link is not None else None
+        info.last_status = _as_dict(status) if status is not None else None
+        view = (info.state, tuple(sorted((k, v) for k, v in stats.items() if not isinstance(v, (list, dict)))))
+        if force or view != self._last_link_view:
+            self._last_link_view = view
+            self.emit("link", state=info.state, stats=stats, port=info.port, board=info.board)
+        if was_up and not info.up and self._motion is not None and not self._motion.done():
+            self._fail("link lost: the motion in progress was stopped")
+            self._drop_queued("link lost")
+            self._spawn(self._halt_motion())
+
+    # ------------------------------------------------------------------ text and intents
+
+    def submit_text(self, text: str, source: str = "keyboard", confidence: float | None = None) -> asyncio.Future[bool]:
+        """Treat ``text`` as a spoken command. Returns a future: True once it was executed, False if refused.
+
+        The stop words act before parsing; control intents (stop, resume, speed, yes/cancel, ...) act at
+        once; motion intents wait their turn behind the motion in progress.
+        """
+        done: asyncio.Future[bool] = self._future()
+        text = text.strip()
+        if not text:
+            done.set_result(False)
+            return done
+        word = self._stop_word(text)
+        if word == "emergency_stop":
+            self.emergency_stop(source)
+            done.set_result(True)
+            return done
+        result = self._parse(text)
+        if result is None or _is_rejection(result):
+            reason = getattr(result, "reason", "the command parser is not available")
+            self._reject(text, reason, source)
+            done.set_result(False)
+            return done
+        intent = result
+        if confidence is not None and hasattr(intent, "confidence"):
+            with contextlib.suppress(Exception):
+                intent.confidence = min(float(intent.confidence), float(confidence))
+        self._state.last_intent = {
+            "name": intent.name,
+            "slots": dict(intent.slots),
+            "confidence": float(getattr(intent, "confidence", 1.0)),
+            "source": source,
+            "text": text,
+        }
+        self.emit("intent", **self._state.last_intent)
+        if intent.name in IMMEDIATE_INTENTS:
+            ok = self._act_now(intent, source, text)
+            done.set_result(ok)
+            return done
+        refusal = self._motion_refusal()
+        if refusal:
+            self._reject(text, refusal, source)
+            done.set_result(False)
+            return done
+        if source == "keyboard":
+            self._spawn(self._preempt_then(_Command(text, source, intent, done)))
+            return done
+        assert self._queue is not None
+        try:
+            self._queue.put_nowait(_Command(text, source, intent, done))
+        except asyncio.QueueFull:
+            self._reject(text, "busy: too many commands are waiting; say stop or wait", source)
+            done.set_result(False)
+        return done
+
+    async def execute(self, text: str, source: str = "script") -> bool:
+        """Submit ``text`` and wait until it has been executed (motion finished) or refused."""
+        return await self.submit_text(text, source)
+
+    def _parse(self, text: str) -> Any:
+        try:
+            from console.voice import intents
+        except ImportError:
+            return None
+        if self.grammar is not None:
+            return intents.parse(text, self.grammar)
+        return intents.parse(text)
+
+    def _stop_word(self, text: str) -> str | None:
+        try:
+            from console.voice.intents import stop_word
+        except ImportError:
+            return "emergency_stop" if "emergency" in text.lower() else None
+        return stop_word(text)
+
+    def _act_now(self, intent: Any, source: str, text: str) -> bool:
+        name, slots = intent.name, dict(intent.slots)
+        if name == "emergency_stop":
+            self.emergency_stop(source)
+            return True
+        if name == "stop":
+            self.halt(source)
+            return True
+        if name == "resume":
+            return self.resume(source)
+        if name in CONFIRM_WORDS or name in CANCEL_WORDS:
+            if self._pending is None:
+                self._reject(text, "there is nothing waiting for a yes or cancel", source)
+                return False
+            (self.confirm if name in CONFIRM_WORDS else self.cancel)()
+            return True
+        if name == "listen":
+            mode = slots.get("mode") or slots.get("state") or ("on" if slots.get("on", True) else "off")
+            self._spawn(self.set_listening(str(mode)))
+            return True
+        if name == "speed":
+            if "percent" in slots:
+                return self.set_speed(int(slots["percent"]))
+            step = 25 if slots.get("change") == "faster" else -25
+            return self.set_speed(self._state.speed_percent + step)
+        if name == "status":
+            self.emit("status", **self._state.to_json())
+            return True
+        self._reject(text, f"{name!r} cannot act immediately", source)
+        return False
+
+    # ------------------------------------------------------------------ stop, e-stop, resume, confirm
+
+    def emergency_stop(self, source: str = "keyboard") -> None:
+        """Stop now, from any source, bypassing every queue; motion stays refused until resume()."""
+        self._hard_stop()
+        first = not self._state.estopped
+        self._state.estopped = True
+        self._drop_queued("emergency stop")
+        if self._pending is not None and not self._pending.answer.done():
+            self._pending.answer.set_result(False)
+        if first:
+            self.emit("estop", source=source)
+        self._publish_state()
+
+    def halt(self, source: str = "keyboard") -> None:
+        """Plain "stop": hold where the arm is, drop queued commands, do not latch."""
+        self._hard_stop()
+        self._drop_queued("stopped")
+        self.emit("stopped", source=source)
+        self._publish_state()
+
+    def resume(self, source: str = "keyboard") -> bool:
+        """Clear the e-stop latch so motion is accepted again (the arm stays where it is)."""
+        if not self._state.estopped:
+            self._reject("resume", "not emergency-stopped: nothing to resume", source)
+            return False
+        self._state.estopped = False
+        self.emit("resume", source=source)
+        self._publish_state()
+        return True
+
+    def confirm(self) -> None:
+        """Answer yes to the pending confirmation (ignored when there is none)."""
+        if self._pending is not None and not self._pending.answer.done():
+            self._pending.answer.set_result(True)
+
+    def cancel(self) -> None:
+        """Answer no to the pending confirmation, or stop the motion in progress when nothing is pending."""
+        if self._pending is not None and not self._pending.answer.done():
+            self._pending.answer.set_result(False)
+
+    def _hard_stop(self) -> None:
+        """The synchronous part of every stop: executor and link halt in this very call."""
+        if self._executor is not None:
+            with contextlib.suppress(Exception):
+                self._executor.stop()
+        if self._link is not None:
+            with contextlib.suppress(Exception):
+                self._link.stop()
+        if self._motion is not None and not self._motion.done():
+            self._motion.cancel()
+
+    async def _halt_motion(self) -> None:
+        self._hard_stop()
+        motion = self._motion
+        if motion is not None and not motion.done():
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.wait_for(asyncio.shield(motion), 1.0)
+
+    def _drop_queued(self, reason: str) -> None:
+        if self._queue is None:
+            return
+        while not self._queue.empty():
+            cmd = self._queue.get_nowait()
+            self._reject(cmd.text, f"dropped: {reason}", cmd.source)
+            if not cmd.done.done():
+                cmd.done.set_result(False)
+
+    def _motion_refusal(self) -> str | None:
+        """Why motion cannot be accepted now, or None."""
+        if self._state.estopped:
+            return "emergency-stopped: say or press resume first"
+        if self._link is None:
+            return "the link is down: connect to the arm first"
+        if self._link_state() not in ("up", "degraded"):
+            return f"the link is {self._link_state()}: motion waits for it to come up"
+        if self._executor is None:
+            return "motion execution is not available"
+        return None
+
+    # ------------------------------------------------------------------ keyboard actions
+
+    def jog(self, joint: str, delta_deg: float) -> asyncio.Future[bool]:
+        """Move one joint by ``delta_deg`` from its current target (repeated presses accumulate)."""
+        done = self._future()
+        try:
+            goal = self._jog_goal(joint, delta_deg)
+            plan = self._joint_plan(goal, f"jog {joint} {delta_deg:+g} deg")
+        except Refused as err:
+            self._reject(f"jog {joint} {delta_deg:+g}", str(err), "keyboard")
+            done.set_result(False)
+            return done
+        self._spawn(self._preempt_then(_Command(f"jog {joint}", "keyboard", plan, done)))
+        return done
+
+    def jog_cartesian(self, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> asyncio.Future[bool]:
+        """Move the fingertip in a straight line by (dx, dy, dz) mm, keeping its pitch."""
+        done = self._future()
+        label = f"jog tip {dx:+g} {dy:+g} {dz:+g} mm"
+        try:
+            plan = self._cartesian_plan(dx, dy, dz, label)
+        except Refused as err:
+            self._reject(label, str(err), "keyboard")
+            done.set_result(False)
+            return done
+        self._spawn(self._preempt_then(_Command(label, "keyboard", plan, done)))
+        return done
+
+    def gripper(self, action: str) -> asyncio.Future[bool]:
+        return self._key_intent(f"{action} the gripper", "gripper", {"action": action})
+
+    def home(self) -> asyncio.Future[bool]:
+        return self._key_intent("go home", "action", {"name": "home"})
+
+    def goto_pose(self, name: str) -> asyncio.Future[bool]:
+        return self._key_intent(f"go to {name}", "goto_pose", {"pose": name})
+
+    def save_pose(self, name: str) -> bool:
+        """Save the current commanded joints under ``name`` in the pose file."""
+        if self._poses is None:
+            self._reject(f"save pose {name}", "the pose store is not available", "keyboard")
+            return False
+        try:
+            self._poses.save(name, list(self._state.joints))
+        except Exception as err:  # noqa: BLE001 - UserError from validation: report, lose nothing
+            self._reject(f"save pose {name}", str(err), "keyboard")
+            return False
+        self.emit("pose", action="saved", name=name, joints=list(self._state.joints))
+        return True
+
+    def set_speed(self, percent: int) -> bool:
+        if not 5 <= int(percent) <= 100:
+            self._reject(f"speed {percent}", "speed must be between 5 and 100 percent", "keyboard")
+            return False
+        self._state.speed_percent = int(percent)
+        self.limits = self._make_limits()
+        self.emit("speed", percent=self._state.speed_percent)
+        self._publish_state()
+        return True
+
+    def _key_intent(self, text: str, name: str, slots: dict[str, Any]) -> asyncio.Future[bool]:
+        done = self._future()
+        intent = _make_intent(name, slots, text)
+        refusal = self._motion_refusal()
+        if refusal:
+            self._reject(text, refusal, "keyboard")
+            done.set_result(False)
+            return done
+        self._state.last_intent = {"name": name, "slots": slots, "confidence": 1.0, "source": "keyboard", "text": text}
+        self.emit("intent", **self._state.last_intent)
+        self._spawn(self._preempt_then(_Command(text, "keyboard", intent, done)))
+        return done
+
+    def _jog_goal(self, joint: str, delta_deg: float) -> list[float]:
+        if joint not in JOINTS:
+            raise Refused(f"unknown joint {joint!r}")
+        refusal = self._motion_refusal()
+        if refusal:
+            raise Refused(refusal)
+        goal = list(self._state.targets if self._motion_source == "keyboard" else self._state.joints)
+        index = JOINTS.index(joint)
+        goal[index] += float(delta_deg)
+        spec = self.model.joints[index]
+        if not spec.contains(goal[index]):
+            raise Refused(f"{joint} would leave its limits ({spec.min_deg:g}..{spec.max_deg:g} deg)")
+        self._check_safe(goal)
+        return goal
+
+    def _check_safe(self, joints: list[float]) -> None:
+        try:
+            from console.arm.safety import check_joints
+        except ImportError:
+            return
+        problems = check_joints(self.model, joints)
+        if problems:
+            raise Refused("; ".join(problems))
+
+    def _joint_plan(self, goal: list[float], label: str) -> Any:
+        try:
+            from console.arm import motion
+            from console.arm.planner import Plan, PlanStep
+        except ImportError as err:
+            raise Refused(f"motion planning is not available ({err})") from err
+        trajectory = motion.joint_move(self.model, self.limits, list(self._state.joints), goal, dt=self._frame_s())
+        return _make_plan(Plan, PlanStep, label, trajectory)
+
+    def _cartesian_plan(self, dx: float, dy: float, dz: float, label: str) -> Any:
+        refusal = self._motion_refusal()
+        if refusal:
+            raise Refused(refusal)
+        try:
+            from console.arm import kinematics, motion
+            from console.arm.planner import Plan, PlanStep
+        except ImportError as err:
+            raise Refused(f"motion planning is not available ({err})") from err
+        tip = self._state.tip
+        goal = _make_tip(kinematics, tip.x + dx, tip.y + dy, tip.z + dz, tip.pitch, tip.roll)
+        try:
+            trajectory = motion.cartesian_line(self.model, self.limits, list(self._state.joints), goal, dt=self._frame_s())
+        except Exception as err:  # noqa: BLE001 - kinematics.Rejected carries the reason
+            raise Refused(getattr(err, "message", None) or str(err)) from err
+        return _make_plan(Plan, PlanStep, label, trajectory)
+
+    def _frame_s(self) -> float:
+        return 1.0 / float(_cfg(self.config, "link.stream_hz", 50))
+
+    # ------------------------------------------------------------------ running commands
+
+    async def _command_worker(self) -> None:
+        """Voice and script commands, one at a time, each after the previous motion finished."""
+        assert self._queue is not None
+        while True:
+            cmd = await self._queue.get()
+            try:
+                ok = await self._run_command(cmd)
+            except asyncio.CancelledError:
+                if not cmd.done.done():
+                    cmd.done.set_result(False)
+                raise
+            except Exception as err:  # noqa: BLE001 - a bug in one command must not kill the worker
+                log.exception("command %r failed", cmd.text)
+                self._fail(f"{cmd.text!r} failed: {err}")
+                ok = False
+            if not cmd.done.done():
+                cmd.done.set_result(ok)
+
+    async def _preempt_then(self, cmd: _Command) -> None:
+        """A key press: stop the motion in progress (and queued voice commands), then act."""
+        if self._motion is not None and not self._motion.done() and self._motion_source != "keyboard":
+            self._drop_queued("overridden by the keyboard")
+        await self._halt_motion()
+        try:
+            ok = await self._run_command(cmd)
+        except Exception as err:  # noqa: BLE001
+            log.exception("key command %r failed", cmd.text)
+            self._fail(f"{cmd.text!r} failed: {err}")
+            ok = False
+        if not cmd.done.done():
+            cmd.done.set_result(ok)
+
+    async def _run_command(self, cmd: _Command) -> bool:
+        refusal = self._motion_refusal()
+        if refusal:
+            self._reject(cmd.text, refusal, cmd.source)
+            return False
+        plan = cmd.intent if _is_plan(cmd.intent) else self._plan(cmd)
+        if plan is None:
+            return False
+        if not _plan_steps(plan):
+            # A plan with nothing to move (e.g. a pose saved by voice) is done once planned.
+            self._record_plan(plan)
+            return True
+        self._record_plan(plan)
+        if getattr(plan, "needs_confirmation", False):
+            reason = str(getattr(plan, "confirmation_reason", "") or plan.description)
+            if not await self._ask(reason):
+                self._reject(cmd.text, "not confirmed", cmd.source)
+                return False
+            refusal = self._motion_refusal()
+            if refusal:
+                self._reject(cmd.text, refusal, cmd.source)
+                return False
+        return await self._execute(plan, cmd)
+
+    def _plan(self, cmd: _Command) -> Any:
+        try:
+            from console.arm.planner import PlanContext, plan
+        except ImportError as err:
+            self._reject(cmd.text, f"the planner is not available ({err})", cmd.source)
+            return None
+        if cmd.intent.name == "save_pose":
+            return self._save_pose_plan(cmd)
+        context = PlanContext(
+            model=self.model,
+            limits=self.limits,
+            current_joints=list(self._state.joints),
+            poses=self._poses,
+            holding=self._state.holding,
+        )
+        result = plan(cmd.intent, context)
+        if _is_rejection(result):
+            self._reject(cmd.text, result.reason, cmd.source)
+            return None
+        return result
+
+    def _save_pose_plan(self, cmd: _Command) -> Any:
+        """'save pose NAME' moves nothing: save now and hand back an empty plan."""
+        name = str(cmd.intent.slots.get("pose", "")).strip()
+        if not name or not self.save_pose(name):
+            if not name:
+                self._reject(cmd.text, "a pose needs a name", cmd.source)
+            return None
+        from console.arm.planner import Plan
+
+        return _make_plan_from(Plan, [], f"saved the current pose as {name!r}")
+
+    def _record_plan(self, plan: Any) -> None:
+        steps = [getattr(s, "label", str(s)) for s in _plan_steps(plan)]
+        self._state.last_plan = {"description": plan.description, "steps": steps}
+        self.emit("plan", description=plan.description, steps=steps)
+
+    async def _ask(self, reason: str) -> bool:
+        timeout_s = float(_cfg(self.config, "safety.confirm_timeout_s", CONFIRM_TIMEOUT_S))
+        answer: asyncio.Future[bool] = self._future()
+        self._pending = _Pending(reason, answer, timeout_s)
+        self._state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
+        self.emit("confirm", reason=reason, timeout_s=timeout_s)
+        try:
+            ok = await asyncio.wait_for(answer, timeout_s)
+        except asyncio.TimeoutError:
+            ok = False
+            self.emit("error", message=f"no answer within {timeout_s:g} s: cancelled")
+        finally:
+            self._pending = None
+            self._state.pending_confirmation = None
+        self.emit("confirmed", answer="yes" if ok else "no")
+        return ok
+
+    async def _execute(self, plan: Any, cmd: _Command) -> bool:
+        """Run the plan on the executor; the task is what stops/e-stops/keys cancel."""
+        self._motion = asyncio.create_task(self._run_executor(plan), name=f"motion {cmd.text}")
+        self._motion_source = cmd.source
+        final = _final_joints(plan)
+        if final is not None:
+            self._state.targets = tuple(final)
+        self._state.moving = True
+        self._publish_state()
+        try:
+            completed = await asyncio.shield(self._motion)
+        except asyncio.CancelledError:
+            completed = False
+            if not self._motion.done():
+                raise
+        finally:
+            self._state.moving = False
+            self._state.progress = None
+            self._motion_source = None
+        if completed and final is not None:
+            self._state.joints = tuple(final)
+            self._update_tip()
+        self._apply_plan_effects(plan, completed)
+        self._publish_state(now=True)
+        if not completed:
+            self._reject(cmd.text, "interrupted before the motion finished", cmd.source)
+        return completed
+
+    async def _run_executor(self, plan: Any) -> bool:
+        assert self._executor is not None
+        try:
+            result = await self._executor.run(plan, self._on_progress)
+        except asyncio.CancelledError:
+            with contextlib.suppress(Exception):
+                self._executor.stop()
+            return False
+        if result is False or getattr(result, "completed", True) is False:
+            return False
+        return not (self._state.estopped or getattr(self._executor, "stopped", False))
+
+    def _apply_plan_effects(self, plan: Any, completed: bool) -> None:
+        holding = getattr(plan, "holding_after", None)
+        if completed and holding is not None:
+            self._state.holding = bool(holding)
+
+    def _on_progress(self, *args: Any) -> None:
+        """Executor progress: (label, fraction) or one object with those attributes."""
+        if len(args) >= 2:
+            label, fraction = args[0], args[1]
+        elif args:
+            label = getattr(args[0], "label", str(args[0]))
+            fraction = getattr(args[0], "fraction", 0.0)
+        else:
+            return
+        self._state.progress = {"label": str(label), "fraction": float(fraction)}
+        self.emit("progress", label=str(label), fraction=round(float(fraction), 4))
+
+    def _on_frame(self, pulses_by_channel: list[int]) -> None:
+        """Every setpoint the executor sends, as sent: the `frame` event and the commanded joints."""
+        from console.arm import servo
+
+        now = time.monotonic()
+        if self.record_frame_times:
+            self._frame_times.append(now)
+        by_joint = {name: int(v) for name, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
+        self._state.pulses_us = by_joint
+        self._state.joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, list(pulses_by_channel)))
+        self._update_tip(pulses_known=True)
+        self._bus.publish(Event("frame", now, {"pulses_us": by_joint}))
+        self._publish_state()
+
+    # ------------------------------------------------------------------ voice
+
+    async def set_listening(self, mode: str) -> bool:
+        """"on" (the microphone), "off", or "push_to_talk" (the key toggles listening)."""
+        if mode not in LISTEN_MODES:
+            self._fail(f"listening mode must be one of {', '.join(LISTEN_MODES)}, not {mode!r}")
+            return False
+        self._state.listening = mode
+        if mode == "on":
+            voice = await self._ensure_voice()
+            if voice is not None:
+                await voice.open_microphone()
+        elif self._voice is not None:
+            self._voice.close_microphone()
+        self.emit(
+            "listening", mode=self._state.listening, available=self._state.voice_available, reason=self._state.voice_reason
+        )
+        return True
+
+    async def play_wav(self, path: str | Path, realtime: bool = True) -> bool:
+        """Feed a WAV file through the real recognizer into the same pipeline as the microphone (demo, tests).
+
+        Returns once the file has been decoded and its commands have run (or been refused).
+        """
+        voice = await self._ensure_voice()
+        if voice is None:
+            return False
+        ok = await voice.play_file(Path(path), realtime)
+        await self.wait_idle()
+        return ok
+
+    async def wait_idle(self) -> None:
+        """Wait until no command is queued and no motion is running."""
+        assert self._queue is not None
+        while not self._queue.empty() or (self._motion is not None and not self._motion.done()) or self._pending:
+            await asyncio.sleep(0.02)
+        await asyncio.sleep(0)
+
+    async def _ensure_voice(self) -> Any:
+        if self._voice is not None:
+            return self._voice
+        from console.engine_voice import VoicePipeline
+
+        voice = VoicePipeline(self)
+        try:
+            await voice.open()
+        except Exception as err:  # noqa: BLE001 - no model, no backend: the console goes on without voice
+            self._state.voice_available = False
+            self._state.voice_reason = str(err)
+            self._fail(f"voice is unavailable: {err}")
+            return None
+        self._state.voice_available = True
+        self._state.voice_reason = ""
+        self._voice = voice
+        return voice
+
+    # called by the voice pipeline on the loop -------------------------------------------------------
+
+    def on_speech_stop(self, word: str, text: str) -> None:
+        """A stop word heard in a recognizer result (partial or final): act before anything else."""
+        if word == "emergency_stop":
+            self.emergency_stop("voice")
+        else:
+            self.halt("voice")
+
+    def on_partial(self, text: str) -> None:
+        self._state.partial_text = text
+        self.emit("transcript", kind="partial", text=text, confidence=0.0)
+
+    def on_final(self, text: str, confidence: float, acted_stop: str | None, rejected: str | None = None) -> None:
+        """A final result. A recognizer-rejected final is shown and refused, never parsed into motion."""
+        self._state.partial_text = ""
+        self._state.last_final = {"text": text, "confidence": confidence}
+        self.emit("transcript", kind="final", text=text, confidence=round(confidence, 4), rejected=rejected)
+        if rejected is not None:
+            self._reject(text, f"not recognized as a command ({rejected})", "voice")
+            return
+        if acted_stop is not None and self._stop_word(text) == acted_stop:
+            return  # already acted on it while it was a partial result
+        if text.strip():
+            self.submit_text(text, "voice", confidence)
+
+    def push_to_talk(self, active: bool) -> None:
+        """In push_to_talk mode the microphone feeds the recognizer only while this is active (a toggle key)."""
+        if self._voice is not None:
+            self._voice.set_talking(active)
+        self.emit("talk", active=bool(active))
+
+    def on_level(self, dbfs: float) -> None:
+        self._state.mic_level_dbfs = dbfs
+        self.emit("level", dbfs=round(dbfs, 1))
+
+    def on_voice_error(self, message: str) -> None:
+        self._state.voice_available = False
+        self._state.voice_reason = message
+        self._fail(message)
+
+    # ------------------------------------------------------------------ helpers
+
+    def _future(self) -> asyncio.Future[bool]:
+        loop = self._loop or asyncio.get_event_loop()
+        return loop.create_future()
+
+    def _spawn(self, coro: Any) -> asyncio.Task[Any]:
+        task = asyncio.create_task(coro)
+        self._tasks.append(task)
+        task.add_done_callback(lambda t: self._tasks.remove(t) if t in self._tasks and not self._stopping else None)
+        return task
+
+    def _reject(self, text: str, reason: str, source: str) -> None:
+        self._state.last_rejection = {"text": text, "reason": reason, "source": source}
+        self.emit("rejected", text=text, reason=reason, source=source)
+        self._say(reason)
+
+    def _fail(self, message: str) -> None:
+        self._state.errors.append({"t": time.monotonic(), "message": message})
+        self.emit("error", message=message)
+
+    def _say(self, text: str) -> None:
+        if self._speaker is not None:
+            with contextlib.suppress(Exception):
+                self._speaker.say(text)
+
+    def _update_tip(self, pulses_known: bool = False) -> None:
+        if not pulses_known and not self._state.pulses_us:
+            # Before the first frame: what the home pose would put on the wire (shown, not yet sent).
+            from console.arm import servo
+
+            by_channel = servo.joints_to_pulses(self.model, list(self._state.joints))
+            self._state.pulses_us = dict(servo.pulses_by_joint(self.model, by_channel))
+        from console.arm.kinematics import forward, points
+
+        joints = list(self._state.joints)
+        tip = forward(self.model, joints)
+        self._state.points = tuple(points(self.model, joints).as_list())
+        self._state.tip = TipState(
+            float(tip.x), float(tip.y), float(tip.z), float(tip.pitch), float(getattr(tip, "roll", 0.0))
+        )
+
+    def _publish_state(self, now: bool = False) -> None:
+        """Emit a `state` event, coalesced to STATE_EVENT_PERIOD_S unless ``now``."""
+        if now or self._loop is None:
+            if self._state_flush is not None:
+                self._state_flush.cancel()
+                self._state_flush = None
+            self._emit_state()
+            return
+        if self._state_flush is None:
+            self._state_flush = self._loop.call_later(STATE_EVENT_PERIOD_S, self._emit_state)
+
+    def _emit_state(self) -> None:
+        self._state_flush = None
+        s = self._state
+        self.emit(
+            "state",
+            joints=[round(v, 3) for v in s.joints],
+            targets=[round(v, 3) for v in s.targets],
+            pulses_us=dict(s.pulses_us),
+            tip={"x": round(s.tip.x, 2), "y": round(s.tip.y, 2), "z": round(s.tip.z, 2), "pitch": round(s.tip.pitch, 2)},
+            moving=s.moving,
+            estopped=s.estopped,
+            holding=s.holding,
+            speed_percent=s.speed_percent,
+        )
+
+
+# ---------------------------------------------------------------------- adapters to the other layers
+
+
+class _TappedLink:
+    """The link as the executor sees it: every setpoint is also reported to the engine (the `frame` event).
+
+    Everything else is the real ArmLink, so the executor's stop()/limp() go straight to it.
+    """
+
+    def __init__(self, link: Any, on_frame: Callable[[list[int]], None]) -> None:
+        self._link = link
+        self._on_frame = on_frame
+
+    def send_targets(self, pulses_by_channel: Any, move_ms: Any = None, *args: Any, **kwargs: Any) -> Any:
+        result = self._link.send_targets(pulses_by_channel, move_ms, *args, **kwargs)
+        self._on_frame(list(pulses_by_channel))
+        return result
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._link, name)
+
+
+def _make_link(cls: Any, url: str, baud: int, board: str, config: Any, on_event: Callable[..., None]) -> Any:
+    """ArmLink from the config (watchdog enabled at connect) or, for older signatures, from the basics."""
+    from_config = getattr(cls, "from_config", None)
+    if from_config is not None:
+        with contextlib.suppress(TypeError):
+            return from_config(config, url=url, baud=baud, board=board, on_event=on_event)
+    return cls(url, baud, board=board, on_event=on_event)
+
+
+def _default_config() -> Any:
+    try:
+        from console.config import load_config
+
+        return load_config()
+    except ImportError:
+        return None
+
+
+def _default_pose_path() -> Path:
+    try:
+        from console.config import xdg_data_home
+    except ImportError:
+        return Path.home() / ".local" / "share" / "armconsole" / "poses.toml"
+    return xdg_data_home() / "armconsole" / "poses.toml"
+
+
+def _as_dict(obj: Any) -> dict[str, Any]:
+    import dataclasses
+
+    if obj is None:
+        return {}
+    if isinstance(obj, dict):
+        return dict(obj)
+    if hasattr(obj, "to_json"):
+        return dict(obj.to_json())
+    if hasattr(obj, "snapshot"):
+        return dict(obj.snapshot())
+    if dataclasses.is_dataclass(obj):
+        return {k: v for k, v in dataclasses.asdict(obj).items()}
+    return {k: v for k, v in vars(obj).items() if not k.startswith("_")}
+
+
+def _is_rejection(result: Any) -> bool:
+    return result is not None and type(result).__name__ == "Rejection" or hasattr(result, "reason") and not hasattr(
+        result, "steps"
+    ) and not hasattr(result, "slots")
+
+
+def _is_plan(obj: Any) -> bool:
+    return hasattr(obj, "steps") and hasattr(obj, "description")
+
+
+def _plan_steps(plan: Any) -> list[Any]:
+    return list(getattr(plan, "steps", []) or [])
+
+
+def _final_joints(plan: Any) -> list[float] | None:
+    steps = _plan_steps(plan)
+    for step in reversed(steps):
+        traj = getattr(step, "trajectory", None)
+        if traj is not None and len(traj.joints):
+            return [float(v) for v in traj.joints[-1]]
+    return None
+
+
+def _make_intent(name: str, slots: dict[str, Any], text: str) -> Any:
+    from console.voice.intents import Intent
+
+    return Intent(name=name, slots=dict(slots), confidence=1.0, text=text)
+
+
+def _make_plan(plan_cls: Any, step_cls: Any, label: str, trajectory: Any) -> Any:
+    return _make_plan_from(plan_cls, [step_cls(label, trajectory)], label)
+
+
+def _make_plan_from(plan_cls: Any, steps: list[Any], description: str) -> Any:
+    return plan_cls(steps=steps, description=description)
+
+
+def _make_tip(kinematics: Any, x: float, y: float, z: float, pitch: float, roll: float) -> Any:
+    tip_cls = getattr(kinematics, "Tip", None)
+    if tip_cls is None:
+        return (x, y, z, pitch, roll)
+    return tip_cls(x=x, y=y, z=z, pitch=pitch, roll=roll)
+
+
+def _isfinite(values: Iterable[float]) -> bool:
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,249 @@
+"""The engine's voice pipeline: audio sources -> one recognizer thread -> the engine, on its loop.
+
+Part of the engine (split out of engine.py to keep each file readable). Why a thread: a recognizer's
+``accept`` blocks for milliseconds to seconds (loading a model, decoding at an utterance's end) and must
+never stall the loop that streams setpoints to the arm.
+
+Hand-over rules (DESIGN.md section 1):
+* audio goes to the thread through a *bounded* ``queue.Queue``; a live microphone drops its oldest block
+  when the recognizer falls behind (fresh audio is worth more), a file waits for room (nothing is lost);
+* results come back with ``loop.call_soon_threadsafe``; partial results are coalesced so that at most one
+  partial hand-over is pending at any time;
+* the stop word is checked *in the recognizer thread*, on every result, partial or final, accepted or
+  rejected, before any coalescing: stopping wrongly is the safe error, so a stop heard by any path acts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from console.engine import Engine
+
+AUDIO_QUEUE_BLOCKS = 64  # ~2 s of 30 ms blocks
+LEVEL_EVENT_PERIOD_S = 1 / 15  # the level meter needs no more than 15 updates a second
+
+
+class _Flush:
+    """Marker in the audio queue: close the open utterance, then set ``done`` (from the thread)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop = loop
+        self.done: asyncio.Future[None] = loop.create_future()
+
+    def finish(self) -> None:
+        def resolve() -> None:
+            if not self.done.done():
+                self.done.set_result(None)
+
+        with contextlib.suppress(RuntimeError):
+            self.loop.call_soon_threadsafe(resolve)
+
+
+_CLOSE = object()
+
+
+class VoicePipeline:
+    """Owns the recognizer thread and the audio feeding tasks of one Engine."""
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._audio: queue.Queue[Any] = queue.Queue(maxsize=AUDIO_QUEUE_BLOCKS)
+        self._thread: threading.Thread | None = None
+        self._recognizer: Any = None
+        self._mic: Any = None
+        self._mic_task: asyncio.Task[None] | None = None
+        self._playing = 0  # files being played: the microphone is muted meanwhile
+        self._talking = False  # push-to-talk pressed
+        self._partial: str | None = None  # latest partial not yet handed over
+        self._acted_stop: str | None = None  # stop word already acted on in this utterance
+        self._last_level_t = 0.0
+        self.dropped_blocks = 0
+        self.backend = ""
+
+    # ------------------------------------------------------------------ life cycle
+
+    async def open(self) -> None:
+        """Load the recognizer (in a thread: vosk takes seconds) and start the decoding thread."""
+        from console.engine import _cfg
+        from console.voice import recognizers
+
+        self._loop = asyncio.get_running_loop()
+        config = self.engine.config
+        backend = str(_cfg(config, "voice.backend", recognizers.DEFAULT_BACKEND))
+        model_path = _cfg(config, "voice.model", None) or None
+        if self.engine.grammar is None:
+            raise RuntimeError("the command grammar is not available")
+        self._recognizer = await asyncio.to_thread(
+            recognizers.create, backend, self.engine.grammar, str(model_path) if model_path else None
+        )
+        self.backend = backend
+        self._thread = threading.Thread(target=self._decode_loop, name="recognizer", daemon=True)
+        self._thread.start()
+
+    async def close(self) -> None:
+        self.close_microphone()
+        if self._thread is not None:
+            await asyncio.to_thread(self._put_blocking, _CLOSE)
+            await asyncio.to_thread(self._thread.join, 5.0)
+            self._thread = None
+
+    # ------------------------------------------------------------------ inputs
+
+    async def open_microphone(self) -> None:
+        """Start feeding the configured microphone; an unavailable device turns voice off with its reason."""
+        if self._mic_task is not None and not self._mic_task.done():
+            return
+        from console.engine import _cfg
+        from console.voice.audio import MicrophoneSource
+
+        device = _cfg(self.engine.config, "voice.device", None)
+        self._mic = MicrophoneSource(device if device not in ("", "default") else None)
+        self._mic_task = asyncio.create_task(self._feed_microphone(), name="engine-microphone")
+
+    def close_microphone(self) -> None:
+        if self._mic is not None:
+            self._mic.close()
+            self._mic = None
+        if self._mic_task is not None:
+            self._mic_task.cancel()
+            self._mic_task = None
+
+    def set_talking(self, active: bool) -> None:
+        self._talking = active
+
+    async def _feed_microphone(self) -> None:
+        try:
+            async for block in self._mic:
+                self._level(block.level_dbfs)
+                if self._playing or not self._wants_audio():
+                    continue
+                self._put_live(block.samples)
+        except asyncio.CancelledError:
+            raise
+        except Exception as err:  # noqa: BLE001 - AudioUnavailable and device failures: voice off, keys work
+            self.engine.on_voice_error(f"microphone: {err}")
+
+    def _wants_audio(self) -> bool:
+        mode = self.engine.state.listening
+        return mode == "on" or (mode == "push_to_talk" and self._talking)
+
+    async def play_file(self, path: Path, realtime: bool = True) -> bool:
+        """Decode one WAV file through the pipeline; returns when its last result has been handed over."""
+        from console.voice.audio import WavSource
+
+        try:
+            source = WavSource(path, realtime=realtime)
+        except Exception as err:  # noqa: BLE001 - UserError with the file's problem
+            self.engine.on_voice_error(str(err))
+            return False
+        assert self._loop is not None
+        self._playing += 1
+        try:
+            async for block in source:
+                self._level(block.level_dbfs)
+                await self._put_waiting(block.samples)
+            flush = _Flush(self._loop)
+            await self._put_waiting(flush)
+            await flush.done
+        finally:
+            self._playing -= 1
+        return True
+
+    def _put_live(self, item: Any) -> None:
+        while True:
+            try:
+                self._audio.put_nowait(item)
+                return
+            except queue.Full:
+                with contextlib.suppress(queue.Empty):
+                    self._audio.get_nowait()
+                    self.dropped_blocks += 1
+
+    async def _put_waiting(self, item: Any) -> None:
+        while True:
+            try:
+                self._audio.put_nowait(item)
+                return
+            except queue.Full:
+                await asyncio.sleep(0.005)
+
+    def _put_blocking(self, item: Any) -> None:
+        self._audio.put(item, timeout=5.0)
+
+    def _level(self, dbfs: float) -> None:
+        now = time.monotonic()
+        if now - self._last_level_t >= LEVEL_EVENT_PERIOD_S:
+            self._last_level_t = now
+            self.engine.on_level(dbfs)
+
+    # ------------------------------------------------------------------ the recognizer thread
+
+    def _decode_loop(self) -> None:
+        from console.voice.intents import stop_word
+
+        recognizer = self._recognizer
+        while True:
+            item = self._audio.get()
+            if item is _CLOSE:
+                return
+            try:
+                if isinstance(item, _Flush):
+                    results = recognizer.flush() or []
+                else:
+                    results = recognizer.accept(item) or []
+            except Exception as err:  # noqa: BLE001 - a decoder failure must reach the operator
+                self._call(self.engine.on_voice_error, f"recognizer failed: {err}")
+                results = []
+            for result in results:
+                self._hand_over(result, stop_word)
+            if isinstance(item, _Flush):
+                item.finish()
+
+    def _hand_over(self, result: Any, stop_word: Any) -> None:
+        """Runs in the recognizer thread: stop words first, then coalesced partials, then finals."""
+        word = stop_word(result.text) if result.text else None
+        if word is not None and _stronger(word, self._acted_stop):
+            self._acted_stop = word
+            self._call(self.engine.on_speech_stop, word, result.text)
+        if result.kind == "partial":
+            pending = self._partial is not None
+            self._partial = result.text
+            if not pending:
+                self._call(self._deliver_partial)
+            return
+        acted, self._acted_stop = self._acted_stop, None
+        self._partial = None
+        self._call(
+            self.engine.on_final,
+            result.text,
+            float(result.confidence),
+            acted,
+            getattr(result, "rejected", None),
+        )
+
+    def _deliver_partial(self) -> None:  # on the loop
+        text, self._partial = self._partial, None
+        if text is not None:
+            self.engine.on_partial(text)
+
+    def _call(self, fn: Any, *args: Any) -> None:
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+        with contextlib.suppress(RuntimeError):
+            loop.call_soon_threadsafe(fn, *args)
+
+
+def _stronger(word: str, acted: str | None) -> bool:
+    """Act on a stop word unless the same or a stronger one already acted in this utterance."""
+    if acted is None:
+        return True
+    return word == "emergency_stop" and acted != "emergency_stop"
