@@ -1,0 +1,343 @@
+/*
+ * armsim.c - the simulated arm: the real firmware core on the host, on a pty.
+ *
+ *   armsim [--link PATH] [--baud N] [--debug] [--fd N]
+ *
+ * Prints the pty slave path alone on the first line of stdout, then runs the
+ * core with real 20 ms frames on CLOCK_MONOTONIC. Every event (a byte
+ * finishing its trip over the simulated wire, a frame tick) is processed in
+ * time order, so a late wake-up never reorders bytes and ticks. Deadlines are
+ * absolute (next_tick += 20 ms): no drift. The wait is ppoll() rather than
+ * clock_nanosleep() so that input and SIGTERM also wake it.
+ *
+ * --baud N paces both directions at N/10 bytes/s like a real 8N1 wire
+ * (default 115200, 0 = unpaced). --link PATH makes PATH a symlink to the slave
+ * (replaced atomically, removed at exit). --fd N uses an open fd instead of a
+ * new pty (prints its tty name, or "fd:N"; EOF on it ends the program).
+ * --debug prints "frame=<n> pulses=p0,...,p5" on stderr for every frame in
+ * which an output changed (0 = off).
+ *
+ * With no client on the slave, Linux fails master reads with EIO and poll
+ * reports POLLHUP forever: armsim then retries once per frame and drops its
+ * replies, so a client may close and reopen the port at any time.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "../src/core/core.h"
+
+#define QUEUE_SIZE 8192u /* power of two */
+#define NS_PER_S 1000000000LL
+#define FRAME_NS ((int64_t)CORE_FRAME_US * 1000LL)
+
+struct byte_queue {
+    uint8_t data[QUEUE_SIZE];
+    int64_t ready[QUEUE_SIZE]; /* time the byte has fully crossed the wire */
+    unsigned head, tail;       /* free-running; count = tail - head */
+    int64_t last_ready;
+};
+
+static struct byte_queue rxq, txq;
+static int64_t byte_ns; /* 0 = unpaced */
+static int64_t sim_now; /* time of the event being processed */
+static unsigned long tx_dropped;
+static volatile sig_atomic_t stop_requested;
+
+static int64_t now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * NS_PER_S + ts.tv_nsec;
+}
+
+static unsigned queue_count(const struct byte_queue *q) { return q->tail - q->head; }
+
+/* Append a byte that starts its trip at time t; returns 0 when full. */
+static int queue_push(struct byte_queue *q, uint8_t b, int64_t t)
+{
+    int64_t start;
+    if (queue_count(q) >= QUEUE_SIZE)
+        return 0;
+    start = q->last_ready > t ? q->last_ready : t;
+    q->last_ready = start + byte_ns;
+    q->data[q->tail % QUEUE_SIZE] = b;
+    q->ready[q->tail % QUEUE_SIZE] = q->last_ready;
+    q->tail++;
+    return 1;
+}
+
+void hal_tx_byte(uint8_t b)
+{
+    if (!queue_push(&txq, b, sim_now))
+        tx_dropped++;
+}
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_requested = 1;
+}
+
+static void usage(void)
+{
+    fprintf(stderr, "usage: armsim [--link PATH] [--baud N] [--debug] [--fd N]\n"
+                    "  --link PATH  also make PATH a symlink to the pty slave\n"
+                    "  --baud N     pace the wire at N/10 bytes/s (default 115200, 0 = unpaced)\n"
+                    "  --debug      print changed pulses per frame on stderr\n"
+                    "  --fd N       use the open file descriptor N instead of a new pty\n");
+}
+
+static int parse_uint(const char *s, long max, long *out)
+{
+    char *end;
+    long v;
+    errno = 0;
+    v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < 0 || v > max)
+        return 0;
+    *out = v;
+    return 1;
+}
+
+static int open_pty(char *path, size_t size)
+{
+    int fd = posix_openpt(O_RDWR | O_NOCTTY);
+    const char *name;
+    if (fd < 0 || grantpt(fd) || unlockpt(fd) || !(name = ptsname(fd))) {
+        perror("armsim: cannot open a pseudo-terminal");
+        return -1;
+    }
+    snprintf(path, size, "%s", name);
+    return fd;
+}
+
+static void make_raw(int fd)
+{
+    struct termios t;
+    if (tcgetattr(fd, &t) == 0) { /* on a pty master this is the slave's termios */
+        cfmakeraw(&t);
+        tcsetattr(fd, TCSANOW, &t);
+    }
+}
+
+static int make_link(const char *link, const char *target)
+{
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s.tmp.%ld", link, (long)getpid());
+    unlink(tmp);
+    if (symlink(target, tmp) || rename(tmp, link)) {
+        fprintf(stderr, "armsim: cannot create the link %s: %s\n", link, strerror(errno));
+        unlink(tmp);
+        return 0;
+    }
+    return 1;
+}
+
+static void remove_link(const char *link, const char *target)
+{
+    char buf[4096];
+    ssize_t n = readlink(link, buf, sizeof buf - 1);
+    if (n > 0) {
+        buf[n] = 0;
+        if (strcmp(buf, target) == 0)
+            unlink(link);
+    }
+}
+
+static void debug_frame(unsigned long frame)
+{
+    static uint16_t last[CORE_NUM_CHANNELS];
+    uint16_t p[CORE_NUM_CHANNELS];
+    uint8_t ch;
+    int changed = 0;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        p[ch] = core_pulse_us(ch);
+        if (p[ch] != last[ch])
+            changed = 1;
+        last[ch] = p[ch];
+    }
+    if (changed)
+        fprintf(stderr, "frame=%lu pulses=%u,%u,%u,%u,%u,%u\n", frame, p[0], p[1], p[2], p[3], p[4], p[5]);
+}
+
+int main(int argc, char **argv)
+{
+    const char *link = NULL;
+    long baud = 115200, given_fd = -1, v;
+    int debug = 0, fd, i, hup = 0, own_pty = 0;
+    char path[4096];
+    int64_t next_tick, retry_at = 0, now, wake;
+    unsigned long frame = 0;
+    sigset_t block, orig;
+    struct sigaction sa;
+
+    for (i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--link") && i + 1 < argc)
+            link = argv[++i];
+        else if (!strcmp(argv[i], "--baud") && i + 1 < argc && parse_uint(argv[i + 1], 10000000L, &v))
+            baud = v, i++;
+        else if (!strcmp(argv[i], "--fd") && i + 1 < argc && parse_uint(argv[i + 1], 1000000L, &v))
+            given_fd = v, i++;
+        else if (!strcmp(argv[i], "--debug"))
+            debug = 1;
+        else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+            usage();
+            return 0;
+        } else {
+            fprintf(stderr, "armsim: bad argument '%s'\n", argv[i]);
+            usage();
+            return 2;
+        }
+    }
+    byte_ns = baud ? (10LL * NS_PER_S + baud / 2) / baud : 0;
+
+    if (given_fd >= 0) {
+        fd = (int)given_fd;
+        if (fcntl(fd, F_GETFD) < 0) {
+            fprintf(stderr, "armsim: --fd %ld is not an open file descriptor\n", given_fd);
+            return 2;
+        }
+        if (isatty(fd) && ttyname(fd))
+            snprintf(path, sizeof path, "%s", ttyname(fd));
+        else
+            snprintf(path, sizeof path, "fd:%d", fd);
+    } else {
+        fd = open_pty(path, sizeof path);
+        if (fd < 0)
+            return 1;
+        own_pty = 1;
+    }
+    if (isatty(fd))
+        make_raw(fd);
+    fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
+    if (link && own_pty && !make_link(link, path))
+        return 1;
+
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGHUP, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+    sigemptyset(&block);
+    sigaddset(&block, SIGTERM);
+    sigaddset(&block, SIGINT);
+    sigaddset(&block, SIGHUP);
+    sigprocmask(SIG_BLOCK, &block, &orig);
+
+    printf("%s\n", path);
+    fflush(stdout);
+
+    core_init();
+    next_tick = now_ns() + FRAME_NS;
+
+    while (!stop_requested) {
+        struct pollfd pfd;
+        struct timespec ts;
+        int nfds = 0;
+
+        now = now_ns();
+        /* read what the client sent */
+        if (!hup || now >= retry_at) {
+            uint8_t buf[512];
+            unsigned room = QUEUE_SIZE - queue_count(&rxq);
+            ssize_t n = read(fd, buf, room < sizeof buf ? room : sizeof buf);
+            if (n > 0) {
+                ssize_t k;
+                hup = 0;
+                for (k = 0; k < n; k++)
+                    queue_push(&rxq, buf[k], now);
+            } else if (n == 0 && !own_pty && !isatty(fd)) {
+                break; /* EOF on a pipe or socket: nobody will ever talk again */
+            } else if (n < 0 && errno == EIO) {
+                hup = 1;
+                retry_at = now + FRAME_NS;
+            } else if (n < 0 && errno == EAGAIN) {
+                hup = 0;
+            }
+        }
+
+        /* run every event that is due, oldest first */
+        for (;;) {
+            int have_rx = queue_count(&rxq) > 0;
+            int64_t t_rx = have_rx ? rxq.ready[rxq.head % QUEUE_SIZE] : INT64_MAX;
+            if (t_rx <= next_tick && t_rx <= now) {
+                sim_now = t_rx;
+                core_rx_byte(rxq.data[rxq.head % QUEUE_SIZE]);
+                rxq.head++;
+            } else if (next_tick <= now) {
+                sim_now = next_tick;
+                core_frame_tick();
+                frame++;
+                if (debug)
+                    debug_frame(frame);
+                next_tick += FRAME_NS;
+                if (now - next_tick > 50 * FRAME_NS) /* stalled for > 1 s: resync */
+                    next_tick = now + FRAME_NS;
+            } else
+                break;
+        }
+
+        /* send the replies whose time has come */
+        if (hup) {
+            txq.head = txq.tail;
+        } else {
+            uint8_t out[512];
+            unsigned n = 0;
+            while (n < sizeof out && queue_count(&txq) - n > 0 && txq.ready[(txq.head + n) % QUEUE_SIZE] <= now) {
+                out[n] = txq.data[(txq.head + n) % QUEUE_SIZE];
+                n++;
+            }
+            if (n > 0) {
+                ssize_t w = write(fd, out, n);
+                if (w > 0)
+                    txq.head += (unsigned)w;
+                else if (w < 0 && errno == EIO)
+                    txq.head = txq.tail;
+            }
+        }
+
+        /* sleep until the next event */
+        wake = next_tick;
+        if (queue_count(&rxq) && rxq.ready[rxq.head % QUEUE_SIZE] < wake)
+            wake = rxq.ready[rxq.head % QUEUE_SIZE];
+        if (queue_count(&txq) && txq.ready[txq.head % QUEUE_SIZE] < wake)
+            wake = txq.ready[txq.head % QUEUE_SIZE];
+        if (hup && retry_at < wake)
+            wake = retry_at;
+        pfd.fd = fd;
+        pfd.events = 0;
+        pfd.revents = 0;
+        if (!hup && queue_count(&rxq) < QUEUE_SIZE)
+            pfd.events |= POLLIN;
+        if (!hup && queue_count(&txq) && txq.ready[txq.head % QUEUE_SIZE] <= now)
+            pfd.events |= POLLOUT; /* the client is slow to read: wait for room */
+        if (pfd.events)
+            nfds = 1;
+        now = now_ns();
+        if (wake < now)
+            wake = now;
+        ts.tv_sec = (time_t)((wake - now) / NS_PER_S);
+        ts.tv_nsec = (long)((wake - now) % NS_PER_S);
+        if (ppoll(&pfd, (nfds_t)nfds, &ts, &orig) > 0 && (pfd.revents & POLLHUP) && !(pfd.revents & POLLIN)) {
+            hup = 1;
+            retry_at = now_ns() + FRAME_NS;
+        }
+    }
+
+    if (link && own_pty)
+        remove_link(link, path);
+    if (debug && tx_dropped)
+        fprintf(stderr, "armsim: %lu reply bytes dropped (client not reading)\n", tx_dropped);
+    return 0;
+}

@@ -1,0 +1,25 @@
+/*
+ * config.h - build-time constants of the core (version, timing, sizes).
+ * Kept in one place so PROTOCOL.md and the code cannot drift apart silently.
+ */
+#ifndef CORE_CONFIG_H
+#define CORE_CONFIG_H
+
+#define FW_VERSION_MAJOR 1
+#define FW_VERSION_MINOR 0
+#define FW_VERSION_PATCH 0
+
+/* Frame period in milliseconds (CORE_FRAME_US / 1000). */
+#define FRAME_MS 20u
+
+/* A partial binary frame idle for this many frame ticks is dropped with a
+ * NAK TIMEOUT: between 40 and 60 ms of silence, i.e. "about 50 ms". */
+#define FRAME_IDLE_TICKS 3u
+
+/* Longest binary payload accepted. */
+#define FRAME_MAX_PAYLOAD 48u
+
+/* SSC-32 queries remembered per line (Q, QP<n>, VER), answered at CR. */
+#define SSC_MAX_QUERIES 8u
+
+#endif

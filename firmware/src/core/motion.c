@@ -1,0 +1,135 @@
+/*
+ * motion.c - linear interpolation of the six channels.
+ *
+ * Arrays, not a struct per channel: SDCC copes better with flat arrays and no
+ * struct assignment is ever needed. RAM: about 80 bytes.
+ */
+#include "motion.h"
+#include "limits.h"
+#include "core.h"
+#include "config.h"
+
+static uint16_t pos[CORE_NUM_CHANNELS];    /* current pulse, us */
+static uint16_t target[CORE_NUM_CHANNELS];
+static uint16_t step[CORE_NUM_CHANNELS];   /* whole us per frame */
+static uint16_t rem[CORE_NUM_CHANNELS];    /* |delta| % frames */
+static uint16_t acc[CORE_NUM_CHANNELS];    /* error accumulator, < frames */
+static uint16_t frames[CORE_NUM_CHANNELS]; /* length of the current move */
+static uint16_t left[CORE_NUM_CHANNELS];   /* frames still to go, 0 = arrived */
+static uint8_t down_mask;                  /* bit ch: moving toward smaller pulses */
+static uint8_t on_mask;                    /* bit ch: output on */
+static uint8_t started;
+
+void motion_init(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        pos[ch] = limits_park(ch);
+        target[ch] = pos[ch];
+        left[ch] = 0;
+    }
+    down_mask = 0;
+    on_mask = 0;
+    started = 0;
+}
+
+void motion_start(uint8_t ch, uint16_t to, uint16_t n)
+{
+    uint16_t delta;
+    uint8_t bit = (uint8_t)(1u << ch);
+
+    on_mask |= bit;
+    started = 1;
+    target[ch] = to;
+    if (n == 0 || to == pos[ch]) {
+        pos[ch] = to;
+        left[ch] = 0;
+        return;
+    }
+    if (to < pos[ch]) {
+        delta = (uint16_t)(pos[ch] - to);
+        down_mask |= bit;
+    } else {
+        delta = (uint16_t)(to - pos[ch]);
+        down_mask &= (uint8_t)~bit;
+    }
+    step[ch] = (uint16_t)(delta / n);
+    rem[ch] = (uint16_t)(delta % n);
+    acc[ch] = 0;
+    frames[ch] = n;
+    left[ch] = n;
+}
+
+void motion_hold(uint8_t ch)
+{
+    target[ch] = pos[ch];
+    left[ch] = 0;
+}
+
+void motion_hold_all(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        motion_hold(ch);
+}
+
+void motion_limp(uint8_t ch)
+{
+    motion_hold(ch);
+    on_mask &= (uint8_t)~(1u << ch);
+}
+
+void motion_tick(void)
+{
+    uint8_t ch;
+    uint16_t d;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        if (left[ch] == 0)
+            continue;
+        d = step[ch];
+        acc[ch] = (uint16_t)(acc[ch] + rem[ch]);
+        if (acc[ch] >= frames[ch]) {
+            acc[ch] = (uint16_t)(acc[ch] - frames[ch]);
+            d++;
+        }
+        if (down_mask & (uint8_t)(1u << ch))
+            pos[ch] = (uint16_t)(pos[ch] - d);
+        else
+            pos[ch] = (uint16_t)(pos[ch] + d);
+        left[ch]--;
+        if (left[ch] == 0)
+            pos[ch] = target[ch]; /* exact by construction; this only guards it */
+    }
+}
+
+uint16_t motion_position(uint8_t ch) { return pos[ch]; }
+
+uint16_t motion_output(uint8_t ch)
+{
+    return (on_mask & (uint8_t)(1u << ch)) ? pos[ch] : 0;
+}
+
+uint16_t motion_target_out(uint8_t ch)
+{
+    return (on_mask & (uint8_t)(1u << ch)) ? target[ch] : 0;
+}
+
+uint8_t motion_moving(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        if (left[ch] != 0)
+            return 1;
+    return 0;
+}
+
+uint8_t motion_all_off(void) { return on_mask == 0; }
+uint8_t motion_started(void) { return started; }
+
+uint16_t motion_ms_to_frames(uint16_t ms)
+{
+    uint16_t n = (uint16_t)(ms / FRAME_MS);
+    if (ms % FRAME_MS)
+        n++;
+    return n;
+}
