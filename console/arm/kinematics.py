@@ -41,10 +41,11 @@ CODE_NAMES = {
 class Rejected(Exception):
     """A target the arm must not try to reach; ``code`` is machine-readable, ``message`` is for people."""
 
-    def __init__(self, code: str, message: str) -> None:
+    def __init__(self, code: str, message: str, joint: str | None = None) -> None:
         super().__init__(message)
         self.code = code
         self.message = message
+        self.joint = joint  # for joint_limit: which joint
 
 
 @dataclass(frozen=True)
@@ -142,9 +143,11 @@ def inverse(
     """Joint angles (base, shoulder, elbow, wrist, wrist_rotate; degrees) that put the fingertip at x, y, z
     with the given gripper pitch and roll, elbow up.
 
-    ``previous_base`` is the base angle to keep when the target lies on the base axis, where any base angle
-    is a solution. Raises ``Rejected`` when the target is below the table, out of reach, at the stretched-arm
-    singularity, or needs a joint beyond its limits.
+    Pitch is measured in the arm's vertical plane, toward the way the base faces. A target behind the base
+    (where the base cannot turn) is reached by leaning back over the shoulder with the base facing away from
+    it, if the joints allow. ``previous_base`` is the base angle to keep when the target lies on the base
+    axis, where any base angle is a solution. Raises ``Rejected`` when the target is below the table, out of
+    reach, at the stretched-arm singularity, or needs a joint beyond its limits.
     """
     if z < model.z_min:
         raise Rejected("below_table", f"fingertip would be {model.z_min - z:.1f} mm below the table limit "
@@ -152,8 +155,19 @@ def inverse(
     r = math.hypot(x, y)
     if r < AXIS_EPSILON_MM:
         t1 = math.radians(previous_base if previous_base is not None else 0.0)
-    else:
-        t1 = math.atan2(y, x)
+        return _solve_in_plane(model, t1, 0.0, z, pitch, roll)
+    t1 = math.atan2(y, x)
+    try:
+        return _solve_in_plane(model, t1, r, z, pitch, roll)
+    except Rejected as facing:
+        try:
+            return _solve_in_plane(model, t1 + math.pi, -r, z, pitch, roll)
+        except Rejected:
+            raise facing from None  # the reason for the natural (facing) pose is the one people expect
+
+
+def _solve_in_plane(model: ArmModel, t1: float, r: float, z: float, pitch: float, roll: float) -> np.ndarray:
+    """Solve with the base at ``t1`` (radians) and the target at signed distance ``r`` in the arm's plane."""
     psi = math.radians(pitch)
     rw = r - model.l3 * math.cos(psi)
     hw = z - model.d1 - model.l3 * math.sin(psi)
@@ -206,10 +220,10 @@ def _check_limits(model: ArmModel, q: np.ndarray) -> None:
         spec = model.joint(name)
         if angle > spec.max_deg + 1e-9:
             raise Rejected("joint_limit", f"{name} {angle:.1f} deg exceeds its limit {spec.max_deg:.1f} deg "
-                                          f"by {angle - spec.max_deg:.1f} deg")
+                                          f"by {angle - spec.max_deg:.1f} deg", joint=name)
         if angle < spec.min_deg - 1e-9:
             raise Rejected("joint_limit", f"{name} {angle:.1f} deg is below its limit {spec.min_deg:.1f} deg "
-                                          f"by {spec.min_deg - angle:.1f} deg")
+                                          f"by {spec.min_deg - angle:.1f} deg", joint=name)
 
 
 def inverse_batch(
@@ -221,17 +235,32 @@ def inverse_batch(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vectorized IK for N targets: returns (q (N, 5) degrees, ok (N,) bool, code (N,) int).
 
-    Rows that fail carry NaN angles and the code of the first check they fail, in the same order as the
-    scalar ``inverse`` (table, reach, singularity, table for elbow/wrist, joint limits), so both solvers
-    reject a target for the same reason.
+    Same rules and the same choice between facing the target and leaning back as the scalar ``inverse``,
+    so both solvers give the same angles and reject a target for the same reason. Rejected rows carry NaN.
     """
     xyz = np.asarray(xyz, dtype=float)
     n = xyz.shape[0]
     x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    psi = np.radians(np.broadcast_to(np.asarray(pitch, dtype=float), (n,)))
+    pitch_deg = np.broadcast_to(np.asarray(pitch, dtype=float), (n,))
     roll_deg = np.broadcast_to(np.asarray(roll, dtype=float), (n,))
     r = np.hypot(x, y)
-    t1 = np.where(r < AXIS_EPSILON_MM, math.radians(previous_base), np.arctan2(y, x))
+    on_axis = r < AXIS_EPSILON_MM
+    t1 = np.where(on_axis, math.radians(previous_base), np.arctan2(y, x))
+    r = np.where(on_axis, 0.0, r)
+    q, code = _solve_in_plane_batch(model, t1, r, z, pitch_deg, roll_deg)
+    q_back, code_back = _solve_in_plane_batch(model, t1 + np.pi, -r, z, pitch_deg, roll_deg)
+    use_back = (code != OK) & (code_back == OK) & ~on_axis
+    q[use_back] = q_back[use_back]
+    code[use_back] = OK
+    code[z < model.z_min] = BELOW_TABLE  # checked first of all, as in ``inverse``
+    ok = code == OK
+    q[~ok] = np.nan
+    return q, ok, code
+
+
+def _solve_in_plane_batch(model: ArmModel, t1: np.ndarray, r: np.ndarray, z: np.ndarray, pitch_deg: np.ndarray,
+                          roll_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    psi = np.radians(pitch_deg)
     rw = r - model.l3 * np.cos(psi)
     hw = z - model.d1 - model.l3 * np.sin(psi)
     l1, l2 = model.l1, model.l2
@@ -241,23 +270,19 @@ def inverse_batch(
     q2 = np.arctan2(hw, rw) + np.arctan2(l2 * s, l1 + l2 * c)
     q2_deg = _wrap_deg_array(np.degrees(q2))
     q3_deg = np.degrees(q3)
-    q4_deg = _wrap_deg_array(np.degrees(psi) - q2_deg - q3_deg)
+    q4_deg = _wrap_deg_array(pitch_deg - q2_deg - q3_deg)
     q = np.column_stack((_wrap_deg_array(np.degrees(t1)), q2_deg, q3_deg, q4_deg, roll_deg))
 
     z_elbow = model.d1 + l1 * np.sin(np.radians(q2_deg))
     z_wrist = hw + model.d1
     lo = np.array([model.joint(j).min_deg for j in ARM_JOINTS]) - 1e-9
     hi = np.array([model.joint(j).max_deg for j in ARM_JOINTS]) + 1e-9
-    out_of_limits = np.any((q < lo) | (q > hi), axis=1)
-    low_points = (z_elbow < model.z_min - 1e-9) | (z_wrist < model.z_min - 1e-9)
+    low_points = (z_elbow < model.z_min - 1e-9) | (z_wrist < model.z_min - 1e-9) | (z < model.z_min - 1e-9)
 
     # Assign from the last check to the first so the earliest failing check wins, as in ``inverse``.
-    code = np.zeros(n, dtype=np.int8)
-    code[out_of_limits] = JOINT_LIMIT
+    code = np.zeros(len(r), dtype=np.int8)
+    code[np.any((q < lo) | (q > hi), axis=1)] = JOINT_LIMIT
     code[low_points] = BELOW_TABLE
     code[np.abs(c) > SINGULARITY_LIMIT] = SINGULARITY
     code[np.abs(c) > 1.0] = UNREACHABLE
-    code[z < model.z_min] = BELOW_TABLE
-    ok = code == OK
-    q[~ok] = np.nan
-    return q, ok, code
+    return q, code
