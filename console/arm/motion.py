@@ -49,8 +49,9 @@ ACC_PEAK = 10.0 / math.sqrt(3.0)
 #: Defaults, deliberately well below the HS-422's no-load ~286 deg/s (0.21 s / 60 deg at 4.8 V): under load,
 #: with a payload and on 4.8 V, a servo asked for its no-load speed lags and the arm overshoots.
 #: Order: base, shoulder, elbow, wrist, wrist_rotate, gripper.
-DEFAULT_MAX_SPEED_DEG_S = (90.0, 60.0, 75.0, 120.0, 150.0, 150.0)
-DEFAULT_MAX_ACCEL_DEG_S2 = (240.0, 160.0, 200.0, 360.0, 450.0, 450.0)
+#: The same numbers as the config's [motion] defaults (console/config.py), so code and config agree.
+DEFAULT_MAX_SPEED_DEG_S = (120.0, 90.0, 120.0, 150.0, 180.0, 180.0)
+DEFAULT_MAX_ACCEL_DEG_S2 = (400.0, 300.0, 400.0, 500.0, 600.0, 600.0)
 
 #: Cartesian lines are planned on this many path points per 10 mm (IK is cheap: ~0.1 us per point).
 _LINE_SAMPLES_PER_10MM = 4

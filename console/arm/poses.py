@@ -1,0 +1,546 @@
+"""Named poses and sequences in one human-editable TOML file.
+
+Why TOML written by hand here: people open this file in an editor ("make pose one a bit higher"), so it
+must stay short and obvious, and the project carries no TOML writer dependency; the schema is tiny::
+
+    # armconsole poses ...
+    version = 1
+
+    [poses]
+    home = [0.0, 90.0, -90.0, 0.0, 0.0, 30.0]
+    "pose one" = [10.0, 80.0, -100.0, -10.0, 0.0, 55.0]
+
+    [sequences]
+    demo = [
+      { pose = "home" },
+      { joints = [20.0, 90.0, -90.0, 0.0, 0.0, 30.0], pause = 0.5 },
+    ]
+
+Angles are degrees in the JOINTS order (base, shoulder, elbow, wrist, wrist_rotate, gripper). A sequence step
+names a pose (looked up when the sequence plays, so editing the pose edits every sequence that uses it) or
+carries its own joints, and may pause after arriving (seconds).
+
+Safety of the file itself:
+- Writes are atomic: a temp file in the same folder, fsync, ``os.replace``, fsync of the folder. A crash or
+  power cut leaves either the old file or the new one, never half of each.
+- Every change re-reads the file first (load, modify, write), so hand edits made while the console runs are
+  kept, not overwritten by a stale copy.
+- A file that cannot be read (bad TOML, a pose that is not six numbers) is reported with its path and line
+  as a ``PoseFileError`` (a ``UserError``), moved aside to ``poses.toml.corrupt-<timestamp>`` and never
+  overwritten; the store then starts empty (keeping whatever it had already loaded).
+- With a model, a pose is checked against the joint limits and the table before it is saved.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from console.arm import safety
+from console.arm.model import JOINTS, ArmModel
+from console.errors import UserError
+
+FILE_VERSION = 1
+MAX_NAME_LENGTH = 40
+
+HEADER = """\
+# armconsole poses and sequences. You may edit this file by hand; the console rewrites it when you save,
+# rename or delete a pose (comments other than this header are not kept).
+# Angles in degrees, joint order: base, shoulder, elbow, wrist, wrist_rotate, gripper.
+# A sequence step is { pose = "name" } or { joints = [six angles] }, optionally with pause = seconds.
+"""
+
+#: Test hook: called between the fsync of the temp file and the rename (the crash test kills us there).
+_before_replace: Callable[[Path, Path], None] | None = None
+
+
+class PoseFileError(UserError):
+    """The pose file cannot be used; the message names the file, the line and what happened to it."""
+
+    def __init__(self, message: str, path: Path, line: int | None = None, moved_to: Path | None = None):
+        super().__init__(message)
+        self.path = path
+        self.line = line
+        self.moved_to = moved_to
+
+
+class PoseError(UserError):
+    """A pose operation that cannot be done: unknown name, bad name, unsafe joints."""
+
+
+@dataclass(frozen=True)
+class SequenceStep:
+    """One step of a sequence: go to a named pose or to explicit joints, then pause ``pause_s`` seconds."""
+
+    pose: str | None = None
+    joints: tuple[float, ...] | None = None
+    pause_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if (self.pose is None) == (self.joints is None):
+            raise ValueError("a sequence step names a pose or gives joints (exactly one of them)")
+        if self.joints is not None:
+            object.__setattr__(self, "joints", tuple(float(v) for v in self.joints))
+        if not (math.isfinite(self.pause_s) and self.pause_s >= 0):
+            raise ValueError(f"pause must be a non-negative number of seconds, got {self.pause_s}")
+
+    def describe(self) -> str:
+        return self.pose if self.pose is not None else "recorded pose"
+
+
+def normalise_name(name: str) -> str:
+    """The canonical form of a pose or sequence name: lower case, single spaces ("Pose  One" -> "pose one")."""
+    return " ".join(str(name).lower().split())
+
+
+def check_name(name: str) -> str:
+    """Normalise and validate a name the user gave; raise ``PoseError`` with what is wrong."""
+    clean = normalise_name(name)
+    if not clean:
+        raise PoseError("a pose name cannot be empty")
+    if len(clean) > MAX_NAME_LENGTH:
+        raise PoseError(f"pose name '{clean[:20]}...' is too long (at most {MAX_NAME_LENGTH} characters)")
+    if any(not ch.isprintable() for ch in clean):
+        raise PoseError("a pose name can only contain printable characters")
+    return clean
+
+
+def default_path(configured: str | os.PathLike[str] | None = None) -> Path:
+    """The pose file: the config's [poses] file if set, else $XDG_DATA_HOME/armconsole/poses.toml."""
+    if configured:
+        return Path(configured).expanduser()
+    data_home = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(data_home) / "armconsole" / "poses.toml"
+
+
+class PoseStore:
+    """Named poses and sequences backed by one TOML file (see the module docstring for the guarantees).
+
+    Nothing is read until first use; call ``load()`` at start-up to surface a broken file early.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], model: ArmModel | None = None) -> None:
+        self.path = Path(path)
+        self.model = model
+        self._poses: dict[str, tuple[float, ...]] = {}
+        self._sequences: dict[str, list[SequenceStep]] = {}
+        self._stamp: tuple[int, int] | None = None  # (mtime_ns, size) of what we last read or wrote
+        self._loaded = False
+        self._keep_cache = False  # set after moving a broken file aside: the next write keeps what we had
+
+    # ---------------------------------------------------------------------------------------- reading
+
+    def load(self) -> None:
+        """(Re)read the file if it changed on disk. Raises ``PoseFileError`` for a broken file."""
+        try:
+            st = self.path.stat()
+        except FileNotFoundError:
+            if not self._keep_cache:
+                self._poses, self._sequences = {}, {}
+            self._stamp, self._loaded = None, True
+            return
+        stamp = (st.st_mtime_ns, st.st_size)
+        if self._loaded and stamp == self._stamp:
+            return
+        try:
+            text = self.path.read_text(encoding="utf-8")
+            poses, sequences = parse(text, self.path)
+        except (PoseFileError, UnicodeDecodeError) as err:
+            self._loaded = True
+            self._keep_cache = True
+            raise self._move_aside(err) from err
+        self._poses, self._sequences = poses, sequences
+        self._stamp, self._loaded, self._keep_cache = stamp, True, False
+
+    def _move_aside(self, err: Exception) -> PoseFileError:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        aside = self.path.with_name(f"{self.path.name}.corrupt-{stamp}")
+        n = 1
+        while aside.exists():
+            n += 1
+            aside = self.path.with_name(f"{self.path.name}.corrupt-{stamp}-{n}")
+        line = getattr(err, "line", None)
+        where = f"{self.path}:{line}" if line else str(self.path)
+        detail = err.args[0] if isinstance(err, PoseFileError) else f"not UTF-8 text ({err})"
+        detail = detail.split(": ", 1)[1] if detail.startswith(str(self.path)) else detail
+        try:
+            os.replace(self.path, aside)
+        except OSError as move_err:
+            return PoseFileError(f"{where}: {detail}; it could not be moved aside ({move_err}), so pose "
+                                 f"changes are refused until it is fixed", self.path, line)
+        return PoseFileError(f"{where}: {detail}. The file was moved aside to {aside.name} and poses start "
+                             f"from a fresh file; fix it and move it back to restore them",
+                             self.path, line, aside)
+
+    def _fresh(self) -> None:
+        """Reads see hand edits: ``load`` is one stat() when nothing changed."""
+        self.load()
+
+    def names(self) -> list[str]:
+        self._fresh()
+        return sorted(self._poses)
+
+    def find(self, name: str) -> np.ndarray | None:
+        """The pose's joints, or None. Tolerant of case, spacing and a leading or missing word "pose"."""
+        self._fresh()
+        key = self._resolve(self._poses, name)
+        return None if key is None else np.array(self._poses[key])
+
+    def get(self, name: str) -> np.ndarray:
+        joints = self.find(name)
+        if joints is None:
+            raise PoseError(f"I don't know a pose named '{normalise_name(name)}'" + self._known(self._poses))
+        return joints
+
+    def sequence_names(self) -> list[str]:
+        self._fresh()
+        return sorted(self._sequences)
+
+    def get_sequence(self, name: str) -> list[SequenceStep]:
+        self._fresh()
+        key = self._resolve(self._sequences, name, prefix="sequence")
+        if key is None:
+            raise PoseError(f"I don't know a sequence named '{normalise_name(name)}'"
+                            + self._known(self._sequences))
+        return list(self._sequences[key])
+
+    def resolve_step(self, step: SequenceStep) -> np.ndarray:
+        """Joints a step goes to (a named pose is looked up now, so edits to the pose take effect)."""
+        if step.joints is not None:
+            return np.array(step.joints)
+        return self.get(step.pose or "")
+
+    @staticmethod
+    def _resolve(table: dict[str, Any], name: str, prefix: str = "pose") -> str | None:
+        clean = normalise_name(name)
+        candidates = [clean]
+        if clean.startswith(prefix + " "):
+            candidates.append(clean[len(prefix) + 1:])
+        else:
+            candidates.append(f"{prefix} {clean}")
+        for candidate in candidates:
+            if candidate in table:
+                return candidate
+        return None
+
+    @staticmethod
+    def _known(table: dict[str, Any]) -> str:
+        if not table:
+            return " (none saved yet)"
+        return f" (known: {', '.join(sorted(table))})"
+
+    # ---------------------------------------------------------------------------------------- writing
+
+    def save(self, name: str, joints: Sequence[float]) -> str:
+        """Save (or overwrite) a pose after checking it; returns the stored name."""
+        clean = check_name(name)
+        values = self._checked_joints(joints, f"pose '{clean}'")
+        self._change(lambda: self._poses.__setitem__(clean, values))
+        return clean
+
+    def rename(self, old: str, new: str) -> str:
+        clean_new = check_name(new)
+
+        def change() -> None:
+            key = self._resolve(self._poses, old)
+            if key is None:
+                raise PoseError(f"I don't know a pose named '{normalise_name(old)}'" + self._known(self._poses))
+            if clean_new in self._poses and clean_new != key:
+                raise PoseError(f"a pose named '{clean_new}' already exists: delete it first")
+            self._poses[clean_new] = self._poses.pop(key)
+            for steps in self._sequences.values():
+                for i, step in enumerate(steps):
+                    if step.pose == key:
+                        steps[i] = SequenceStep(pose=clean_new, pause_s=step.pause_s)
+
+        self._change(change)
+        return clean_new
+
+    def delete(self, name: str) -> str:
+        removed: list[str] = []
+
+        def change() -> None:
+            key = self._resolve(self._poses, name)
+            if key is None:
+                raise PoseError(f"I don't know a pose named '{normalise_name(name)}'" + self._known(self._poses))
+            users = [seq for seq, steps in self._sequences.items() if any(s.pose == key for s in steps)]
+            if users:
+                raise PoseError(f"pose '{key}' is used by the sequence(s) {', '.join(sorted(users))}: "
+                                f"change or delete them first")
+            del self._poses[key]
+            removed.append(key)
+
+        self._change(change)
+        return removed[0]
+
+    def save_sequence(self, name: str, steps: Iterable[SequenceStep]) -> str:
+        clean = check_name(name)
+        steps = list(steps)
+        if not steps:
+            raise PoseError("a sequence needs at least one step")
+        for i, step in enumerate(steps, 1):
+            if step.joints is not None:
+                self._checked_joints(step.joints, f"step {i} of sequence '{clean}'")
+
+        def change() -> None:
+            for i, step in enumerate(steps, 1):
+                if step.pose is not None and self._resolve(self._poses, step.pose) is None:
+                    raise PoseError(f"step {i} of sequence '{clean}' names the unknown pose '{step.pose}'")
+            self._sequences[clean] = [
+                SequenceStep(pose=self._resolve(self._poses, s.pose), pause_s=s.pause_s) if s.pose else s
+                for s in steps
+            ]
+
+        self._change(change)
+        return clean
+
+    def delete_sequence(self, name: str) -> str:
+        removed: list[str] = []
+
+        def change() -> None:
+            key = self._resolve(self._sequences, name, prefix="sequence")
+            if key is None:
+                raise PoseError(f"I don't know a sequence named '{normalise_name(name)}'"
+                                + self._known(self._sequences))
+            del self._sequences[key]
+            removed.append(key)
+
+        self._change(change)
+        return removed[0]
+
+    def _checked_joints(self, joints: Sequence[float], what: str) -> tuple[float, ...]:
+        values = [float(v) for v in joints]
+        if len(values) != len(JOINTS) or not all(math.isfinite(v) for v in values):
+            raise PoseError(f"{what} needs {len(JOINTS)} joint angles in degrees, got {list(joints)!r}")
+        if self.model is not None:
+            problems = safety.check_joints(self.model, values)
+            if problems:
+                raise PoseError(f"{what} was not saved: {problems[0]}")
+        return tuple(round(v, 3) for v in values)  # what the file keeps: 0.001 degree is plenty
+
+    def _change(self, change: Callable[[], None]) -> None:
+        """Load (so hand edits survive), apply, write atomically. A broken file refuses the change."""
+        self.load()
+        poses = dict(self._poses)
+        sequences = {k: list(v) for k, v in self._sequences.items()}
+        try:
+            change()
+            text = render(self._poses, self._sequences)
+            atomic_write_text(self.path, text)
+        except BaseException:
+            self._poses, self._sequences = poses, sequences
+            raise
+        st = self.path.stat()
+        self._stamp, self._keep_cache = (st.st_mtime_ns, st.st_size), False
+
+
+# -------------------------------------------------------------------------------------------- the file
+
+
+def parse(text: str, path: Path) -> tuple[dict[str, tuple[float, ...]], dict[str, list[SequenceStep]]]:
+    """Read the file's text; raise ``PoseFileError`` naming the line of the first problem."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        match = re.search(r"at line (\d+)", str(err))
+        line = int(match.group(1)) if match else max(1, len(text.splitlines()))  # "at end of document"
+        message = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(err))
+        raise PoseFileError(f"{path}:{line}: invalid TOML: {message}", path, line) from err
+
+    def fail(problem: str, key: str | None = None) -> PoseFileError:
+        line = _line_of(text, key) if key else None
+        where = f"{path}:{line}" if line else str(path)
+        return PoseFileError(f"{where}: {problem}", path, line)
+
+    unknown = set(data) - {"version", "poses", "sequences"}
+    if unknown:
+        key = sorted(unknown)[0]
+        raise fail(f"unknown entry '{key}' (the file holds version, [poses] and [sequences])", key)
+    version = data.get("version", FILE_VERSION)
+    if version != FILE_VERSION:
+        raise fail(f"file version {version!r} is not supported (expected {FILE_VERSION})", "version")
+    poses: dict[str, tuple[float, ...]] = {}
+    for name, value in _table(data, "poses", fail).items():
+        if not _is_joint_list(value):
+            raise fail(f"pose '{name}' must be a list of {len(JOINTS)} numbers (degrees)", name)
+        poses[normalise_name(name)] = tuple(float(v) for v in value)
+    sequences: dict[str, list[SequenceStep]] = {}
+    for name, value in _table(data, "sequences", fail).items():
+        if not isinstance(value, list) or not value:
+            raise fail(f"sequence '{name}' must be a non-empty list of steps", name)
+        steps = []
+        for i, raw in enumerate(value, 1):
+            step = _parse_step(raw)
+            if isinstance(step, str):
+                raise fail(f"step {i} of sequence '{name}': {step}", name)
+            steps.append(step)
+        sequences[normalise_name(name)] = steps
+    return poses, sequences
+
+
+def _table(data: dict[str, Any], key: str, fail: Callable[..., PoseFileError]) -> dict[str, Any]:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise fail(f"'{key}' must be a table ([{key}])", key)
+    return value
+
+
+def _is_joint_list(value: Any) -> bool:
+    return (isinstance(value, list) and len(value) == len(JOINTS)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in value))
+
+
+def _parse_step(raw: Any) -> SequenceStep | str:
+    if not isinstance(raw, dict):
+        return "must be a table like { pose = \"name\" }"
+    unknown = set(raw) - {"pose", "joints", "pause"}
+    if unknown:
+        return f"unknown key '{sorted(unknown)[0]}' (steps have pose or joints, and pause)"
+    pause = raw.get("pause", 0.0)
+    if isinstance(pause, bool) or not isinstance(pause, (int, float)) or not pause >= 0:
+        return "pause must be a non-negative number of seconds"
+    if ("pose" in raw) == ("joints" in raw):
+        return "needs exactly one of pose = \"name\" or joints = [six angles]"
+    if "pose" in raw:
+        if not isinstance(raw["pose"], str) or not raw["pose"].strip():
+            return "pose must be a pose name"
+        return SequenceStep(pose=normalise_name(raw["pose"]), pause_s=float(pause))
+    if not _is_joint_list(raw["joints"]):
+        return f"joints must be a list of {len(JOINTS)} numbers (degrees)"
+    return SequenceStep(joints=tuple(raw["joints"]), pause_s=float(pause))
+
+
+def _line_of(text: str, key: str) -> int | None:
+    """The first line that defines ``key`` (bare or quoted), for error messages about valid TOML."""
+    pattern = re.compile(r'^\s*(?:"?' + re.escape(key) + r'"?)\s*=', re.IGNORECASE)
+    for number, line in enumerate(text.splitlines(), 1):
+        if pattern.match(line):
+            return number
+    return None
+
+
+def _key(name: str) -> str:
+    if re.fullmatch(r"[A-Za-z0-9_-]+", name):
+        return name
+    return json.dumps(name, ensure_ascii=False)
+
+
+def _number(value: float) -> str:
+    text = f"{value:.3f}".rstrip("0")
+    text = text + "0" if text.endswith(".") else text
+    return "0.0" if text in ("-0.0",) else text
+
+
+def _joints(values: Sequence[float]) -> str:
+    return "[" + ", ".join(_number(v) for v in values) + "]"
+
+
+def render(poses: dict[str, tuple[float, ...]], sequences: dict[str, list[SequenceStep]]) -> str:
+    """The file's text for these poses and sequences (sorted by name, so diffs stay small)."""
+    out = [HEADER, f"version = {FILE_VERSION}", "", "[poses]"]
+    out += [f"{_key(name)} = {_joints(poses[name])}" for name in sorted(poses)]
+    out += ["", "[sequences]"]
+    for name in sorted(sequences):
+        out.append(f"{_key(name)} = [")
+        for step in sequences[name]:
+            fields = [f"pose = {json.dumps(step.pose, ensure_ascii=False)}" if step.pose is not None
+                      else f"joints = {_joints(step.joints or ())}"]
+            if step.pause_s:
+                fields.append(f"pause = {_number(step.pause_s)}")
+            out.append("  { " + ", ".join(fields) + " },")
+        out.append("]")
+    return "\n".join(out) + "\n"
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` so that a crash at any moment leaves the old file or the new one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        try:
+            os.chmod(tmp, path.stat().st_mode & 0o777)
+        except FileNotFoundError:
+            os.chmod(tmp, 0o644)
+        if _before_replace is not None:
+            _before_replace(tmp, path)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+# ------------------------------------------------------------------------------------------- recording
+
+
+class SequenceRecorder:
+    """Builds a sequence while the operator works: step by step, or live from jogging.
+
+    Live recording samples on change: a new step when the arm has moved more than ``min_change_deg`` since
+    the last step; while it keeps moving the same way (the same joints, the same directions: a held jog
+    key), the last step is moved along instead of adding another, so a long jog becomes one step and
+    playback does not stop every few degrees.
+    """
+
+    def __init__(self, min_change_deg: float = 2.0) -> None:
+        self.min_change_deg = min_change_deg
+        self._steps: list[SequenceStep] = []
+
+    @property
+    def steps(self) -> list[SequenceStep]:
+        return list(self._steps)
+
+    def add(self, joints: Sequence[float], pause_s: float = 0.0) -> int:
+        """Append the current pose as a step (the "record step" command); returns the step count."""
+        self._steps.append(SequenceStep(joints=tuple(float(v) for v in joints), pause_s=pause_s))
+        return len(self._steps)
+
+    def add_pose(self, name: str, pause_s: float = 0.0) -> int:
+        self._steps.append(SequenceStep(pose=normalise_name(name), pause_s=pause_s))
+        return len(self._steps)
+
+    def sample(self, joints: Sequence[float]) -> bool:
+        """Feed the live pose (call on every change); returns True when the recording changed."""
+        q = np.asarray(joints, dtype=float)
+        if not self._steps or self._steps[-1].joints is None:
+            self.add(q)
+            return True
+        last = np.array(self._steps[-1].joints)
+        move = q - last
+        if np.max(np.abs(move)) < self.min_change_deg:
+            return False
+        if len(self._steps) >= 2 and self._steps[-2].joints is not None:
+            before = last - np.array(self._steps[-2].joints)
+            if _same_direction(before, move):
+                self._steps[-1] = SequenceStep(joints=tuple(q))
+                return True
+        self.add(q)
+        return True
+
+
+def _same_direction(a: np.ndarray, b: np.ndarray) -> bool:
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na == 0 or nb == 0:
+        return False
+    return bool(np.dot(a, b) / (na * nb) > 0.999)
