@@ -1,0 +1,73 @@
+"""Text -> what the user wants: an ``Intent`` with slots, or a ``Rejection`` that says why not.
+
+This is the one door between words (typed, or a recognizer's final result)
+and the planner. It never guesses: text that no sentence template of the
+grammar matches is rejected, not forced onto the nearest command, because the
+arm must never move on input it did not understand.
+
+``stop_word`` is the exception to waiting for a whole sentence: it looks for
+the stop words anywhere in a *partial* result so the engine can halt the arm
+while the user is still speaking. A stop heard wrongly is the safe error.
+
+PURE: standard library and the grammar only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from console.voice import grammar as grammar_module
+from console.voice.grammar import Grammar
+
+
+@dataclass(frozen=True)
+class Intent:
+    """A command the planner can act on. ``slots`` follow the canonical names in ``grammar.CANONICAL_SLOTS``."""
+
+    name: str
+    slots: dict[str, Any] = field(default_factory=dict)
+    confidence: float = 1.0
+    text: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        return {"type": "intent", "name": self.name, "slots": dict(self.slots),
+                "confidence": self.confidence, "text": self.text}
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """Text that is not a command; ``reason`` is one sentence for the user."""
+
+    text: str
+    reason: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"type": "rejected", "text": self.text, "reason": self.reason}
+
+
+def parse(text: str, grammar: Grammar | None = None, confidence: float = 1.0) -> Intent | Rejection:
+    """Match ``text`` against the grammar (the built-in one when None).
+
+    ``confidence`` is passed through from the recognizer (typed text: 1.0).
+    The intent's ``text`` is the normalized sentence that matched.
+    """
+    grammar = grammar or grammar_module.default_grammar()
+    words = grammar.normalize(text)
+    if not words:
+        return Rejection(text, "nothing to understand: the text is empty")
+    result = grammar.match(words)
+    if isinstance(result, str):
+        return Rejection(text, result)
+    name, slots = result
+    return Intent(name, slots, confidence, words)
+
+
+def stop_word(text: str, grammar: Grammar | None = None) -> str | None:
+    """"emergency_stop", "stop" or None: does ``text`` (a partial result, say) contain a stop word?
+
+    Matches whole words anywhere in the text, so "please stop now" and
+    "stop listening" both stop the arm: better a needless stop than a missed one.
+    """
+    grammar = grammar or grammar_module.default_grammar()
+    return grammar.stop_word(grammar.normalize(text))
