@@ -1,0 +1,364 @@
+"""Audio sources: microphone, WAV file and raw PCM on stdin, all as 16 kHz mono int16 blocks.
+
+Every source is an async iterator of ``AudioBlock`` so that the recognizer task does not care where sound
+comes from. The microphone is the delicate one: PortAudio calls us from its own thread with a hard deadline,
+so the callback only copies the samples and hands them to the asyncio loop with ``call_soon_threadsafe``
+into a *bounded* queue. When the consumer falls behind we drop the oldest block and count it: late audio is
+worth less than fresh audio, and an unbounded queue would only hide the problem until memory runs out.
+
+``sounddevice`` is imported inside ``MicrophoneSource`` so that file and stdin input work on a machine
+without the PortAudio library.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import sys
+import wave
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from console.errors import UserError
+
+RATE = 16000
+"""The one sample rate every recognizer gets."""
+
+DEFAULT_BLOCK_MS = 30
+"""30 ms blocks: the frame length of pocketsphinx's endpointer, and short enough for a live level meter."""
+
+SILENCE_DBFS = -120.0
+
+
+class AudioUnavailable(UserError):
+    """No usable audio input (no PortAudio, no device, device gone). The console goes on with voice off."""
+
+
+@dataclass(frozen=True)
+class AudioBlock:
+    """One block of 16 kHz mono int16 samples; ``audio_time`` is the stream time (s) at the END of the block."""
+
+    samples: np.ndarray
+    audio_time: float
+    level_dbfs: float
+
+
+def level_dbfs(samples: np.ndarray) -> float:
+    """RMS level in dB relative to full scale, for the UI's input meter (silence is -120)."""
+    if samples.size == 0:
+        return SILENCE_DBFS
+    rms = math.sqrt(float(np.mean(np.square(samples.astype(np.float64)))))
+    if rms <= 0.0:
+        return SILENCE_DBFS
+    return max(SILENCE_DBFS, 20.0 * math.log10(rms / 32768.0))
+
+
+def to_mono_int16(data: np.ndarray) -> np.ndarray:
+    """Average channels and convert any sample type to int16 (floats are taken as -1..1)."""
+    if data.ndim == 2:
+        data = data.astype(np.float64).mean(axis=1)
+    if data.dtype.kind == "f":
+        return np.clip(np.round(data * 32767.0), -32768, 32767).astype(np.int16)
+    if data.dtype == np.uint8:  # 8-bit WAV is unsigned
+        return ((data.astype(np.int16) - 128) << 8).astype(np.int16)
+    if data.dtype.itemsize > 2:
+        shift = 8 * (data.dtype.itemsize - 2)
+        return (data.astype(np.int64) >> shift).astype(np.int16)
+    return np.clip(np.round(data), -32768, 32767).astype(np.int16)
+
+
+class Resampler:
+    """Streaming sample-rate converter to 16 kHz: windowed-sinc low-pass, then linear interpolation.
+
+    A stream needs continuity across blocks, so the filter keeps its tail and the interpolator its fractional
+    position. The low-pass matters when going down (48 kHz devices are common): without it, energy above
+    8 kHz folds back into the speech band and the recognizer hears hiss. numpy only, no scipy dependency.
+    """
+
+    TAPS = 63
+
+    def __init__(self, rate_in: int, rate_out: int = RATE) -> None:
+        self.rate_in = rate_in
+        self.rate_out = rate_out
+        self.step = rate_in / rate_out
+        cutoff = 0.5 * min(1.0, rate_out / rate_in) * 0.9  # as a fraction of rate_in
+        n = np.arange(self.TAPS) - (self.TAPS - 1) / 2
+        taps = 2 * cutoff * np.sinc(2 * cutoff * n) * np.hamming(self.TAPS)
+        self.taps = taps / taps.sum()
+        self._history = np.zeros(self.TAPS - 1)
+        self._pending = np.zeros(0)  # filtered samples not yet fully interpolated
+        self._position = 0.0  # next output position, in input samples from the start of _pending
+
+    def process(self, samples: np.ndarray) -> np.ndarray:
+        if self.rate_in == self.rate_out:
+            return samples.astype(np.int16)
+        x = np.concatenate([self._history, samples.astype(np.float64)])
+        self._history = x[-(self.TAPS - 1):]
+        filtered = np.convolve(x, self.taps, mode="valid")
+        buf = np.concatenate([self._pending, filtered])
+        if buf.size < 2:
+            self._pending = buf
+            return np.zeros(0, dtype=np.int16)
+        count = int(math.floor((buf.size - 1 - self._position) / self.step)) + 1
+        count = max(count, 0)
+        positions = self._position + self.step * np.arange(count)
+        out = np.interp(positions, np.arange(buf.size), buf)
+        next_position = self._position + self.step * count
+        keep_from = int(math.floor(next_position))
+        self._pending = buf[keep_from:]
+        self._position = next_position - keep_from
+        return np.clip(np.round(out), -32768, 32767).astype(np.int16)
+
+
+def resample(samples: np.ndarray, rate_in: int, rate_out: int = RATE) -> np.ndarray:
+    """Convert a whole int16 mono signal (a file) to ``rate_out``."""
+    return Resampler(rate_in, rate_out).process(samples)
+
+
+class AudioSource:
+    """Base class: an async iterator of ``AudioBlock``; ``close()`` stops it and releases the device."""
+
+    def __aiter__(self) -> AsyncIterator[AudioBlock]:
+        return self.blocks()
+
+    async def blocks(self) -> AsyncIterator[AudioBlock]:  # pragma: no cover - abstract
+        raise NotImplementedError
+        yield
+
+    def close(self) -> None:
+        """Release the input; safe to call twice."""
+
+    async def __aenter__(self) -> AudioSource:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _chunks(samples: np.ndarray, block: int, start_time: float = 0.0):
+    """Yield (block, end_time) pairs of ``block`` samples; the last block may be shorter."""
+    for start in range(0, samples.size, block):
+        chunk = samples[start:start + block]
+        yield chunk, start_time + (start + chunk.size) / RATE
+
+
+def read_wav(path: str | Path) -> np.ndarray:
+    """Load a WAV file of any rate, width and channel count as 16 kHz mono int16."""
+    path = Path(path)
+    try:
+        with wave.open(str(path), "rb") as wav:
+            channels, width, rate = wav.getnchannels(), wav.getsampwidth(), wav.getframerate()
+            raw = wav.readframes(wav.getnframes())
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such file") from None
+    except (wave.Error, EOFError) as err:
+        raise UserError(f"{path}: not a PCM WAV file ({err}); convert it with "
+                        f"`sox {path.name} -r 16000 -c 1 -b 16 out.wav`") from None
+    if width == 3:  # 24-bit: widen to int32 so to_mono_int16 can shift it
+        b = np.frombuffer(raw, dtype=np.uint8).reshape(-1, 3)
+        data = (b[:, 0].astype(np.int32) << 8 | b[:, 1].astype(np.int32) << 16
+                | b[:, 2].astype(np.int32) << 24)
+    else:
+        dtype = {1: np.uint8, 2: np.int16, 4: np.int32}.get(width)
+        if dtype is None:
+            raise UserError(f"{path}: unsupported sample width of {width} bytes")
+        data = np.frombuffer(raw, dtype=dtype)
+    if channels > 1:
+        data = data.reshape(-1, channels)
+    return resample(to_mono_int16(data), rate)
+
+
+class WavSource(AudioSource):
+    """A WAV file, converted to 16 kHz mono; paced like a live input (``realtime``) or as fast as possible."""
+
+    def __init__(self, path: str | Path, realtime: bool = False, block_ms: int = DEFAULT_BLOCK_MS) -> None:
+        self.path = Path(path)
+        self.realtime = realtime
+        self.block = RATE * block_ms // 1000
+        self.samples = read_wav(self.path)
+        self._closed = False
+
+    @property
+    def duration(self) -> float:
+        return self.samples.size / RATE
+
+    async def blocks(self) -> AsyncIterator[AudioBlock]:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        for chunk, end_time in _chunks(self.samples, self.block):
+            if self._closed:
+                return
+            if self.realtime:
+                delay = t0 + end_time - loop.time()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+            else:
+                await asyncio.sleep(0)  # let other tasks run between blocks
+            yield AudioBlock(chunk, end_time, level_dbfs(chunk))
+
+    def close(self) -> None:
+        self._closed = True
+
+
+class StdinSource(AudioSource):
+    """Raw signed 16-bit little-endian mono PCM on stdin (``sox ... -t raw - | armconsole listen -``)."""
+
+    def __init__(self, rate: int = RATE, stream: BinaryIO | None = None,
+                 block_ms: int = DEFAULT_BLOCK_MS) -> None:
+        self.stream = stream if stream is not None else sys.stdin.buffer
+        self.resampler = Resampler(rate)
+        self.read_bytes = 2 * (rate * block_ms // 1000)
+        self._closed = False
+
+    async def blocks(self) -> AsyncIterator[AudioBlock]:
+        produced = 0
+        leftover = b""
+        while not self._closed:
+            data = await asyncio.to_thread(self.stream.read, self.read_bytes)
+            if not data:
+                return
+            data = leftover + data
+            usable = len(data) - len(data) % 2
+            leftover = data[usable:]
+            samples = self.resampler.process(np.frombuffer(data[:usable], dtype="<i2"))
+            if samples.size:
+                produced += samples.size
+                yield AudioBlock(samples, produced / RATE, level_dbfs(samples))
+
+    def close(self) -> None:
+        self._closed = True
+
+
+class MicrophoneSource(AudioSource):
+    """A sounddevice ``InputStream``: device by index or (part of its) name, resampled to 16 kHz.
+
+    The stream opens at 16 kHz when the device accepts it, else at the device's default rate and we resample.
+    ``dropped`` counts blocks thrown away because the consumer was too slow; ``status_flags`` counts PortAudio
+    overflow reports. A device that stops delivering (unplugged) ends the iteration with ``AudioUnavailable``.
+    """
+
+    QUEUE_BLOCKS = 64  # about 2 s of 30 ms blocks
+    STALL_S = 2.0  # no callback for this long: the device is gone
+
+    def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS) -> None:
+        self.device = device
+        self.block_ms = block_ms
+        self.dropped = 0
+        self.status_flags = 0
+        self.rate: int | None = None
+        self._stream = None
+        self._queue: asyncio.Queue | None = None
+        self._closed = False
+        self._failure: str | None = None
+
+    @staticmethod
+    def _sounddevice():
+        try:
+            import sounddevice
+        except OSError as err:  # the PortAudio shared library is missing
+            raise AudioUnavailable(
+                f"no PortAudio library ({err}); install it (Debian: `apt install libportaudio2`) "
+                "or use a WAV file / stdin; voice input stays off") from None
+        return sounddevice
+
+    def _open(self, loop: asyncio.AbstractEventLoop) -> None:
+        sd = self._sounddevice()
+        try:
+            info = sd.query_devices(self.device, kind="input")
+        except (ValueError, sd.PortAudioError) as err:
+            raise AudioUnavailable(
+                f"no input device {self.device!r} ({err}); list them with "
+                "`python -m sounddevice` and set [voice] device in the config; voice input stays off") from None
+        device = info["index"] if isinstance(info, dict) and "index" in info else self.device
+        rate = RATE
+        try:
+            sd.check_input_settings(device=device, channels=1, dtype="int16", samplerate=RATE)
+        except Exception:  # noqa: BLE001 - PortAudio reports unsupported rates in several ways
+            rate = int(info["default_samplerate"])
+        self.rate = rate
+        self._resampler = Resampler(rate)
+        self._queue = asyncio.Queue(maxsize=self.QUEUE_BLOCKS)
+        self._produced = 0
+
+        def deliver(block: np.ndarray) -> None:  # runs on the loop
+            assert self._queue is not None
+            if self._queue.full():
+                self._queue.get_nowait()
+                self.dropped += 1
+            self._queue.put_nowait(block)
+
+        def callback(indata, frames, time_info, status) -> None:  # PortAudio thread: copy, hand over, return
+            if status:
+                self.status_flags += 1
+            try:
+                loop.call_soon_threadsafe(deliver, indata[:, 0].copy())
+            except RuntimeError:  # loop closed while the stream was still running
+                pass
+
+        def finished() -> None:
+            if not self._closed:
+                try:
+                    loop.call_soon_threadsafe(self._fail, "the input device stopped delivering audio")
+                except RuntimeError:
+                    pass
+
+        try:
+            self._stream = sd.InputStream(
+                device=device, channels=1, dtype="int16", samplerate=rate,
+                blocksize=rate * self.block_ms // 1000, callback=callback, finished_callback=finished)
+            self._stream.start()
+        except sd.PortAudioError as err:
+            raise AudioUnavailable(f"cannot open input device {info.get('name', device)!r}: {err}; "
+                                   "voice input stays off") from None
+        self.device_name = info.get("name", str(device))
+
+    def _fail(self, reason: str) -> None:
+        self._failure = reason
+        if self._queue is not None:
+            try:
+                self._queue.put_nowait(None)
+            except asyncio.QueueFull:
+                self._queue.get_nowait()
+                self._queue.put_nowait(None)
+
+    async def blocks(self) -> AsyncIterator[AudioBlock]:
+        loop = asyncio.get_running_loop()
+        if self._stream is None:
+            self._open(loop)
+        assert self._queue is not None
+        try:
+            while not self._closed:
+                try:
+                    raw = await asyncio.wait_for(self._queue.get(), timeout=self.STALL_S)
+                except asyncio.TimeoutError:
+                    raw = None
+                    self._failure = self._failure or f"no audio from the input device for {self.STALL_S:.0f} s"
+                if raw is None:
+                    if self._closed:
+                        return
+                    raise AudioUnavailable(f"{self._failure}; voice input is off, the keyboard still works")
+                samples = self._resampler.process(raw)
+                if samples.size == 0:
+                    continue
+                self._produced += samples.size
+                yield AudioBlock(samples, self._produced / RATE, level_dbfs(samples))
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._queue is not None:
+            self._fail("closed")
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            try:
+                stream.stop()
+                stream.close()
+            except Exception:  # noqa: BLE001 - the device may already be gone
+                pass

@@ -1,0 +1,330 @@
+"""pocketsphinx: the embedded default recognizer (US English model inside the wheel, no download).
+
+Three decoders listen to the same utterance (each is cheap: a grammar search decodes at about 0.04 of real
+time and the three together use about 60 MB):
+
+- the **grammar** decoder (JSGF from the command grammar, ``bestpath=False`` because the default lattice
+  rescoring returned strings that are not in the grammar) gives the command and the partial hypotheses;
+- the **n-gram** decoder, an LM built from the same command sentences (``pocketsphinx.lm.ArpaBoLM`` with
+  ``add_start=True``), is the second opinion: it can say word sequences the grammar cannot, so when the
+  speaker said something else it usually disagrees, while a grammar decoder alone forces any sound onto the
+  nearest command;
+- the **phone loop** decoder (free phone recognition) scores the audio with no word constraints at all; how
+  much worse the grammar's best path scores per frame is a measure of how badly the audio fits any command.
+
+A final is accepted when the two word decoders agree on the intent and the grammar's score per frame is
+within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md). Anything
+else comes back as a final with ``rejected`` set. Stop words are different: "stop" heard by either word
+decoder, in a partial or a final, is reported as a partial at once, because stopping wrongly is the safe
+error and a safety word must not depend on one fragile path.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+from typing import Any
+
+import numpy as np
+
+from console.voice.recognizers import ModelUnavailable, SpeechResult
+from console.voice.recognizers.endpointing import SpeechEnd, SpeechFrame, SpeechStart, UtteranceDetector
+
+GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
+
+DEFAULT_MAX_PHONE_GAP = 0.9
+"""Accept a final only if (phone-loop score - grammar score) per 10 ms frame is at most this (log units).
+
+Tuned on the benchmark corpus: see docs/voice.md for the curve of accuracy against false accepts.
+"""
+
+N_EXAMPLES = 4000
+"""Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
+
+
+_PRONUNCIATIONS: dict[str, list[str]] | None = None
+
+
+def pronunciations() -> dict[str, list[str]]:
+    """The CMU dictionary shipped in the wheel, word -> lines (alternates included); read once."""
+    global _PRONUNCIATIONS
+    if _PRONUNCIATIONS is None:
+        from pocketsphinx import get_model_path
+
+        table: dict[str, list[str]] = {}
+        with open(get_model_path("en-us/cmudict-en-us.dict"), encoding="utf-8") as dictionary:
+            for line in dictionary:
+                head = line.split(" ", 1)[0]
+                table.setdefault(head.split("(")[0], []).append(line.rstrip("\n"))
+        _PRONUNCIATIONS = table
+    return _PRONUNCIATIONS
+
+
+def write_dictionary(words: set[str], path: str) -> list[str]:
+    """Write a dictionary of just ``words`` (loading 134k words per decoder took a second each); return
+    the words that have no pronunciation."""
+    table = pronunciations()
+    missing = sorted(w for w in words if w not in table)
+    with open(path, "w", encoding="utf-8") as out:
+        for word in sorted(words):
+            for line in table.get(word, []):
+                out.write(line + "\n")
+    return missing
+
+
+def _decoder(model_path: str | None, **options: Any):
+    from pocketsphinx import Decoder
+
+    config: dict[str, Any] = {"lm": None, "loglevel": "FATAL", **options}
+    if model_path:
+        config["hmm"] = model_path
+    try:
+        return Decoder(**config)
+    except (RuntimeError, ValueError) as err:
+        raise ModelUnavailable(f"pocketsphinx could not load its model ({err}); reinstall it with "
+                               "`pip install --force-reinstall pocketsphinx`") from None
+
+
+def _normalize(text: str) -> str:
+    """Hypothesis text without filler markers and alternate-pronunciation suffixes ("the(2)")."""
+    words = []
+    for word in text.split():
+        if word.startswith(("<", "[")):
+            continue
+        words.append(word.split("(")[0])
+    return " ".join(words)
+
+
+def command_sentences(grammar: Any, n: int = N_EXAMPLES) -> list[str]:
+    try:
+        examples = grammar.examples(n, seed=0)
+    except TypeError:
+        examples = grammar.examples(n)
+    sentences = sorted({sentence for sentence, _ in examples})
+    return sentences
+
+
+def build_ngram_arpa(sentences: list[str]) -> str:
+    """A trigram ARPA LM of the command sentences; ``add_start`` gives it the <s> </s> context it needs."""
+    from pocketsphinx.lm import ArpaBoLM
+
+    lm = ArpaBoLM(text="\n".join(sentences) + "\n", add_start=True)
+    lm.compute()
+    out = io.StringIO()
+    lm.write(out)
+    return out.getvalue()
+
+
+class PocketsphinxRecognizer:
+    """Grammar decoding with an n-gram and a phone-loop second opinion; see the module docstring."""
+
+    backend = "pocketsphinx"
+
+    def __init__(self, grammar: Any, model_path: str | None = None, *,
+                 max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP, require_agreement: bool = True,
+                 vad_mode: int = 2, vad_window: float = 0.3, partial_every: int = 1) -> None:
+        from pocketsphinx import NGramModel
+
+        self.grammar = grammar
+        self.max_phone_gap = max_phone_gap
+        self.require_agreement = require_agreement
+        self.partial_every = max(1, partial_every)
+        self.detector = UtteranceDetector(vad_mode=vad_mode, window=vad_window)
+        self.decoders: dict[str, Any] = {}
+        sentences = command_sentences(grammar) if require_agreement else []
+        words = {w.lower() for w in grammar.vocabulary()} | {w for s in sentences for w in s.split()}
+        with tempfile.TemporaryDirectory(prefix="armconsole-ps-") as tmp:
+            dictionary = os.path.join(tmp, "commands.dict")
+            missing = write_dictionary(words, dictionary)
+            if missing and not model_path:
+                raise ModelUnavailable(
+                    "the pocketsphinx dictionary has no pronunciation for: " + ", ".join(missing)
+                    + "; use other words in your grammar file (or a vosk model, whose vocabulary differs)")
+            self._build_decoders(grammar, sentences, model_path, dictionary, tmp)
+
+        self._stop_word = _stop_word_detector()
+        self._parse = _intent_parser()
+        self._frames = 0
+        self._last_partial = ""
+        self._stop_reported: str | None = None
+        self._vad = (vad_mode, vad_window)
+
+    def _build_decoders(self, grammar: Any, sentences: list[str], model_path: str | None,
+                        dictionary: str, tmp: str) -> None:
+        from pocketsphinx import NGramModel, get_model_path
+
+        grammar_decoder = _decoder(model_path, bestpath=False, dict=dictionary)
+        try:
+            grammar_decoder.add_jsgf_string(GRAMMAR, grammar.to_jsgf())
+        except (RuntimeError, ValueError) as err:
+            raise ModelUnavailable(f"the command grammar does not compile to JSGF: {err}") from None
+        grammar_decoder.activate_search(GRAMMAR)
+        self.decoders[GRAMMAR] = grammar_decoder
+
+        if self.require_agreement:
+            ngram_decoder = _decoder(model_path, dict=dictionary)
+            arpa = os.path.join(tmp, "commands.arpa")
+            with open(arpa, "w", encoding="utf-8") as out:
+                out.write(build_ngram_arpa(sentences))
+            ngram_decoder.add_lm(NGRAM, NGramModel(ngram_decoder.config, ngram_decoder.logmath, arpa))
+            ngram_decoder.activate_search(NGRAM)
+            self.decoders[NGRAM] = ngram_decoder
+
+        if self.max_phone_gap is not None:
+            phone_decoder = _decoder(model_path, dict=dictionary)
+            phone_lm = None if model_path else get_model_path("en-us/en-us-phone.lm.bin")
+            phone_decoder.add_allphone_file(PHONES, phone_lm)
+            phone_decoder.activate_search(PHONES)
+            self.decoders[PHONES] = phone_decoder
+
+    # -- the Recognizer protocol -------------------------------------------------------------------------
+
+    def accept(self, samples: np.ndarray) -> list[SpeechResult]:
+        results: list[SpeechResult] = []
+        for event in self.detector.accept(samples):
+            results.extend(self._handle(event))
+        return results
+
+    def flush(self) -> list[SpeechResult]:
+        results: list[SpeechResult] = []
+        for event in self.detector.flush():
+            results.extend(self._handle(event))
+        return results
+
+    def reset(self) -> None:
+        if self.detector.in_speech:
+            for decoder in self.decoders.values():
+                decoder.end_utt()
+        self.detector = UtteranceDetector(vad_mode=self._vad[0], window=self._vad[1])
+        self._last_partial = ""
+
+    # -- one utterance -------------------------------------------------------------------------------------
+
+    def _handle(self, event) -> list[SpeechResult]:
+        if isinstance(event, SpeechStart):
+            for decoder in self.decoders.values():
+                decoder.start_utt()
+            self._frames = 0
+            self._last_partial = ""
+            self._stop_reported = None
+            return []
+        if isinstance(event, SpeechFrame):
+            data = event.samples.tobytes()
+            for decoder in self.decoders.values():
+                decoder.process_raw(data)
+            self._frames += 1
+            if self._frames % self.partial_every == 0:
+                return self._partials(event.audio_time)
+            return []
+        if isinstance(event, SpeechEnd):
+            return self._final(event)
+        return []
+
+    def _hyp_text(self, name: str) -> str:
+        decoder = self.decoders.get(name)
+        hyp = decoder.hyp() if decoder is not None else None
+        return _normalize(hyp.hypstr) if hyp is not None else ""
+
+    def _partials(self, audio_time: float) -> list[SpeechResult]:
+        results = []
+        text = self._hyp_text(GRAMMAR)
+        if text and text != self._last_partial:
+            self._last_partial = text
+            results.append(SpeechResult("partial", text, 0.5, audio_time))
+        stop = self._stop_from_any(audio_time)
+        if stop is not None:
+            results.append(stop)
+        return results
+
+    def _stop_from_any(self, audio_time: float, final: bool = False) -> SpeechResult | None:
+        """A stop word heard by any word decoder, reported once per utterance as a partial."""
+        if self._stop_reported is not None:
+            return None
+        for name in (GRAMMAR, NGRAM):
+            text = self._hyp_text(name)
+            word = self._stop_word(text) if text else None
+            if word is not None:
+                self._stop_reported = word
+                if name == GRAMMAR and text == self._last_partial and not final:
+                    return None  # the grammar partial just emitted already carries it
+                return SpeechResult("partial", text, 0.5, audio_time, details={"decoder": name})
+        return None
+
+    def _final(self, event: SpeechEnd) -> list[SpeechResult]:
+        for decoder in self.decoders.values():
+            decoder.end_utt()
+        results: list[SpeechResult] = []
+        stop = self._stop_from_any(event.audio_time, final=True)
+        if stop is not None:
+            results.append(stop)
+        text = self._hyp_text(GRAMMAR)
+        details = self._scores()
+        details["ngram_text"] = self._hyp_text(NGRAM) if NGRAM in self.decoders else None
+        reason = self._rejection(text, details)
+        confidence = self._confidence(details, reason)
+        results.append(SpeechResult("final", text, confidence, event.audio_time, rejected=reason,
+                                    speech_end=event.time, details=details))
+        return results
+
+    def _scores(self) -> dict[str, Any]:
+        frames = max(1, self.decoders[GRAMMAR].n_frames())
+        details: dict[str, Any] = {"frames": frames}
+        grammar_hyp = self.decoders[GRAMMAR].hyp()
+        details["grammar_score"] = grammar_hyp.score if grammar_hyp is not None else None
+        if PHONES in self.decoders:
+            phone_hyp = self.decoders[PHONES].hyp()
+            details["phone_score"] = phone_hyp.score if phone_hyp is not None else None
+            if grammar_hyp is not None and phone_hyp is not None and min(grammar_hyp.score,
+                                                                         phone_hyp.score) > 0:
+                # The binding hands scores through logmath.exp; their logs are comparable between searches.
+                details["phone_gap"] = math.log(phone_hyp.score) - math.log(grammar_hyp.score)
+        return details
+
+    def _rejection(self, text: str, details: dict[str, Any]) -> str | None:
+        if not text:
+            return "nothing in the command grammar matched"
+        if self.require_agreement:
+            other = details.get("ngram_text") or ""
+            if not _same_command(text, other, self._parse):
+                return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
+        gap = details.get("phone_gap")
+        if self.max_phone_gap is not None and gap is not None and gap > self.max_phone_gap:
+            return f"the sound fits no command well (score gap {gap:.2f} > {self.max_phone_gap:.2f})"
+        return None
+
+    def _confidence(self, details: dict[str, Any], reason: str | None) -> float:
+        """0..1 from the phone-loop gap: 1 when the grammar explains the audio as well as free phones do."""
+        gap = details.get("phone_gap")
+        limit = self.max_phone_gap or DEFAULT_MAX_PHONE_GAP
+        base = 0.9 if gap is None else float(np.clip(1.0 - 0.5 * max(gap, 0.0) / limit, 0.0, 1.0))
+        return round(base * (0.5 if reason else 1.0), 3)
+
+
+def _same_command(a: str, b: str, parse) -> bool:
+    """Agreement between two hypotheses: the same words, or two wordings of the same intent."""
+    if a == b:
+        return True
+    if not a or not b or parse is None:
+        return False
+    ia, ib = parse(a), parse(b)
+    return (getattr(ia, "name", None) is not None and getattr(ia, "name", None) == getattr(ib, "name", None)
+            and getattr(ia, "slots", None) == getattr(ib, "slots", None))
+
+
+def _intent_parser():
+    try:
+        from console.voice import intents
+    except ImportError:  # the grammar layer is not there yet: agreement on exact words only
+        return None
+    return intents.parse
+
+
+def _stop_word_detector():
+    try:
+        from console.voice import intents
+    except ImportError:
+        return lambda text: ("emergency_stop" if "emergency stop" in text
+                             else "stop" if "stop" in text.split() else None)
+    return intents.stop_word
