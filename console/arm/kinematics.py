@@ -183,10 +183,15 @@ def _solve_in_plane(model: ArmModel, t1: float, r: float, z: float, pitch: float
     q2_deg = _wrap_deg(math.degrees(q2))
     q3_deg = math.degrees(q3)
     q4_deg = _wrap_deg(pitch - q2_deg - q3_deg)
-    q = np.array([_wrap_deg(math.degrees(t1)), q2_deg, q3_deg, q4_deg, float(roll)])
-    _check_points_above_table(model, q)
-    _check_limits(model, q)
-    return q
+    angles = (_wrap_deg(math.degrees(t1)), q2_deg, q3_deg, q4_deg, float(roll))
+    # The fingertip was checked by the caller and the wrist height is hw + d1; the elbow is the third point.
+    z_elbow = model.d1 + l1 * math.sin(math.radians(q2_deg))
+    for name, height in (("elbow", z_elbow), ("wrist", hw + model.d1)):
+        if height < model.z_min - 1e-9:
+            raise Rejected("below_table", f"{name} would be {model.z_min - height:.1f} mm below the table "
+                                          f"limit (z_min {model.z_min:.1f} mm)")
+    _check_limits(model, angles)
+    return np.array(angles)
 
 
 def _unreachable_message(model: ArmModel, wrist_distance: float) -> str:
@@ -207,17 +212,9 @@ def _singularity_message(model: ArmModel, c: float) -> str:
     return f"target needs the arm fully folded (singularity): move it {edge - now:.1f} mm further out"
 
 
-def _check_points_above_table(model: ArmModel, q: np.ndarray) -> None:
-    p = points(model, q)
-    for name, point in (("elbow", p.elbow), ("wrist", p.wrist), ("fingertip", p.tip)):
-        if point[2] < model.z_min - 1e-9:
-            raise Rejected("below_table", f"{name} would be {model.z_min - point[2]:.1f} mm below the table "
-                                          f"limit (z_min {model.z_min:.1f} mm)")
-
-
-def _check_limits(model: ArmModel, q: np.ndarray) -> None:
-    for name, angle in zip(ARM_JOINTS, q):
-        spec = model.joint(name)
+def _check_limits(model: ArmModel, q: Sequence[float]) -> None:
+    for spec, angle in zip(model.joints, q):
+        name = spec.name
         if angle > spec.max_deg + 1e-9:
             raise Rejected("joint_limit", f"{name} {angle:.1f} deg exceeds its limit {spec.max_deg:.1f} deg "
                                           f"by {angle - spec.max_deg:.1f} deg", joint=name)
