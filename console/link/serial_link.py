@@ -1,0 +1,935 @@
+"""The serial link to the arm: pyserial in threads, protocol logic on the asyncio loop.
+
+``ArmLink`` owns one port (anything ``serial.serial_for_url`` opens: ``/dev/ttyUSB0``, a pty, ``socket://``)
+and keeps it alive: it opens it, talks to the board, notices when the port vanishes, reopens it with a backoff
+and re-sends what the arm should be doing. Blocking serial calls run in two threads (a reader that hands bytes
+to the loop with ``call_soon_threadsafe``, and a one-thread writer executor), so the event loop never waits on
+the wire.
+
+What the engine sees is three calls and some read-only state:
+
+- ``send_targets(pulses_by_channel, move_ms)``: never blocks, never queues up: the latest setpoint wins;
+- ``stop()`` / ``limp()``: jump every queue; a stop also throws away setpoints not yet sent. A stop asked for
+  while the port is gone is sent first when it comes back: it is never lost;
+- ``state``, ``stats``, ``last_status``, ``current_targets``, ``wire_pulses`` and ``on_event`` callbacks.
+
+Two boards are spoken (``board=``):
+
+``binary`` -- the project's PIC firmware (``firmware/PROTOCOL.md``). Every frame is acknowledged. Up to
+``window`` frames may be unacknowledged at once. The rule that keeps retries from ever reordering motion: a
+motion frame (targets, stop, limp) that times out is resent, with the same SEQ so the board's duplicate
+check drops it if it had in fact arrived, only if it is still the newest frame on the wire; if a newer motion
+frame followed, the old one is obsolete and dropped. Keep-alive frames (heartbeat, status request) are never
+sent while a motion frame awaits its ACK, and are not retried (the next one is due soon anyway). After
+``retries`` failed resends the link reports DEGRADED and a motion message goes back to the queue as a fresh
+frame, so a stop is never given up on. The ACK deadline is ``ack_timeout_ms`` plus the wire time of the bytes
+still ahead of the frame: at 9600 baud a full window is 160 ms of wire, and a fixed 40 ms would only count
+the queue as timeouts.
+
+``ssc32`` -- a stock Lynxmotion SSC-32, which never acknowledges. Moves are confirmed by polling: ``Q`` until
+it answers "done", then ``QP`` for every channel, compared with the targets to the board's 10 us resolution.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import errno
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import serial
+
+from console.errors import UserError
+from console.link import protocol, ssc32
+
+log = logging.getLogger(__name__)
+
+CHANNELS = protocol.CHANNELS
+RTT_HISTORY = 60  # samples the link panel draws as a sparkline
+RTT_WINDOW = 500  # samples behind p50/p95
+DEGRADED_HOLD_S = 1.0  # a fault keeps the link DEGRADED this long after the last one
+RECONNECT_MIN_S = 0.1
+RECONNECT_MAX_S = 2.0
+READ_TIMEOUT_S = 0.05
+
+
+class LinkState(str, Enum):
+    """Where the link stands. The values are what the state and the link panel show."""
+
+    DISCONNECTED = "disconnected"  # no port open (never opened, or it vanished)
+    CONNECTING = "connecting"  # port open, the board has not answered yet
+    UP = "up"  # the board answers
+    DEGRADED = "degraded"  # the board answers, but frames were lost, refused or corrupted recently
+
+
+@dataclass
+class LinkStats:
+    """Counters of the wire since the link was created; ``to_dict()`` is what the engine publishes."""
+
+    bytes_out: int = 0
+    bytes_in: int = 0
+    frames_out: int = 0  # every frame or line written, retries included
+    frames_in: int = 0  # every valid frame or reply read
+    acks: int = 0
+    naks: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    superseded: int = 0  # unacknowledged motion frames made obsolete by a newer one (not resent)
+    coalesced: int = 0  # setpoints replaced by a newer one before they were sent (latest wins)
+    crc_errors: int = 0
+    decode_errors: int = 0  # bad length, unknown type, wrong payload size, malformed SSC-32 replies
+    noise_bytes: int = 0
+    late_acks: int = 0  # ACKs for frames no longer waited for (already retried, superseded or duplicates)
+    reconnects: int = 0
+    rtt_last_ms: float | None = None
+    rtt_history: deque[float] = field(default_factory=lambda: deque(maxlen=RTT_HISTORY))
+    _rtts: deque[float] = field(default_factory=lambda: deque(maxlen=RTT_WINDOW), repr=False)
+
+    def record_rtt(self, ms: float) -> None:
+        self.rtt_last_ms = ms
+        self.rtt_history.append(ms)
+        self._rtts.append(ms)
+
+    def rtt_percentile(self, q: float) -> float | None:
+        if not self._rtts:
+            return None
+        ordered = sorted(self._rtts)
+        return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+    @property
+    def rtt_p50_ms(self) -> float | None:
+        return self.rtt_percentile(0.50)
+
+    @property
+    def rtt_p95_ms(self) -> float | None:
+        return self.rtt_percentile(0.95)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            name: getattr(self, name)
+            for name in (
+                "bytes_out", "bytes_in", "frames_out", "frames_in", "acks", "naks", "retries", "timeouts",
+                "superseded", "coalesced", "crc_errors", "decode_errors", "noise_bytes", "late_acks",
+                "reconnects",
+            )
+        }
+        out["rtt_last_ms"] = _round(self.rtt_last_ms)
+        out["rtt_p50_ms"] = _round(self.rtt_p50_ms)
+        out["rtt_p95_ms"] = _round(self.rtt_p95_ms)
+        out["rtt_history_ms"] = [round(v, 2) for v in self.rtt_history]
+        return out
+
+
+def _round(value: float | None) -> float | None:
+    return None if value is None else round(value, 2)
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """What the link tells its listener.
+
+    ``type`` is ``"state"`` (data: state, previous, reason), ``"status"`` (data: status, a
+    ``protocol.Status`` or ``Ssc32Status``), ``"confirmed"`` (SSC-32: the move is done; data: pulses) or
+    ``"fault"`` (data: kind, detail) for something worth a line in the error log.
+    """
+
+    type: str
+    data: dict[str, Any]
+    t: float = field(default_factory=time.monotonic)
+
+
+@dataclass(frozen=True)
+class Ssc32Status:
+    """What polling a stock SSC-32 tells: the pulses it outputs (to 10 us) and whether a move is running."""
+
+    pulses: tuple[int, ...]
+    moving: bool
+
+    def to_json(self) -> dict[str, Any]:
+        return {"pulses": list(self.pulses), "moving": self.moving}
+
+
+def port_error(url: str, exc: BaseException) -> UserError:
+    """A sentence naming the port and the likely fix, for an open that failed."""
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    if code == errno.EACCES or "Permission denied" in text:
+        return UserError(
+            f"cannot open serial port {url}: permission denied. Add your user to the 'dialout' group "
+            "(sudo usermod -aG dialout $USER, then log out and in again), or run with --sim to use the "
+            "simulated arm."
+        )
+    if code == errno.ENOENT or "No such file" in text:
+        return UserError(
+            f"serial port {url} does not exist. Is the arm plugged in? List the ports with "
+            "`armconsole ports`, set [link] port in the config (or --port), or run with --sim."
+        )
+    if code == errno.EBUSY or "busy" in text.lower():
+        return UserError(
+            f"serial port {url} is busy: another program (a serial terminal, ModemManager) holds it. "
+            "Close it and try again."
+        )
+    return UserError(f"cannot open serial port {url}: {text}. Check the cable and `armconsole ports`, or use --sim.")
+
+
+@dataclass
+class _Outstanding:
+    """A binary frame written and not yet acknowledged."""
+
+    seq: int
+    message: protocol.Message
+    wire: bytes
+    first_sent: float
+    last_sent: float
+    deadline: float
+    order: int  # increasing with every write, to know which frame is the newest
+    attempts: int = 1
+
+
+class ArmLink:
+    """One serial link to the arm. Create it, ``await run()`` in a task, talk to it, ``await close()``."""
+
+    def __init__(
+        self,
+        url: str,
+        baud: int = 115200,
+        board: str = "binary",
+        on_event: Callable[[LinkEvent], None] | None = None,
+        *,
+        ack_timeout_ms: int = 40,
+        retries: int = 3,
+        heartbeat_ms: int = 100,
+        watchdog_ms: int = 500,
+        status_poll_ms: int = 250,
+        stream_hz: int = 50,
+        window: int = 8,
+        reconnect_max_s: float = RECONNECT_MAX_S,
+    ) -> None:
+        if board not in ("binary", "ssc32"):
+            raise UserError(f"unknown board {board!r}: use 'binary' (the project's PIC board) or 'ssc32'")
+        self.url = url
+        self.baud = baud
+        self.board = board
+        self.on_event = on_event
+        self.ack_timeout_s = ack_timeout_ms / 1000
+        self.retries = retries
+        self.heartbeat_s = heartbeat_ms / 1000
+        self.watchdog_ms = watchdog_ms
+        self.status_poll_s = status_poll_ms / 1000
+        self.stream_period_s = 1 / stream_hz if stream_hz > 0 else 0.0
+        self.window = max(1, window)
+        self.reconnect_max_s = reconnect_max_s
+
+        self.stats = LinkStats()
+        self.state = LinkState.DISCONNECTED
+        self.last_status: protocol.Status | Ssc32Status | None = None
+        self.version: str | None = None
+        self.heartbeats_paused = False  # tests: stop heartbeats and status polls to let the watchdog trip
+
+        # What the arm should do. ``current_targets`` is the latest request (re-sent after a reconnect);
+        # ``wire_pulses`` the last targets actually written; both by channel.
+        self.current_targets: list[int] | None = None
+        self.current_move_ms = 0
+        self.wire_pulses: list[int] | None = None
+        self._urgent: deque[str] = deque()  # "stop" / "limp", in the order asked
+        self._setpoint: tuple[tuple[int, ...], int, float] | None = None  # pulses, move_ms, time asked
+        self._last_motion: str | None = None  # "targets" | "stop" | "limp": what to say again on reconnect
+        self.setpoint_latency_ms: deque[float] = deque(maxlen=RTT_WINDOW)  # asked -> written
+
+        self._wake: asyncio.Event | None = None
+        self._close_event: asyncio.Event | None = None
+        self._closed = False
+        self._run_task: asyncio.Task | None = None
+        self._port: serial.SerialBase | None = None
+        self._listeners: list[Callable[[LinkEvent], None]] = []
+        self._last_fault = -1e9
+        self._status_waiters: list[asyncio.Future] = []
+        self._session: _Session | None = None
+
+    @classmethod
+    def from_config(cls, section: Any, url: str | None = None, on_event=None, **overrides: Any) -> ArmLink:
+        """Build from the config's ``[link]`` section (``console.config.LinkSection``)."""
+        kwargs = dict(
+            ack_timeout_ms=section.ack_timeout_ms,
+            retries=section.retries,
+            heartbeat_ms=section.heartbeat_ms,
+            watchdog_ms=section.watchdog_ms,
+            status_poll_ms=section.status_poll_ms,
+            stream_hz=section.stream_hz,
+        )
+        kwargs.update(overrides)
+        return cls(url or section.port, section.baud, section.board, on_event, **kwargs)
+
+    # --- the engine's side ----------------------------------------------------------------------------
+
+    def send_targets(self, pulses_by_channel: Sequence[int], move_ms: int = 0) -> None:
+        """Ask for these pulses (us, by channel; 0 = that output off) reached in ``move_ms``. Never blocks.
+
+        A setpoint not yet written is replaced by this one (latest wins), so a slow wire cannot build a
+        backlog. The firmware clamps to its channel limits whatever we send; the arm layer clamps first.
+        """
+        pulses = tuple(int(p) for p in pulses_by_channel)
+        protocol.SetTargets(pulses, move_ms)  # validates: 6 channels, u16 values
+        if self._setpoint is not None:
+            self.stats.coalesced += 1
+        self._setpoint = (pulses, int(move_ms), time.monotonic())
+        self.current_targets = list(pulses)
+        self.current_move_ms = int(move_ms)
+        self._last_motion = "targets"
+        self._kick()
+
+    def stop(self) -> None:
+        """Hold every servo where it is, before anything else queued; unsent setpoints are dropped."""
+        self._setpoint = None
+        self.current_targets = None
+        self._last_motion = "stop"
+        if "stop" not in self._urgent:
+            self._urgent.append("stop")
+        self._kick()
+
+    def limp(self) -> None:
+        """Turn every servo output off, before anything else queued."""
+        self._setpoint = None
+        self.current_targets = None
+        self._last_motion = "limp"
+        if "limp" not in self._urgent:
+            self._urgent.append("limp")
+        self._kick()
+
+    def subscribe(self, callback: Callable[[LinkEvent], None]) -> None:
+        """Another listener besides ``on_event`` (the engine, a benchmark, a test)."""
+        self._listeners.append(callback)
+
+    @property
+    def up(self) -> bool:
+        return self.state in (LinkState.UP, LinkState.DEGRADED)
+
+    @property
+    def pending(self) -> bool:
+        """Something asked for has not been written yet."""
+        return bool(self._urgent) or self._setpoint is not None
+
+    @property
+    def in_flight(self) -> int:
+        """Frames written and not yet acknowledged (binary board)."""
+        return len(self._session.outstanding) if isinstance(self._session, _BinarySession) else 0
+
+    async def wait_state(self, *states: LinkState, timeout: float = 5.0) -> LinkState:
+        """Wait until the link is in one of ``states``; TimeoutError otherwise."""
+        deadline = time.monotonic() + timeout
+        while self.state not in states:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"link still {self.state.value}, wanted {[s.value for s in states]}")
+            await asyncio.sleep(0.005)
+        return self.state
+
+    async def wait_idle(self, timeout: float = 5.0) -> None:
+        """Wait until everything asked for was written and acknowledged."""
+        deadline = time.monotonic() + timeout
+        while self.pending or self.in_flight:
+            if time.monotonic() > deadline:
+                raise TimeoutError("link did not drain")
+            await asyncio.sleep(0.002)
+
+    async def request_status(self, timeout: float = 2.0) -> protocol.Status | Ssc32Status:
+        """Ask the board for a fresh status now (even with heartbeats paused) and return it."""
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future = loop.create_future()
+        self._status_waiters.append(future)
+        if self._session is not None:
+            self._session.want_status = True
+        self._kick()
+        try:
+            return await asyncio.wait_for(future, timeout)
+        finally:
+            if future in self._status_waiters:
+                self._status_waiters.remove(future)
+
+    # --- lifetime -------------------------------------------------------------------------------------
+
+    async def run(self, wait_for_port: bool = False) -> None:
+        """Open the port and keep it open until ``close()``.
+
+        If the very first open fails, a ``UserError`` names the port and the fix (unless ``wait_for_port``):
+        a typo should stop the console at once. Once the port has worked, losing it only means
+        DISCONNECTED and reopening with a backoff up to ``reconnect_max_s``.
+        """
+        self._wake = asyncio.Event()
+        self._close_event = asyncio.Event()
+        self._run_task = asyncio.current_task()
+        backoff = RECONNECT_MIN_S
+        opened_once = False
+        try:
+            while not self._closed:
+                try:
+                    port = await asyncio.get_running_loop().run_in_executor(None, self._open)
+                except (serial.SerialException, OSError, ValueError) as exc:
+                    if not opened_once and not wait_for_port:
+                        raise port_error(self.url, exc) from None
+                    self._set_state(LinkState.DISCONNECTED, f"cannot open {self.url}: {exc}")
+                    await self._sleep(backoff)
+                    backoff = min(backoff * 2, self.reconnect_max_s)
+                    continue
+                if opened_once:
+                    self.stats.reconnects += 1
+                opened_once = True
+                backoff = RECONNECT_MIN_S
+                reason = await self._run_session(port)
+                self._set_state(LinkState.DISCONNECTED, reason)
+                if not self._closed:
+                    await self._sleep(RECONNECT_MIN_S)
+        finally:
+            self._set_state(LinkState.DISCONNECTED, "closed")
+
+    async def close(self) -> None:
+        """Stop the link; the port is closed and ``run()`` returns."""
+        self._closed = True
+        if self._close_event is not None:
+            self._close_event.set()
+        self._kick()
+        task = self._run_task
+        if task is not None and task is not asyncio.current_task():
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.wait_for(asyncio.shield(task), 2.0)
+
+    def _open(self) -> serial.SerialBase:
+        port = serial.serial_for_url(self.url, baudrate=self.baud, timeout=READ_TIMEOUT_S, write_timeout=2.0)
+        with contextlib.suppress(Exception):
+            port.reset_input_buffer()
+        return port
+
+    async def _run_session(self, port: serial.SerialBase) -> str:
+        session_cls = _BinarySession if self.board == "binary" else _Ssc32Session
+        session = session_cls(self, port)
+        self._session = session
+        self._port = port
+        self._set_state(LinkState.CONNECTING, f"opened {self.url}")
+        try:
+            return await session.run()
+        finally:
+            self._session = None
+            self._port = None
+            await session.shutdown()
+
+    async def _sleep(self, seconds: float) -> None:
+        """Sleep, but wake early on close()."""
+        assert self._close_event is not None
+        with contextlib.suppress(asyncio.TimeoutError):
+            await asyncio.wait_for(self._close_event.wait(), seconds)
+
+    # --- shared bookkeeping ---------------------------------------------------------------------------
+
+    def _kick(self) -> None:
+        if self._wake is not None:
+            self._wake.set()
+
+    def _set_state(self, state: LinkState, reason: str = "") -> None:
+        if state == self.state:
+            return
+        previous, self.state = self.state, state
+        log.info("link %s -> %s (%s)", previous.value, state.value, reason)
+        self._emit("state", state=state.value, previous=previous.value, reason=reason)
+
+    def _emit(self, type_: str, **data: Any) -> None:
+        event = LinkEvent(type_, data)
+        for callback in ([self.on_event] if self.on_event else []) + self._listeners:
+            try:
+                callback(event)
+            except Exception:  # a listener's bug must not take the link down
+                log.exception("link event listener failed")
+
+    def _fault(self, kind: str, detail: str) -> None:
+        self._last_fault = time.monotonic()
+        if self.state == LinkState.UP:
+            self._set_state(LinkState.DEGRADED, f"{kind}: {detail}")
+        self._emit("fault", kind=kind, detail=detail)
+
+    def _answered(self) -> None:
+        """The board said something valid: CONNECTING/DEGRADED may become UP."""
+        if self.state == LinkState.CONNECTING:
+            self._set_state(LinkState.UP, "board answered")
+            if time.monotonic() - self._last_fault < DEGRADED_HOLD_S:
+                self._set_state(LinkState.DEGRADED, "recent faults")
+
+    def _settle(self) -> None:
+        """DEGRADED turns back into UP once no fault happened for DEGRADED_HOLD_S."""
+        if self.state == LinkState.DEGRADED and time.monotonic() - self._last_fault >= DEGRADED_HOLD_S:
+            self._set_state(LinkState.UP, "no faults for a while")
+
+    def _restate_motion(self) -> None:
+        """After (re)connecting, say again what the arm should be doing.
+
+        The board may have restarted (outputs off), its watchdog may have held the arm, or the last command
+        may have died with the port. Repeating the last motion command is safe whichever it was: targets
+        are idempotent, and a repeated stop or limp only holds or relaxes an arm already told to.
+        """
+        if self._urgent or self._setpoint is not None:
+            return  # something newer is queued: it goes first anyway
+        if self._last_motion == "targets" and self.current_targets is not None:
+            self._setpoint = (tuple(self.current_targets), self.current_move_ms, time.monotonic())
+        elif self._last_motion in ("stop", "limp"):
+            self._urgent.append(self._last_motion)
+
+    def _publish_status(self, status: protocol.Status | Ssc32Status) -> None:
+        self.last_status = status
+        for future in self._status_waiters:
+            if not future.done():
+                future.set_result(status)
+        self._status_waiters.clear()
+        self._emit("status", status=status)
+
+
+class _Session:
+    """One open port: a reader thread, a writer thread, and the board's protocol on the loop."""
+
+    def __init__(self, link: ArmLink, port: serial.SerialBase) -> None:
+        self.link = link
+        self.port = port
+        self.loop = asyncio.get_running_loop()
+        self.stats = link.stats
+        self.lost: str | None = None
+        self.want_status = False
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="armlink-write")
+        self._stop_reading = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, name="armlink-read", daemon=True)
+        self._wire_free_at = 0.0  # when the bytes already written will have left at the baud rate
+        self._reader.start()
+
+    # --- threads --------------------------------------------------------------------------------------
+
+    def _read_loop(self) -> None:
+        port = self.port
+        while not self._stop_reading.is_set():
+            try:
+                data = port.read(port.in_waiting or 1)
+            except Exception as exc:  # SerialException, OSError, or a port closed under us
+                if not self._stop_reading.is_set():
+                    self.loop.call_soon_threadsafe(self._on_lost, f"read failed: {exc}")
+                return
+            if data:
+                self.loop.call_soon_threadsafe(self._on_bytes, data)
+
+    def _on_lost(self, reason: str) -> None:
+        if self.lost is None:
+            self.lost = reason
+        self.link._kick()
+
+    def _on_bytes(self, data: bytes) -> None:
+        if self.lost is not None:
+            return
+        self.stats.bytes_in += len(data)
+        self.on_bytes(data)
+        self.link._kick()
+
+    async def write(self, data: bytes) -> bool:
+        """Write in the writer thread; False (and the session ends) when the port is gone."""
+        try:
+            await self.loop.run_in_executor(self._writer, self._write_all, data)
+        except Exception as exc:
+            self._on_lost(f"write failed: {exc}")
+            return False
+        self.stats.bytes_out += len(data)
+        now = time.monotonic()
+        self._wire_free_at = max(self._wire_free_at, now) + self.wire_time(len(data))
+        return True
+
+    def _write_all(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def wire_time(self, nbytes: int) -> float:
+        """Seconds ``nbytes`` take on the wire: 10 bits a byte (start, 8 data, stop)."""
+        return nbytes * 10 / self.link.baud
+
+    async def shutdown(self) -> None:
+        self._stop_reading.set()
+        with contextlib.suppress(Exception):
+            self.port.cancel_read()
+        await self.loop.run_in_executor(None, self._reader.join, 1.0)
+        self._writer.shutdown(wait=True)
+        with contextlib.suppress(Exception):
+            self.port.close()
+
+    # --- the protocol loop ----------------------------------------------------------------------------
+
+    async def run(self) -> str:
+        """Drive the board until the port is lost or the link closed; returns why."""
+        link = self.link
+        assert link._wake is not None
+        await self.on_connect()
+        while self.lost is None and not link._closed:
+            now = time.monotonic()
+            await self.step(now)
+            if self.lost is not None or link._closed:
+                break
+            link._settle()
+            timeout = max(0.0, self.next_deadline(time.monotonic()) - time.monotonic())
+            link._wake.clear()
+            if self.lost is None and not link._closed:
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(link._wake.wait(), min(timeout, 0.25))
+        return "closed" if link._closed else (self.lost or "closed")
+
+    async def on_connect(self) -> None: ...
+
+    async def step(self, now: float) -> None: ...
+
+    def next_deadline(self, now: float) -> float:
+        return now + 0.25
+
+    def on_bytes(self, data: bytes) -> None: ...
+
+
+class _BinarySession(_Session):
+    """The project's board: framed, acknowledged, CRC-checked (see the module docstring for the rules)."""
+
+    def __init__(self, link: ArmLink, port: serial.SerialBase) -> None:
+        super().__init__(link, port)
+        self.decoder = protocol.FrameDecoder()
+        self._seen = protocol.DecoderStats()
+        self.outstanding: dict[int, _Outstanding] = {}
+        self._next_seq = 1
+        self._order = 0
+        self._newest_motion = -1  # order of the newest motion frame written
+        self._control: deque[protocol.Message] = deque()  # watchdog config, queued at connect
+        now = time.monotonic()
+        self._last_write = now
+        self._last_poll = now
+
+    async def on_connect(self) -> None:
+        link = self.link
+        self.decoder.reset()
+        self._control.append(protocol.WatchdogConfig(link.watchdog_ms))
+        self.want_status = True
+        link._restate_motion()
+
+    # receiving
+
+    def on_bytes(self, data: bytes) -> None:
+        for frame in self.decoder.feed(data):
+            self.stats.frames_in += 1
+            self._on_frame(frame)
+        self._count_decoder()
+
+    def _count_decoder(self) -> None:
+        now, seen = self.decoder.stats, self._seen
+        crc = now.crc_errors - seen.crc_errors
+        other = (now.length_errors + now.type_errors + now.payload_errors) - (
+            seen.length_errors + seen.type_errors + seen.payload_errors
+        )
+        self.stats.noise_bytes += now.noise_bytes - seen.noise_bytes
+        self._seen = protocol.DecoderStats(**vars(now))
+        if crc:
+            self.stats.crc_errors += crc
+            self.link._fault("crc", f"{crc} corrupt frame(s) from the board")
+        if other:
+            self.stats.decode_errors += other
+            self.link._fault("decode", f"{other} malformed frame(s) from the board")
+
+    def _on_frame(self, frame: protocol.Frame) -> None:
+        message = frame.message
+        if isinstance(message, protocol.Nak):
+            self.stats.naks += 1
+            self.link._answered()
+            self._on_nak(frame.seq, message)
+            return
+        if isinstance(message, (protocol.Ack, protocol.Status)):
+            if isinstance(message, protocol.Ack):
+                self.stats.acks += 1
+            pending = self.outstanding.pop(frame.seq, None)
+            self.link._answered()
+            if pending is None:
+                self.stats.late_acks += 1
+            else:
+                if pending.attempts == 1:  # Karn: a resent frame's RTT is ambiguous
+                    self.stats.record_rtt((time.monotonic() - pending.first_sent) * 1000)
+            if isinstance(message, protocol.Status):
+                self.link.version = message.version_text
+                self.link._publish_status(message)
+            return
+        self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
+        self.link._fault("decode", f"unexpected {type(message).__name__} frame from the board")
+
+    def _on_nak(self, seq: int, nak: protocol.Nak) -> None:
+        pending = self.outstanding.get(seq) if seq else None
+        self.link._fault("nak", f"board refused frame {seq}: {nak.reason_name}")
+        if pending is None:
+            return  # seq 0: the board could not read the frame; its ack timeout will resend it
+        if nak.reason in (protocol.NakReason.CRC, protocol.NakReason.TIMEOUT, protocol.NakReason.LENGTH):
+            pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
+        else:
+            # TYPE / PAYLOAD: the board will never take this frame; resending is pointless.
+            del self.outstanding[seq]
+            self.link._emit("fault", kind="refused", detail=f"{type(pending.message).__name__}: {nak.reason_name}")
+
+    # sending
+
+    def next_deadline(self, now: float) -> float:
+        deadlines = [p.deadline for p in self.outstanding.values()]
+        if not self.link.heartbeats_paused:
+            deadlines.append(self._last_write + self.link.heartbeat_s)
+            deadlines.append(self._last_poll + self.link.status_poll_s)
+        return min(deadlines) if deadlines else now + 0.25
+
+    async def step(self, now: float) -> None:
+        await self._expire(now)
+        while self.lost is None:
+            message = self._next_message(time.monotonic())
+            if message is None:
+                return
+            if not await self._send(message):
+                return
+
+    def _motion_outstanding(self) -> bool:
+        return any(p.message.TYPE in protocol.MOTION_TYPES for p in self.outstanding.values())
+
+    def _next_message(self, now: float) -> protocol.Message | None:
+        """Pick what to write next, most important first; None when nothing may go now."""
+        link = self.link
+        if len(self.outstanding) >= link.window:
+            return None
+        if link._urgent:
+            kind = link._urgent.popleft()
+            return protocol.Stop() if kind == "stop" else protocol.Limp()
+        keepalive_ok = not self._motion_outstanding()
+        if self._control and keepalive_ok:
+            return self._control.popleft()
+        if link._setpoint is not None:
+            pulses, move_ms, asked = link._setpoint
+            link._setpoint = None
+            link.setpoint_latency_ms.append((time.monotonic() - asked) * 1000)
+            return protocol.SetTargets(pulses, move_ms)
+        if not keepalive_ok:
+            return None
+        if self.want_status or (
+            not link.heartbeats_paused and now - self._last_poll >= link.status_poll_s
+        ):
+            if not any(isinstance(p.message, protocol.StatusRequest) for p in self.outstanding.values()):
+                self.want_status = False
+                self._last_poll = now
+                return protocol.StatusRequest()
+        if not link.heartbeats_paused and now - self._last_write >= link.heartbeat_s and not self.outstanding:
+            return protocol.Heartbeat()
+        return None
+
+    def _allocate_seq(self) -> int:
+        while True:
+            seq = self._next_seq
+            self._next_seq = 1 if seq >= 255 else seq + 1  # 0 is the board's "unknown SEQ" in a NAK
+            if seq not in self.outstanding:
+                return seq
+
+    def _reply_size(self, message: protocol.Message) -> int:
+        if isinstance(message, protocol.StatusRequest):
+            return protocol.OVERHEAD + 40
+        return protocol.OVERHEAD
+
+    def _deadline(self, now: float, message: protocol.Message) -> float:
+        ahead = sum(len(p.wire) for p in self.outstanding.values())
+        replies = sum(self._reply_size(p.message) for p in self.outstanding.values())
+        wire = self.wire_time(ahead + protocol.frame_size(message) + replies + self._reply_size(message))
+        return now + self.link.ack_timeout_s + wire
+
+    async def _send(self, message: protocol.Message) -> bool:
+        seq = self._allocate_seq()
+        wire = protocol.encode(message, seq)
+        now = time.monotonic()
+        self._order += 1
+        entry = _Outstanding(seq, message, wire, now, now, self._deadline(now, message), self._order)
+        self.outstanding[seq] = entry
+        if message.TYPE in protocol.MOTION_TYPES:
+            self._newest_motion = self._order
+        if not await self.write(wire):
+            self._requeue(entry)
+            return False
+        self.stats.frames_out += 1
+        self._last_write = time.monotonic()
+        self._note_sent(message)
+        return True
+
+    def _note_sent(self, message: protocol.Message) -> None:
+        link = self.link
+        if isinstance(message, protocol.SetTargets):
+            link.wire_pulses = list(message.pulses)
+        elif isinstance(message, protocol.Limp):
+            link.wire_pulses = [0] * CHANNELS
+        elif isinstance(message, protocol.Stop):
+            self.want_status = True  # learn where the arm stopped
+
+    async def _expire(self, now: float) -> None:
+        for entry in sorted(self.outstanding.values(), key=lambda e: e.order):
+            if entry.deadline > now or entry.seq not in self.outstanding:
+                continue
+            if entry.deadline > 0:
+                self.stats.timeouts += 1
+            if self._on_expired(entry, now) and await self.write(entry.wire):
+                self.stats.frames_out += 1
+                self._last_write = time.monotonic()
+
+    def _on_expired(self, entry: _Outstanding, now: float) -> bool:
+        """Decide the fate of a frame whose ACK is overdue; True means: write it again now."""
+        link = self.link
+        motion = entry.message.TYPE in protocol.MOTION_TYPES
+        newest = entry.order == self._order
+        if motion and entry.order < self._newest_motion:
+            del self.outstanding[entry.seq]
+            self.stats.superseded += 1
+            return False
+        name = f"{type(entry.message).__name__} {entry.seq}"
+        if isinstance(entry.message, (protocol.Heartbeat, protocol.StatusRequest)):
+            del self.outstanding[entry.seq]
+            link._fault("timeout", f"no answer to {name}")
+            return False
+        if newest and entry.attempts <= link.retries:
+            # Same bytes, same SEQ: if the frame did arrive and only its ACK was lost, the board's
+            # duplicate check re-ACKs it without applying it twice.
+            entry.attempts += 1
+            entry.last_sent = now
+            entry.deadline = self._deadline(now, entry.message)
+            self.stats.retries += 1
+            link._fault("timeout", f"no ACK for {name}: resending")
+            return True
+        del self.outstanding[entry.seq]
+        if newest:
+            link._fault("lost", f"{name} unacknowledged after {entry.attempts} tries")
+        else:
+            link._fault("timeout", f"no ACK for {name}; newer frames followed, sending it afresh")
+        self._requeue(entry)
+        return False
+
+    def _requeue(self, entry: _Outstanding) -> None:
+        """Put a message that never got through back in the queue, as a fresh frame."""
+        link = self.link
+        message = entry.message
+        if isinstance(message, protocol.Stop) and "stop" not in link._urgent:
+            link._urgent.appendleft("stop")
+        elif isinstance(message, protocol.Limp) and "limp" not in link._urgent:
+            link._urgent.appendleft("limp")
+        elif isinstance(message, protocol.SetTargets):
+            if link._setpoint is None and link.current_targets == list(message.pulses):
+                link._setpoint = (message.pulses, message.move_ms, time.monotonic())
+        elif isinstance(message, protocol.WatchdogConfig):
+            self._control.append(message)
+
+
+class _Ssc32Session(_Session):
+    """A stock SSC-32: lines out, raw bytes back, nothing acknowledged; moves confirmed by Q / QP polling."""
+
+    def __init__(self, link: ArmLink, port: serial.SerialBase) -> None:
+        super().__init__(link, port)
+        self.parser = ssc32.ReplyParser()
+        self._question: tuple[str, float, float] | None = None  # kind, asked at, deadline
+        self._confirming = False  # a move was sent and is not confirmed yet
+        self._last_poll = 0.0
+        self._parser_errors = 0
+        self._want_pulses = False
+        self.channels = list(range(CHANNELS))
+
+    async def on_connect(self) -> None:
+        link = self.link
+        await self.write(ssc32.cancel())  # drop any half line the board holds from before
+        self._ask("VER", ssc32.query_version())
+        link._restate_motion()
+
+    def on_bytes(self, data: bytes) -> None:
+        for reply in self.parser.feed(data):
+            self.stats.frames_in += 1
+            self.link._answered()
+            rtt = None
+            if self._question is not None:
+                rtt = (time.monotonic() - self._question[1]) * 1000
+                self._question = None
+            if rtt is not None:
+                self.stats.record_rtt(rtt)
+            self._on_reply(reply)
+        if self.parser.errors != self._parser_errors:
+            new = self.parser.errors - self._parser_errors
+            self._parser_errors = self.parser.errors
+            self.stats.decode_errors += new
+            self.link._fault("decode", f"{new} unexpected byte(s) from the SSC-32")
+
+    def _on_reply(self, reply: ssc32.Reply) -> None:
+        link = self.link
+        if isinstance(reply, ssc32.VersionReply):
+            link.version = reply.text
+        elif isinstance(reply, ssc32.MovingReply):
+            if not reply.moving and self._confirming:
+                self._want_pulses = True
+            moving = reply.moving
+            pulses = link.last_status.pulses if isinstance(link.last_status, Ssc32Status) else (0,) * CHANNELS
+            link._publish_status(Ssc32Status(tuple(pulses), moving))
+        elif isinstance(reply, ssc32.PulsesReply):
+            pulses = tuple(reply.pulses.get(ch, 0) for ch in self.channels)
+            link._publish_status(Ssc32Status(pulses, False))
+            if self._confirming and link.wire_pulses is not None:
+                wanted = link.wire_pulses
+                if all(w == 0 or abs(w - p) < 10 for w, p in zip(wanted, pulses)):
+                    self._confirming = False
+                    link._emit("confirmed", pulses=list(pulses))
+                else:
+                    link._fault("mismatch", f"SSC-32 reports {list(pulses)}, sent {wanted}")
+                    self._confirming = False
+
+    def _ask(self, kind: str, line: bytes) -> None:
+        now = time.monotonic()
+        reply_bytes = {"Q": 1, "QP": CHANNELS, "VER": 32}[kind]
+        wire = self.wire_time(len(line) + reply_bytes) + max(0.0, self._wire_free_at - now)
+        self._question = (kind, now, now + self.link.ack_timeout_s + wire)
+        {"Q": self.parser.expect_moving, "VER": self.parser.expect_version}.get(
+            kind, lambda: self.parser.expect_pulses(self.channels)
+        )()
+        self.loop.create_task(self._write_counted(line))
+
+    async def _write_counted(self, data: bytes) -> None:
+        if await self.write(data):
+            self.stats.frames_out += 1
+
+    def next_deadline(self, now: float) -> float:
+        deadlines = [now + self.link.status_poll_s]
+        if self._question is not None:
+            deadlines.append(self._question[2])
+        return min(deadlines)
+
+    async def step(self, now: float) -> None:
+        link = self.link
+        if self._question is not None and now > self._question[2]:
+            self.stats.timeouts += 1
+            self.parser.timeout()
+            link._fault("timeout", f"no answer to {self._question[0]}")
+            self._question = None
+        while link._urgent:
+            kind = link._urgent.popleft()
+            line = ssc32.stop(self.channels) if kind == "stop" else ssc32.limp(self.channels)
+            if not await self.write(line):
+                link._urgent.appendleft(kind)
+                return
+            self.stats.frames_out += 1
+            if kind == "limp":
+                link.wire_pulses = [0] * CHANNELS
+            self._confirming = False
+        if link._setpoint is not None and self._wire_free_at - time.monotonic() < link.stream_period_s:
+            pulses, move_ms, asked = link._setpoint
+            link._setpoint = None
+            link.setpoint_latency_ms.append((time.monotonic() - asked) * 1000)
+            if not await self.write(ssc32.group_move(list(pulses), move_ms or None)):
+                link._setpoint = (pulses, move_ms, asked)
+                return
+            self.stats.frames_out += 1
+            link.wire_pulses = list(pulses)
+            self._confirming = True
+        if self._question is None:
+            now = time.monotonic()
+            if self._want_pulses:
+                self._want_pulses = False
+                self._ask("QP", ssc32.query_pulses(self.channels))
+            elif self.want_status or now - self._last_poll >= link.status_poll_s:
+                self.want_status = False
+                self._last_poll = now
+                self._ask("Q", ssc32.query_moving())
