@@ -56,7 +56,7 @@ static void send_status(uint8_t seq)
         flags |= FLAG_STARTED;
     if (watchdog_enabled())
         flags |= FLAG_WD_ENABLED;
-    if (watchdog_tripped())
+    if (watchdog_take_trip_report())
         flags |= FLAG_WD_TRIPPED;
     if (motion_all_off())
         flags |= FLAG_LIMP;

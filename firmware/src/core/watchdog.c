@@ -5,6 +5,8 @@
  * configured timeout and at most one frame (20 ms) after it. Tripping only
  * holds the channels (targets := current pulses): there is nothing left to
  * resume, so the next valid frame clears the flag without moving anything.
+ * A trip is also latched for the STATUS reply: the STATUS_REQ that ends a
+ * trip (it is a valid frame) must still be able to report it.
  */
 #include "watchdog.h"
 #include "motion.h"
@@ -13,6 +15,7 @@ static uint16_t timeout_ms;
 static uint16_t limit_ticks;
 static uint16_t ticks;
 static uint8_t tripped;
+static uint8_t reported; /* a trip not yet shown in a STATUS reply */
 
 void watchdog_init(void)
 {
@@ -20,6 +23,7 @@ void watchdog_init(void)
     limit_ticks = 0;
     ticks = 0;
     tripped = 0;
+    reported = 0;
 }
 
 void watchdog_configure(uint16_t ms)
@@ -43,10 +47,18 @@ void watchdog_tick(void)
     ticks++;
     if (ticks >= limit_ticks) {
         tripped = 1;
+        reported = 1;
         motion_hold_all();
     }
 }
 
 uint8_t watchdog_enabled(void) { return timeout_ms != 0; }
 uint8_t watchdog_tripped(void) { return tripped; }
+
+uint8_t watchdog_take_trip_report(void)
+{
+    uint8_t r = (uint8_t)(reported | tripped);
+    reported = 0;
+    return r;
+}
 uint16_t watchdog_timeout_ms(void) { return timeout_ms; }

@@ -13,7 +13,9 @@ void watchdog_configure(uint16_t timeout_ms); /* 0 disables */
 void watchdog_feed(void);                     /* a valid binary frame arrived */
 void watchdog_tick(void);                     /* once per frame */
 uint8_t watchdog_enabled(void);
-uint8_t watchdog_tripped(void);
+uint8_t watchdog_tripped(void);          /* tripped now (blocks ASCII moves) */
+/* 1 when tripped now or since the last call (STATUS bit3), then forgets the past trip. */
+uint8_t watchdog_take_trip_report(void);
 uint16_t watchdog_timeout_ms(void);
 
 #endif

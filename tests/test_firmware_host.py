@@ -1,0 +1,231 @@
+"""The simulated arm (firmware/build/armsim) over its pty, through pyserial.
+
+armsim is the real firmware core compiled for the host, so these tests check
+the firmware's behaviour end to end on a real pseudo-terminal: framing, both
+protocols, interpolation timing on the host clock, wire pacing, reconnects.
+The frame encoder below is deliberately tiny and independent of
+console/link/protocol.py, so the two implementations check each other.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+
+import pytest
+
+serial = pytest.importorskip("serial")
+
+SYNC = 0xA5
+SET_TARGETS, STOP, LIMP, STATUS_REQ, HEARTBEAT, WATCHDOG_CFG = 1, 2, 3, 4, 5, 6
+ACK, NAK, STATUS = 0x80, 0x81, 0x82
+STATUS_FORMAT = "<6H6HBHHHHHHBBB"  # 40 bytes, see firmware/PROTOCOL.md
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def frame(seq: int, kind: int, payload: bytes = b"") -> bytes:
+    body = bytes([len(payload), seq, kind]) + payload
+    return bytes([SYNC]) + body + struct.pack("<H", crc16(body))
+
+
+def read_frame(port) -> tuple[int, int, bytes]:
+    """Read one board->host frame and check its CRC; returns (seq, type, payload)."""
+    head = port.read(4)
+    assert len(head) == 4 and head[0] == SYNC, f"no frame header, got {head!r}"
+    length = head[1]
+    rest = port.read(length + 2)
+    assert len(rest) == length + 2, "truncated frame"
+    body = head[1:] + rest[:length]
+    assert struct.unpack("<H", rest[length:])[0] == crc16(body), "bad CRC from the board"
+    return head[2], head[3], rest[:length]
+
+
+def status(port, seq: int = 200) -> dict:
+    port.write(frame(seq, STATUS_REQ))
+    rseq, kind, payload = read_frame(port)
+    assert (rseq, kind, len(payload)) == (seq, STATUS, 40)
+    v = struct.unpack(STATUS_FORMAT, payload)
+    return {
+        "pulses": list(v[0:6]),
+        "targets": list(v[6:12]),
+        "flags": v[12],
+        "watchdog_ms": v[13],
+        "frames_ok": v[14],
+        "crc_errors": v[15],
+        "other_errors": v[16],
+        "ascii_errors": v[17],
+        "frame_count": v[18],
+        "version": v[19:22],
+    }
+
+
+def set_targets(port, seq: int, pulses: list[int], move_ms: int) -> None:
+    port.write(frame(seq, SET_TARGETS, struct.pack("<7H", *pulses, move_ms)))
+    assert read_frame(port)[:2] == (seq, ACK)
+
+
+@pytest.fixture
+def port(sim_arm):
+    with serial.Serial(sim_arm, 115200, timeout=2) as p:
+        yield p
+
+
+def test_boot_state_is_park_with_outputs_off(port):
+    s = status(port)
+    assert s["pulses"] == [0] * 6 and s["targets"] == [0] * 6
+    assert s["flags"] == 0x10  # limp only: not started, no watchdog
+    assert s["version"] == (1, 0, 0)
+    port.write(b"#0P1500\r")  # no T: jumps, starting from park
+    assert status(port, 201)["pulses"] == [1500, 0, 0, 0, 0, 0]
+
+
+def test_binary_set_targets_shows_exact_clamped_pulses(port):
+    set_targets(port, 1, [1234, 2500, 501, 3000, 100, 0], 0)
+    s = status(port)
+    assert s["pulses"] == [1234, 2500, 501, 2500, 500, 0]
+    assert s["targets"] == s["pulses"]
+    assert s["flags"] & 0x02 and not s["flags"] & 0x01
+
+
+def test_duplicate_is_acked_but_not_applied_again(port):
+    set_targets(port, 7, [1000] * 6, 0)
+    port.write(b"#0P2000\r")
+    set_targets(port, 7, [1000] * 6, 0)  # a retry of seq 7: ACKed, ignored
+    assert status(port)["pulses"][0] == 2000
+    set_targets(port, 8, [1000] * 6, 0)  # a new seq is applied
+    assert status(port, 9)["pulses"][0] == 1000
+
+
+def test_corrupted_frame_gets_nak_and_the_next_frame_still_counts(port):
+    bad = bytearray(frame(3, SET_TARGETS, struct.pack("<7H", *[2000] * 6, 0)))
+    bad[6] ^= 0x40
+    good = frame(4, SET_TARGETS, struct.pack("<7H", *[1100] * 6, 0))
+    port.write(bytes(bad) + good)
+    assert read_frame(port) == (3, NAK, bytes([1]))
+    assert read_frame(port)[:2] == (4, ACK)
+    s = status(port)
+    assert s["pulses"] == [1100] * 6 and s["crc_errors"] == 1
+
+
+def test_ssc32_group_with_t_ramps_and_arrives_together(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    with serial.Serial(arm.path, 115200, timeout=2) as port:
+        port.write(b"#0P1500 #1P1500\r")
+        time.sleep(0.1)
+        t0 = time.monotonic()
+        port.write(b"#0P1000 #1P2300 T500\rQ\r")
+        assert port.read(1) == b"+"
+        while True:
+            port.write(b"Q\r")
+            if port.read(1) == b".":
+                break
+            assert time.monotonic() - t0 < 2.0, "the move never finished"
+        elapsed = time.monotonic() - t0
+        port.write(b"QP0 QP1\r")
+        assert list(port.read(2)) == [100, 230]
+    assert 0.45 <= elapsed <= 0.75, elapsed
+    ramp = [line for line in arm.debug_lines() if ",0,0,0,0" in line]
+    pulses = [tuple(int(p) for p in line.split("pulses=")[1].split(",")[:2]) for line in ramp]
+    moving = [p for p in pulses if p != (1500, 1500)]
+    assert len(moving) == 25  # 500 ms = 25 frames, one step per frame
+    assert moving[-1] == (1000, 2300)
+    steps0 = {a[0] - b[0] for a, b in zip(moving, moving[1:])}
+    steps1 = {b[1] - a[1] for a, b in zip(moving, moving[1:])}
+    assert steps0 == {20} and steps1 <= {32, 33}  # linear: 500/25 and 800/25
+
+
+def test_speed_limit_makes_the_group_slower(port):
+    port.write(b"#2P1500\r")
+    port.write(b"#2P2500S1000 #3P1600 T100\r")  # 1000 us at 1000 us/s: 1 s wins over T100
+    time.sleep(0.5)
+    s = status(port)
+    assert s["flags"] & 0x01
+    assert 1300 < s["pulses"][2] < 2300 and s["pulses"][3] < 1600 and s["pulses"][3] > 1500
+
+
+def test_q_qp_ver_and_invalid_lines(port):
+    port.write(b"ver\r")
+    assert port.read_until(b"\r") == b"ARMFW 1.0.0\r"
+    port.write(b"#0p1230\r qp0\r")
+    assert list(port.read(1)) == [123]
+    port.write(b"#0P2000 #9P1000\r#0P900#1P\x1b#0P800 QP0\r")  # bad line, ESC-cancelled line
+    assert list(port.read(1)) == [80]
+    s = status(port)
+    assert s["ascii_errors"] == 1 and s["pulses"][0] == 800
+
+
+def test_limp_and_stop(port):
+    set_targets(port, 1, [1500] * 6, 0)
+    port.write(b"#5P0\r")
+    assert status(port)["pulses"] == [1500] * 5 + [0]
+    set_targets(port, 2, [2500] * 6, 2000)
+    time.sleep(0.2)
+    port.write(frame(3, STOP))
+    assert read_frame(port)[:2] == (3, ACK)
+    held = status(port)["pulses"]
+    time.sleep(0.1)
+    later = status(port, 4)
+    assert later["pulses"] == held and later["targets"] == held and not later["flags"] & 1
+    assert 1500 < held[0] < 2500
+    port.write(frame(5, LIMP))
+    assert read_frame(port)[:2] == (5, ACK)
+    assert status(port, 6)["pulses"] == [0] * 6
+
+
+def test_watchdog_holds_and_reports_trip(port):
+    port.write(frame(1, WATCHDOG_CFG, struct.pack("<H", 100)))
+    assert read_frame(port)[:2] == (1, ACK)
+    set_targets(port, 2, [2500] * 6, 0)
+    set_targets(port, 3, [500] * 6, 3000)
+    time.sleep(0.4)  # no frames: trips after 100-120 ms
+    s = status(port, 4)  # this valid frame clears the trip, and reports it
+    assert s["watchdog_ms"] == 100 and s["flags"] & 0x0C == 0x0C
+    held = s["pulses"]
+    assert 2300 < held[0] < 2500, held  # ...stopped about 120 ms into the 3 s move
+    time.sleep(0.05)  # well inside the 100 ms timeout
+    s = status(port, 5)
+    assert s["pulses"] == held and not s["flags"] & 0x08  # the old move did not resume
+    time.sleep(0.3)
+    assert status(port, 6)["flags"] & 0x08  # tripped again with no traffic
+
+
+def test_pacing_at_9600_baud(sim_arm_factory):
+    arm = sim_arm_factory(baud=9600)
+    with serial.Serial(arm.path, 9600, timeout=3) as port:
+        requests = b"".join(frame(i, STATUS_REQ) for i in range(5))  # 35 bytes out
+        t0 = time.monotonic()
+        port.write(requests)
+        reply = port.read(5 * 46)  # 230 bytes back
+        elapsed = time.monotonic() - t0
+    assert len(reply) == 230
+    # the first reply starts after one 7-byte request; then 230 bytes at 960 B/s
+    expected = (7 + 230) / 960
+    assert expected * 0.9 <= elapsed <= expected + 0.25, (elapsed, expected)
+
+
+def test_port_survives_close_and_reopen_and_link_follows(sim_arm_factory, tmp_path):
+    link = tmp_path / "ttyARM"
+    arm = sim_arm_factory(link=link)
+    assert os.readlink(link) == arm.path
+    for i in range(3):
+        with serial.Serial(str(link), 115200, timeout=2) as port:
+            port.write(b"#1P1%d00\rQP1\r" % (i + 1))
+            assert list(port.read(1)) == [110 + 10 * i]
+        time.sleep(0.05)
+    assert arm.stop() == 0
+    assert not os.path.lexists(link)
+    second = sim_arm_factory(link=link)  # the port comes back under the same name
+    with serial.Serial(str(link), 115200, timeout=2) as port:
+        port.write(b"VER\r")
+        assert port.read_until(b"\r").startswith(b"ARMFW")
+    assert second.stop() == 0
