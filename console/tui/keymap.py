@@ -1,0 +1,134 @@
+"""Every key binding of the console, each with a stable id the user can remap.
+
+Why one table: the footer, the help screen, the docs and the config all need
+the same list, so it lives here once. Textual applies remaps by binding id
+(`App.set_keymap`), so the config's `[tui] keys` table maps ids to keys, e.g.
+
+    [tui.keys]
+    estop = "ctrl+c,f12"
+    jog_base_plus = "left_square_bracket"
+
+Key choices (see docs/console.md for the full map):
+
+- Emergency stop is ``ctrl+c`` and ``f12``, bound on the App with
+  ``priority=True`` so it wins on every screen, in every dialog and while the
+  command line has focus. Ctrl+C is every terminal user's reflex for "stop
+  that"; quitting is ``ctrl+q``. Escape was rejected: Textual's command palette
+  and dialogs need it to close, and a stop key must never be shadowed.
+- Joints jog in column pairs: the top letter row moves a joint in the positive
+  direction, the home row below it in the negative one (q/a base, w/s shoulder,
+  e/d elbow, r/f wrist, t/g wrist rotate, y/h gripper). Letters are plain,
+  non-priority bindings, so typing in the command line never jogs the arm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from textual.binding import Binding
+
+from console.errors import ConfigError
+
+JOINTS = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
+
+#: (positive key, negative key) per joint, in JOINTS order.
+JOG_KEYS = (("q", "a"), ("w", "s"), ("e", "d"), ("r", "f"), ("t", "g"), ("y", "h"))
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One remappable binding: the id is what the config names."""
+
+    id: str
+    keys: str
+    action: str
+    description: str
+    group: str
+    show: bool = False
+    priority: bool = False
+
+    def binding(self) -> Binding:
+        return Binding(
+            self.keys,
+            self.action,
+            self.description,
+            show=self.show,
+            priority=self.priority,
+            id=self.id,
+        )
+
+
+def _jog_specs() -> list[KeySpec]:
+    specs = []
+    for joint, (plus, minus) in zip(JOINTS, JOG_KEYS):
+        label = joint.replace("_", " ")
+        specs.append(KeySpec(f"jog_{joint}_plus", plus, f"jog('{joint}', 1)", f"{label} +", "Jog joints"))
+        specs.append(KeySpec(f"jog_{joint}_minus", minus, f"jog('{joint}', -1)", f"{label} -", "Jog joints"))
+    return specs
+
+
+APP_KEYS: tuple[KeySpec, ...] = (
+    KeySpec("estop", "ctrl+c,f12", "estop", "E-STOP", "Safety", show=True, priority=True),
+    KeySpec("resume", "ctrl+r", "resume", "Resume", "Safety"),
+    KeySpec("help", "f1,question_mark", "help", "Help", "Screens", show=True),
+    KeySpec("quit", "ctrl+q", "quit", "Quit", "Screens"),
+    KeySpec("theme_next", "ctrl+t", "next_theme", "Next theme", "Screens"),
+)
+
+MAIN_KEYS: tuple[KeySpec, ...] = (
+    *_jog_specs(),
+    KeySpec("cart_forward", "up", "jog_cartesian(1, 0, 0)", "tip forward (+x)", "Jog fingertip"),
+    KeySpec("cart_back", "down", "jog_cartesian(-1, 0, 0)", "tip back (-x)", "Jog fingertip"),
+    KeySpec("cart_left", "left", "jog_cartesian(0, 1, 0)", "tip left (+y)", "Jog fingertip"),
+    KeySpec("cart_right", "right", "jog_cartesian(0, -1, 0)", "tip right (-y)", "Jog fingertip"),
+    KeySpec("cart_up", "pageup", "jog_cartesian(0, 0, 1)", "tip up (+z)", "Jog fingertip"),
+    KeySpec("cart_down", "pagedown", "jog_cartesian(0, 0, -1)", "tip down (-z)", "Jog fingertip"),
+    KeySpec("step_smaller", "left_square_bracket", "step(-1)", "smaller jog step", "Jog fingertip"),
+    KeySpec("step_larger", "right_square_bracket", "step(1)", "larger jog step", "Jog fingertip"),
+    KeySpec("gripper_open", "o", "gripper('open')", "Open", "Motion", show=True),
+    KeySpec("gripper_close", "c", "gripper('close')", "Close", "Motion", show=True),
+    KeySpec("home", "home,0", "home", "Home", "Motion", show=True),
+    KeySpec("speed_down", "minus", "speed(-10)", "slower", "Motion"),
+    KeySpec("speed_up", "plus,equals_sign", "speed(10)", "faster", "Motion"),
+    KeySpec("listen_toggle", "l", "toggle_listening", "Listen", "Voice", show=True),
+    KeySpec("push_to_talk", "v", "push_to_talk", "Talk", "Voice"),
+    KeySpec("demo_next", "n", "demo", "Demo clip", "Voice"),
+    KeySpec("command_line", "colon,slash", "focus_command", "Type", "Screens", show=True),
+    KeySpec("pose_editor", "p", "poses", "Poses", "Screens", show=True),
+    KeySpec("port_chooser", "P", "ports", "choose port", "Link"),
+    KeySpec("link_toggle", "k", "toggle_link", "Link on/off", "Link", show=True),
+)
+
+ALL_KEYS: tuple[KeySpec, ...] = APP_KEYS + MAIN_KEYS
+KEY_IDS = frozenset(spec.id for spec in ALL_KEYS)
+
+
+def app_bindings() -> list[Binding]:
+    return [spec.binding() for spec in APP_KEYS]
+
+
+def main_bindings() -> list[Binding]:
+    return [spec.binding() for spec in MAIN_KEYS]
+
+
+def keymap_from_config(keys: Mapping[str, str] | None) -> dict[str, str]:
+    """Validate a `[tui] keys` table (binding id -> key string) for `App.set_keymap`.
+
+    An unknown id is a user error, not a silent no-op: a typo in the config would
+    otherwise leave the user believing a key was moved when it was not.
+    """
+    if not keys:
+        return {}
+    unknown = sorted(set(keys) - KEY_IDS)
+    if unknown:
+        raise ConfigError(
+            f"[tui] keys: unknown binding id(s) {', '.join(unknown)}; "
+            f"valid ids are listed by the help screen (F1) and docs/console.md"
+        )
+    keymap = {}
+    for binding_id, value in keys.items():
+        if not isinstance(value, str) or not value.strip():
+            raise ConfigError(f"[tui] keys: {binding_id} must be a key name such as \"ctrl+x\" or \"f5\"")
+        keymap[binding_id] = value.replace(" ", "")
+    return keymap

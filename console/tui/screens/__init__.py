@@ -1,0 +1,1 @@
+"""Screens: the main console, help, pose editor, port chooser and the confirmation dialog."""

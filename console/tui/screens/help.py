@@ -1,0 +1,60 @@
+"""The help screen: every binding of the console with the key it has *now* (after config remaps)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import VerticalScroll
+from textual.content import Content
+from textual.markup import escape
+from textual.screen import Screen
+from textual.widgets import Footer, Static
+
+from console.tui.keymap import ALL_KEYS
+
+#: Keys of the dialogs and the pose editor (not remappable: they live only on their own screens).
+LOCAL_KEYS = (
+    ("Pose editor", "ctrl+g", "go to the selected pose"),
+    ("Pose editor", "ctrl+n", "save the arm's current pose under the name typed"),
+    ("Pose editor", "ctrl+s", "save the edited values (checked against limits and reach first)"),
+    ("Pose editor", "f2", "rename the selected pose to the name typed"),
+    ("Pose editor", "f8", "delete the selected pose (asks first)"),
+    ("Pose editor", "escape", "back to the console"),
+    ("Dialogs", "y / enter", "yes"),
+    ("Dialogs", "n / escape", "no, close"),
+    ("Command line", "up / down", "previous / next command"),
+    ("Command line", "escape", "leave the command line (jog keys work again)"),
+    ("Anywhere", "ctrl+p", "command palette: poses, connect, themes, demo, ..."),
+)
+
+
+def pretty_keys(keys: str) -> str:
+    names = {"left_square_bracket": "[", "right_square_bracket": "]", "question_mark": "?",
+             "colon": ":", "slash": "/", "minus": "-", "plus": "+", "equals_sign": "="}
+    return " / ".join(names.get(k.strip(), k.strip()) for k in keys.split(","))
+
+
+def help_markup(keymap: dict[str, str]) -> str:
+    groups: dict[str, list[tuple[str, str, str]]] = defaultdict(list)
+    for spec in ALL_KEYS:
+        groups[spec.group].append((pretty_keys(keymap.get(spec.id, spec.keys)), spec.description, spec.id))
+    lines = ["[b]Keys[/b]  [$arm-muted](ids remap in the config: [tui.keys] id = \"key\")[/]", ""]
+    for group, rows in groups.items():
+        lines.append(f"[b $accent]{escape(group)}[/]")
+        lines.extend(f"  {escape(k):<22} {escape(d):<28} [$arm-muted]{i}[/]" for k, d, i in rows)
+        lines.append("")
+    lines.append("[b $accent]Other screens[/]")
+    lines.extend(f"  {escape(k):<22} [$arm-muted]{escape(where)}:[/] {escape(d)}" for where, k, d in LOCAL_KEYS)
+    return "\n".join(lines)
+
+
+class HelpScreen(Screen):
+    BINDINGS = [Binding("escape,q,f1", "app.pop_screen", "Back", show=True)]
+
+    def compose(self) -> ComposeResult:
+        keymap = getattr(self.app, "keymap", {})
+        with VerticalScroll(id="help"):
+            yield Static(Content.from_markup(help_markup(keymap)), id="help-text")
+        yield Footer()

@@ -1,0 +1,38 @@
+"""Intent panel: what the console understood, whether it accepted it, and what the planner made of it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from textual.markup import escape
+
+from console.tui.widgets.panel import StatePanel
+from console.tui.widgets.render import progress_bar, slots_text
+
+
+class IntentPanel(StatePanel):
+    def __init__(self, *, id: str | None = "intent") -> None:
+        super().__init__("Intent", id=id)
+
+    def render_markup(self, state: Any, width: int) -> str:
+        intent, rejection = state.last_intent, state.last_rejection
+        # Whichever came last is the verdict on the operator's last command.
+        if rejection and (not intent or rejection.get("t", 0) >= intent.get("t", 0)):
+            verdict = (f"[$arm-rejected]✗ rejected[/] “{escape(str(rejection.get('text', '')))}”\n"
+                       f"[$arm-rejected]{escape(str(rejection.get('reason', '')))}[/]")
+        elif intent:
+            verdict = (f"[$arm-ok]✓[/] [b]{escape(str(intent.get('name', '')))}[/b] "
+                       f"{slots_text(intent.get('slots'))} "
+                       f"[$arm-muted]{escape(str(intent.get('source', '')))}[/]")
+        else:
+            verdict = "[$arm-muted]no command yet: speak, or press : and type one[/]"
+        plan = state.last_plan
+        plan_text = escape(str(plan.get("description", ""))) if plan else "[$arm-muted]—[/]"
+        progress = state.progress
+        if progress and state.moving:
+            label = escape(str(progress.get("label", "")))
+            bar = progress_bar(float(progress.get("fraction", 0.0)), max(4, width - len(label) - 12))
+            progress_text = f"{bar} {label}"
+        else:
+            progress_text = "[$arm-muted]idle[/]" if not state.moving else "moving"
+        return "\n".join([verdict, f"[$arm-muted]plan[/] {plan_text}", progress_text])

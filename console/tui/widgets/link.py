@@ -1,0 +1,65 @@
+"""Serial link panel: where the arm is, how healthy the wire is, and the round-trip time sparkline."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.content import Content
+from textual.markup import escape
+from textual.widgets import Sparkline, Static
+
+STATE_STYLE = {"up": "$arm-ok", "degraded": "$arm-limit", "connecting": "$arm-limit",
+               "disconnected": "$arm-rejected"}
+
+
+def link_markup(link: Any) -> str:
+    colour = STATE_STYLE.get(link.state, "$arm-muted")
+    where = escape(str(link.port or "no port"))
+    if link.simulated:
+        where += " [$arm-muted](simulated arm)[/]"
+    s = link.stats or {}
+
+    def n(key: str) -> str:
+        value = s.get(key)
+        return "—" if value is None else f"{value}"
+
+    def ms(key: str) -> str:
+        value = s.get(key)
+        return "—" if value is None else f"{value:.1f}"
+
+    errors = sum(int(s.get(k) or 0) for k in ("crc_errors", "timeouts", "errors"))
+    return "\n".join([
+        f"[{colour}]■ {escape(link.state)}[/] {where}",
+        f"[$arm-muted]baud[/] {link.baud or '—'}  [$arm-muted]board[/] {escape(str(link.board or '—'))}",
+        f"[$arm-muted]in[/]  {n('bytes_in')} B {n('frames_in')} fr  [$arm-muted]out[/] {n('bytes_out')} B "
+        f"{n('frames_out')} fr",
+        f"[$arm-muted]ack[/] {n('acks')} [$arm-muted]nak[/] {n('naks')} [$arm-muted]retry[/] {n('retries')} "
+        f"[$arm-muted]err[/] {'[$arm-rejected]' + str(errors) + '[/]' if errors else '0'}",
+        f"[$arm-muted]rtt[/] {ms('rtt_last')} ms  [$arm-muted]p95[/] {ms('rtt_p95')} ms",
+    ])
+
+
+class LinkPanel(Vertical):
+    DEFAULT_CSS = """
+    LinkPanel { height: auto; }
+    LinkPanel > Static { height: auto; }
+    LinkPanel > Sparkline { height: 1; }
+    """
+
+    def __init__(self, *, id: str | None = "link") -> None:
+        super().__init__(id=id, classes="panel")
+        self.border_title = "Link"
+
+    def compose(self) -> ComposeResult:
+        yield Static(Content.from_markup("[$arm-muted]waiting for the engine…[/]"), id="link-text")
+        yield Sparkline([], id="rtt-sparkline")
+
+    def show(self, state: Any) -> None:
+        link = state.link
+        self.query_one("#link-text", Static).update(Content.from_markup(link_markup(link)))
+        sparkline = self.query_one("#rtt-sparkline", Sparkline)
+        sparkline.data = list(link.rtt_ms)
+        sparkline.display = len(sparkline.data) > 1
+        self.set_class(link.state not in ("up",), "link-down")

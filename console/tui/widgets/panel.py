@@ -1,0 +1,39 @@
+"""The base of every state panel: holds the latest ArmState and re-renders on demand.
+
+Why a pull model: the engine may change the state hundreds of times a second
+(frames at 50 Hz, audio levels, link statistics). The app refreshes panels at
+most ~25 times a second from a timer, and each panel renders what the state
+says *now*, so bursts coalesce into one repaint and no update is queued twice.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from textual.content import Content
+from textual.widget import Widget
+
+
+class StatePanel(Widget):
+    """A bordered panel that renders ``self.state`` with ``render_markup``."""
+
+    DEFAULT_CSS = """
+    StatePanel { height: auto; }
+    """
+
+    def __init__(self, title: str, *, id: str | None = None) -> None:
+        super().__init__(id=id, classes="panel")
+        self.border_title = title
+        self.state: Any = None
+
+    def show(self, state: Any) -> None:
+        self.state = state
+        self.refresh(layout=True)
+
+    def render(self) -> Content:
+        if self.state is None:
+            return Content.from_markup("[$arm-muted]waiting for the engine…[/]")
+        return Content.from_markup(self.render_markup(self.state, self.content_size.width))
+
+    def render_markup(self, state: Any, width: int) -> str:  # pragma: no cover - abstract
+        raise NotImplementedError
