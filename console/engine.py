@@ -43,7 +43,8 @@ log = logging.getLogger(__name__)
 __all__ = ["ArmState", "Engine", "Event", "Refused"]
 
 STATE_EVENT_PERIOD_S = 0.1  # `state` events are coalesced to 10 Hz during motion (frames go out at 50 Hz)
-LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled for `link` events
+LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled
+LINK_EVENT_PERIOD_S = 1.0  # `link` events: at once on a state change, else stats once a second
 CONFIRM_TIMEOUT_S = 10.0  # a plan that needs confirmation is cancelled after this long without an answer
 COMMAND_QUEUE_LIMIT = 8  # queued voice/script commands; more than this and the operator is told "busy"
 
@@ -141,10 +142,14 @@ class Engine:
         self._queue: asyncio.Queue[_Command] | None = None
         self._tasks: list[asyncio.Task[Any]] = []
         self._motion: asyncio.Task[bool] | None = None
-        self._motion_source: str | None = None
+        self._motion_source: str | None = None  # "voice" | "script" | "keyboard" | "jog"
+        self._jog_tracker: Any = None
+        self._jog_waiters: list[asyncio.Future[bool]] = []
+        self._tapped: _TappedLink | None = None
         self._pending: _Pending | None = None
         self._state_flush: asyncio.TimerHandle | None = None
         self._last_link_view: tuple[Any, ...] = ()
+        self._last_link_event_t = 0.0
         self._frame_times: list[float] = []  # send times of setpoints (benchmarks read it)
         self.record_frame_times = False
 
@@ -240,14 +245,19 @@ class Engine:
 
             extra = [Path(p) for p in _cfg(self.config, "voice.grammar_files", ()) or ()]
             self.grammar = load_grammar(extra)
-        except ImportError:
+        except Exception as err:  # noqa: BLE001 - a bad grammar file: keys still work, commands are refused
             self.grammar = None
+            self._fail(f"the command grammar is unavailable: {err}")
         try:
-            from console.arm.poses import PoseStore
-
-            self._poses = PoseStore(Path(_cfg(self.config, "poses.file", "") or _default_pose_path()))
+            from console.arm.poses import PoseStore, default_path
         except ImportError:
             self._poses = None
+        else:
+            self._poses = PoseStore(default_path(_cfg(self.config, "poses.file", "") or None), self.model)
+            try:
+                self._poses.load()
+            except Exception as err:  # noqa: BLE001 - PoseFileError: the file is moved aside, say so
+                self._fail(str(err))
 
     def _make_limits(self) -> Any:
         from console.arm import motion
@@ -298,21 +308,46 @@ class Engine:
                 return False
             url = str(self._sim_arm.path)
             simulated = True
-        baud = int(_cfg(self.config, "link.baud", 115200))
-        board = str(_cfg(self.config, "link.board", "binary"))
         try:
-            self._link = _make_link(ArmLink, url, baud, board, self.config, self._on_link_event)
+            self._link = _make_link(ArmLink, url, self.config, self._on_link_event)
         except Exception as err:  # noqa: BLE001
             self._fail(f"cannot open the link to {url}: {err}")
             await self._close_sim()
             return False
         info = self._state.link
-        info.port, info.baud, info.board, info.simulated = url, baud, board, simulated
+        info.port, info.baud, info.board, info.simulated = url, self._link.baud, self._link.board, simulated
         self._link_task = asyncio.create_task(self._link.run(), name="engine-link")
+        self._tapped = _TappedLink(self._link, self._on_frame)
         self._executor = self._make_executor()
         await self._wait_link_up(float(_cfg(self.config, "link.connect_timeout_s", 5.0)))
         self._poll_link(force=True)
+        if self._link_state() in ("up", "degraded"):
+            await self._adopt_board_pose()
         return True
+
+    async def _adopt_board_pose(self) -> None:
+        """Start from where the board says the servos are, so the first move does not assume a pose.
+
+        A board whose outputs are off (0 us: limp, never started) tells nothing: then the model's home
+        pose is assumed and the first motion starts from it.
+        """
+        try:
+            status = await self._link.request_status(timeout=1.0)
+        except Exception:  # noqa: BLE001 - no status: keep the assumed home pose
+            return
+        pulses = list(getattr(status, "pulses", ()) or ())
+        if len(pulses) != len(JOINTS) or not all(pulses):
+            return
+        from console.arm import servo
+
+        joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
+        if self._check_in_limits(joints):
+            self._state.joints = self._state.targets = joints
+            self._state.pulses_us = servo.pulses_by_joint(self.model, pulses)
+            self._update_tip(pulses_known=True)
+
+    def _check_in_limits(self, joints: tuple[float, ...]) -> bool:
+        return all(spec.contains(angle, 0.5) for spec, angle in zip(self.model.joints, joints))
 
     async def disconnect(self) -> None:
         """Stop motion, hold, and close the link (the simulated arm too). Motion is refused until connect()."""
@@ -337,6 +372,7 @@ class Engine:
     async def _close_link(self, *, limp: bool) -> None:
         link, task = self._link, self._link_task
         self._executor = None
+        self._tapped = None
         if link is not None:
             with contextlib.suppress(Exception):
                 link.stop()
@@ -370,7 +406,7 @@ class Engine:
         except ImportError:
             return None
         frame_s = self._frame_s()
-        return Executor(_TappedLink(self._link, self._on_frame), self.model, frame_s=frame_s)
+        return Executor(self._tapped, self.model, frame_s=frame_s)
 
     def _link_state(self) -> str:
         if self._link is None:
@@ -379,11 +415,20 @@ class Engine:
         name = getattr(state, "value", None) or getattr(state, "name", None) or str(state)
         return str(name).lower()
 
-    def _on_link_event(self, *args: Any, **kwargs: Any) -> None:
-        """ArmLink's callback (it may run in the link's thread): just resample on the loop."""
-        if self._loop is not None and not self._loop.is_closed():
-            with contextlib.suppress(RuntimeError):
-                self._loop.call_soon_threadsafe(self._poll_link)
+    def _on_link_event(self, event: Any) -> None:
+        """ArmLink's callback (a LinkEvent: state, status, confirmed, fault): faults are logged, all resample."""
+        if self._loop is None or self._loop.is_closed():
+            return
+        with contextlib.suppress(RuntimeError):
+            if getattr(event, "type", None) == "fault":
+                self._loop.call_soon_threadsafe(self._on_link_fault, dict(getattr(event, "data", {})))
+            self._loop.call_soon_threadsafe(self._poll_link)
+
+    def _on_link_fault(self, data: dict[str, Any]) -> None:
+        """A wire fault (timeout, NAK, CRC): worth a line in the log, not an `error` (the link retries)."""
+        message = f"link {data.get('kind', 'fault')}: {data.get('detail', '')}".strip()
+        self._state.errors.append({"t": time.monotonic(), "message": message})
+        self.emit("link_fault", **{k: str(v) for k, v in data.items()})
 
     async def _link_monitor(self) -> None:
         while True:
@@ -396,14 +441,17 @@ class Engine:
         info.state = self._link_state()
         stats = _as_dict(getattr(self._link, "stats", None)) if self._link is not None else {}
         info.stats = stats
-        rtt = stats.get("rtt_last")
-        if isinstance(rtt, (int, float)) and (not info.rtt_ms or info.rtt_ms[-1] != rtt):
-            info.rtt_ms.append(float(rtt))
+        history = stats.get("rtt_history_ms")
+        if isinstance(history, list):
+            info.rtt_ms.clear()
+            info.rtt_ms.extend(float(v) for v in history[-info.rtt_ms.maxlen :] if v is not None)
         status = getattr(self._link, "last_status", None) if self._link is not None else None
         info.last_status = _as_dict(status) if status is not None else None
-        view = (info.state, tuple(sorted((k, v) for k, v in stats.items() if not isinstance(v, (list, dict)))))
-        if force or view != self._last_link_view:
-            self._last_link_view = view
+        now = time.monotonic()
+        changed = info.state != self._last_link_view[0] if self._last_link_view else True
+        if force or changed or now - self._last_link_event_t >= LINK_EVENT_PERIOD_S:
+            self._last_link_view = (info.state,)
+            self._last_link_event_t = now
             self.emit("link", state=info.state, stats=stats, port=info.port, board=info.board)
         if was_up and not info.up and self._motion is not None and not self._motion.done():
             self._fail("link lost: the motion in progress was stopped")
@@ -428,16 +476,13 @@ class Engine:
             self.emergency_stop(source)
             done.set_result(True)
             return done
-        result = self._parse(text)
+        result = self._parse(text, 1.0 if confidence is None else float(confidence))
         if result is None or _is_rejection(result):
             reason = getattr(result, "reason", "the command parser is not available")
             self._reject(text, reason, source)
             done.set_result(False)
             return done
         intent = result
-        if confidence is not None and hasattr(intent, "confidence"):
-            with contextlib.suppress(Exception):
-                intent.confidence = min(float(intent.confidence), float(confidence))
         self._state.last_intent = {
             "name": intent.name,
             "slots": dict(intent.slots),
@@ -470,21 +515,17 @@ class Engine:
         """Submit ``text`` and wait until it has been executed (motion finished) or refused."""
         return await self.submit_text(text, source)
 
-    def _parse(self, text: str) -> Any:
-        try:
-            from console.voice import intents
-        except ImportError:
-            return None
-        if self.grammar is not None:
-            return intents.parse(text, self.grammar)
-        return intents.parse(text)
+    def _parse(self, text: str, confidence: float) -> Any:
+        if self.grammar is None:
+            return None  # reported at start-up: without a grammar no text is understood
+        from console.voice import intents
+
+        return intents.parse(text, self.grammar, confidence)
 
     def _stop_word(self, text: str) -> str | None:
-        try:
-            from console.voice.intents import stop_word
-        except ImportError:
-            return "emergency_stop" if "emergency" in text.lower() else None
-        return stop_word(text)
+        from console.voice.intents import stop_word
+
+        return stop_word(text, self.grammar)
 
     def _act_now(self, intent: Any, source: str, text: str) -> bool:
         name, slots = intent.name, dict(intent.slots)
@@ -496,6 +537,9 @@ class Engine:
             return True
         if name == "resume":
             return self.resume(source)
+        if name in CANCEL_WORDS and self._pending is None and self._state.moving:
+            self.halt(source)  # "cancel that" during a motion: the everyday stop
+            return True
         if name in CONFIRM_WORDS or name in CANCEL_WORDS:
             if self._pending is None:
                 self._reject(text, "there is nothing waiting for a yes or cancel", source)
@@ -558,19 +602,19 @@ class Engine:
         if self._pending is not None and not self._pending.answer.done():
             self._pending.answer.set_result(False)
 
-    def _hard_stop(self) -> None:
-        """The synchronous part of every stop: executor and link halt in this very call."""
+    def _hard_stop(self, hold: bool = True) -> None:
+        """The synchronous part of every stop: the executor, and with ``hold`` the link, halt in this call."""
         if self._executor is not None:
             with contextlib.suppress(Exception):
                 self._executor.stop()
-        if self._link is not None:
+        if hold and self._link is not None:
             with contextlib.suppress(Exception):
                 self._link.stop()
         if self._motion is not None and not self._motion.done():
             self._motion.cancel()
 
-    async def _halt_motion(self) -> None:
-        self._hard_stop()
+    async def _halt_motion(self, hold: bool = True) -> None:
+        self._hard_stop(hold)
         motion = self._motion
         if motion is not None and not motion.done():
             with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -593,24 +637,82 @@ class Engine:
             return "the link is down: connect to the arm first"
         if self._link_state() not in ("up", "degraded"):
             return f"the link is {self._link_state()}: motion waits for it to come up"
-        if self._executor is None:
-            return "motion execution is not available"
         return None
 
     # ------------------------------------------------------------------ keyboard actions
 
     def jog(self, joint: str, delta_deg: float) -> asyncio.Future[bool]:
-        """Move one joint by ``delta_deg`` from its current target (repeated presses accumulate)."""
+        """Move one joint by ``delta_deg``. Presses while a jog runs move its target (hold-to-jog).
+
+        The future resolves when the jog (with every press that joined it) arrived, or False if halted.
+        """
         done = self._future()
+        label = f"jog {joint} {delta_deg:+g} deg"
         try:
             goal = self._jog_goal(joint, delta_deg)
-            plan = self._joint_plan(goal, f"jog {joint} {delta_deg:+g} deg")
         except Refused as err:
-            self._reject(f"jog {joint} {delta_deg:+g}", str(err), "keyboard")
+            self._reject(label, str(err), "keyboard")
             done.set_result(False)
             return done
-        self._spawn(self._preempt_then(_Command(f"jog {joint}", "keyboard", plan, done)))
+        tracker = self._jog_tracker
+        if tracker is not None and self._motion_source == "jog" and self._motion is not None and not self._motion.done():
+            tracker.retarget(goal)
+            self._jog_waiters.append(done)
+            self._state.targets = tuple(goal)
+            self._publish_state()
+            return done
+        self._spawn(self._run_jog(goal, done, label))
         return done
+
+    async def _run_jog(self, goal: list[float], done: asyncio.Future[bool], label: str) -> None:
+        from console.engine_jog import JogTracker
+
+        await self._preempt()
+        refusal = self._motion_refusal()
+        if refusal:
+            self._reject(label, refusal, "keyboard")
+            done.set_result(False)
+            return
+        tracker = JogTracker(
+            self._state.joints, goal, self.limits.speed, self.limits.accel, self._frame_s(),
+            send=self._send_joints, check=self._joint_problems,
+        )
+        self._jog_tracker, self._jog_waiters = tracker, [done]
+        task = asyncio.create_task(tracker.run(), name=label)
+        self._begin_motion(task, "jog", goal)
+        try:
+            ok = await asyncio.shield(task)
+        except asyncio.CancelledError:
+            if not task.done():
+                raise
+            ok = False
+        finally:
+            self._end_motion(task)
+        if tracker.problem:
+            self._reject(label, f"stopped before {tracker.problem}", "keyboard")
+        await self._settle_wire()
+        self._publish_state(now=True)
+        for waiter in self._jog_waiters if self._jog_tracker is tracker else [done]:
+            if not waiter.done():
+                waiter.set_result(bool(ok))
+        if self._jog_tracker is tracker:
+            self._jog_tracker, self._jog_waiters = None, []
+
+    def _send_joints(self, joints: Any) -> None:
+        """One setpoint of a streamed jog, through the tapped link (so it is a `frame` like any other)."""
+        from console.arm import servo
+
+        if self._tapped is None:
+            raise asyncio.CancelledError  # the link went away under the jog
+        pulses = servo.joints_to_pulses(self.model, list(joints))
+        self._tapped.send_targets(pulses, int(round(self._frame_s() * 1000)))
+        self._state.joints = tuple(float(v) for v in joints)
+        self._update_tip(pulses_known=True)
+
+    def _joint_problems(self, joints: Any) -> list[str]:
+        from console.arm.safety import check_joints
+
+        return check_joints(self.model, list(joints))
 
     def jog_cartesian(self, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> asyncio.Future[bool]:
         """Move the fingertip in a straight line by (dx, dy, dz) mm, keeping its pitch."""
@@ -676,7 +778,8 @@ class Engine:
         refusal = self._motion_refusal()
         if refusal:
             raise Refused(refusal)
-        goal = list(self._state.targets if self._motion_source == "keyboard" else self._state.joints)
+        tracker = self._jog_tracker if self._motion_source == "jog" else None
+        goal = [float(v) for v in (tracker.target if tracker is not None else self._state.joints)]
         index = JOINTS.index(joint)
         goal[index] += float(delta_deg)
         spec = self.model.joints[index]
@@ -686,11 +789,7 @@ class Engine:
         return goal
 
     def _check_safe(self, joints: list[float]) -> None:
-        try:
-            from console.arm.safety import check_joints
-        except ImportError:
-            return
-        problems = check_joints(self.model, joints)
+        problems = self._joint_problems(joints)
         if problems:
             raise Refused("; ".join(problems))
 
@@ -743,11 +842,19 @@ class Engine:
             if not cmd.done.done():
                 cmd.done.set_result(ok)
 
+    async def _preempt(self) -> None:
+        """A key press takes over: stop the motion in progress (no hold: the key's motion follows at once).
+
+        A voice or script motion overridden this way also loses the commands queued behind it.
+        """
+        if self._motion is not None and not self._motion.done():
+            if self._motion_source not in ("keyboard", "jog"):
+                self._drop_queued("overridden by the keyboard")
+            await self._halt_motion(hold=False)
+
     async def _preempt_then(self, cmd: _Command) -> None:
-        """A key press: stop the motion in progress (and queued voice commands), then act."""
-        if self._motion is not None and not self._motion.done() and self._motion_source != "keyboard":
-            self._drop_queued("overridden by the keyboard")
-        await self._halt_motion()
+        """A key command (gripper, home, pose, Cartesian jog): take over, then act."""
+        await self._preempt()
         try:
             ok = await self._run_command(cmd)
         except Exception as err:  # noqa: BLE001
@@ -779,6 +886,9 @@ class Engine:
             if refusal:
                 self._reject(cmd.text, refusal, cmd.source)
                 return False
+        if self._executor is None:
+            self._reject(cmd.text, "motion execution (console.execution) is not available", cmd.source)
+            return False
         return await self._execute(plan, cmd)
 
     def _plan(self, cmd: _Command) -> Any:
@@ -837,31 +947,59 @@ class Engine:
 
     async def _execute(self, plan: Any, cmd: _Command) -> bool:
         """Run the plan on the executor; the task is what stops/e-stops/keys cancel."""
-        self._motion = asyncio.create_task(self._run_executor(plan), name=f"motion {cmd.text}")
-        self._motion_source = cmd.source
+        task = asyncio.create_task(self._run_executor(plan), name=f"motion {cmd.text}")
         final = _final_joints(plan)
-        if final is not None:
-            self._state.targets = tuple(final)
-        self._state.moving = True
-        self._publish_state()
+        self._begin_motion(task, cmd.source, final)
         try:
-            completed = await asyncio.shield(self._motion)
+            completed = await asyncio.shield(task)
         except asyncio.CancelledError:
-            completed = False
-            if not self._motion.done():
+            if not task.done():
                 raise
+            completed = False
         finally:
-            self._state.moving = False
-            self._state.progress = None
-            self._motion_source = None
-        if completed and final is not None:
+            self._end_motion(task)
+        await self._settle_wire()
+        if completed and final is not None and self._motion is task:
             self._state.joints = tuple(final)
-            self._update_tip()
+            self._update_tip(pulses_known=True)
         self._apply_plan_effects(plan, completed)
         self._publish_state(now=True)
         if not completed:
             self._reject(cmd.text, "interrupted before the motion finished", cmd.source)
         return completed
+
+    def _begin_motion(self, task: asyncio.Task[Any], source: str, goal: Any) -> None:
+        self._motion, self._motion_source = task, source
+        if goal is not None:
+            self._state.targets = tuple(float(v) for v in goal)
+        self._state.moving = True
+        self._publish_state()
+
+    def _end_motion(self, task: asyncio.Task[Any]) -> None:
+        """Clear the moving flags, unless a newer motion already took over."""
+        if self._motion is task:
+            self._motion_source = None
+            self._state.moving = False
+            self._state.progress = None
+
+    async def _settle_wire(self) -> None:
+        """After a motion: wait for the link to write what it was asked, then show exactly the wire's pulses.
+
+        The link coalesces setpoints (latest wins), so the last frame handed over is what was last written
+        once the link is idle; reading ``wire_pulses`` makes the final `state` event exact regardless.
+        """
+        link = self._link
+        if link is None:
+            return
+        waiter = getattr(link, "wait_idle", None)
+        if waiter is not None:
+            with contextlib.suppress(Exception):
+                await waiter(timeout=0.5)
+        wire = getattr(link, "wire_pulses", None)
+        if wire:
+            from console.arm import servo
+
+            self._state.pulses_us = servo.pulses_by_joint(self.model, list(wire))
 
     async def _run_executor(self, plan: Any) -> bool:
         assert self._executor is not None
@@ -983,8 +1121,8 @@ class Engine:
         if rejected is not None:
             self._reject(text, f"not recognized as a command ({rejected})", "voice")
             return
-        if acted_stop is not None and self._stop_word(text) == acted_stop:
-            return  # already acted on it while it was a partial result
+        # Even when its stop word already acted on a partial, the final is parsed: "stop listening" must
+        # still turn listening off, and stopping twice is harmless.
         if text.strip():
             self.submit_text(text, "voice", confidence)
 
@@ -1094,13 +1232,12 @@ class _TappedLink:
         return getattr(self._link, name)
 
 
-def _make_link(cls: Any, url: str, baud: int, board: str, config: Any, on_event: Callable[..., None]) -> Any:
-    """ArmLink from the config (watchdog enabled at connect) or, for older signatures, from the basics."""
-    from_config = getattr(cls, "from_config", None)
-    if from_config is not None:
-        with contextlib.suppress(TypeError):
-            return from_config(config, url=url, baud=baud, board=board, on_event=on_event)
-    return cls(url, baud, board=board, on_event=on_event)
+def _make_link(cls: Any, url: str, config: Any, on_event: Callable[..., None]) -> Any:
+    """ArmLink from the config's [link] section: its watchdog_ms arms the firmware watchdog at connect."""
+    section = _cfg(config, "link", None)
+    if section is not None:
+        return cls.from_config(section, url=url, on_event=on_event)
+    return cls(url, on_event=on_event)
 
 
 def _default_config() -> Any:
@@ -1112,14 +1249,6 @@ def _default_config() -> Any:
         return None
 
 
-def _default_pose_path() -> Path:
-    try:
-        from console.config import xdg_data_home
-    except ImportError:
-        return Path.home() / ".local" / "share" / "armconsole" / "poses.toml"
-    return xdg_data_home() / "armconsole" / "poses.toml"
-
-
 def _as_dict(obj: Any) -> dict[str, Any]:
     import dataclasses
 
@@ -1127,6 +1256,8 @@ def _as_dict(obj: Any) -> dict[str, Any]:
         return {}
     if isinstance(obj, dict):
         return dict(obj)
+    if hasattr(obj, "to_dict"):
+        return dict(obj.to_dict())
     if hasattr(obj, "to_json"):
         return dict(obj.to_json())
     if hasattr(obj, "snapshot"):

@@ -209,7 +209,7 @@ class VoicePipeline:
 
     def _hand_over(self, result: Any, stop_word: Any) -> None:
         """Runs in the recognizer thread: stop words first, then coalesced partials, then finals."""
-        word = stop_word(result.text) if result.text else None
+        word = stop_word(result.text, self.engine.grammar) if result.text else None
         if word is not None and _stronger(word, self._acted_stop):
             self._acted_stop = word
             self._call(self.engine.on_speech_stop, word, result.text)

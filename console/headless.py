@@ -1,0 +1,192 @@
+"""Headless mode: the same engine as the TUI, printing its events as JSON lines.
+
+One event per line, ``{"type": ..., "t": ..., **fields}``, flushed at once so that a pipe (``| jq``), a test
+or a benchmark sees events as they happen. A run does one of three things:
+
+* ``--script FILE``: one command per line, as it would be spoken ("open the gripper"); blank lines and lines
+  starting with ``#`` are skipped. Each line runs after the previous one's motion finished. The run stops at
+  the first line that is refused or fails (later lines were written assuming the earlier ones happened),
+  unless ``--keep-going``. Exit status 0 only when every line executed.
+* ``--wav FILE ...``: each file through the real recognizer into the same pipeline as a microphone. A file
+  succeeds when it produced at least one command and nothing was refused while it played.
+* neither: run until SIGINT/SIGTERM/SIGHUP (listening to the microphone with ``--listen on``).
+
+After each line/file a ``done`` event {text, ok} is printed, and at the end a ``summary`` event
+{executed, failed, exit}. SIGTERM and SIGHUP (the terminal went away) stop the run and leave the arm safe:
+the engine halts, holds, and limps if the config says so.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from console.engine import Engine
+from console.errors import UserError
+from console.events import Event
+
+EXIT_OK = 0
+EXIT_FAILED = 1  # a line or file was refused or failed
+EXIT_NO_ARM = 2  # the link never came up
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+
+
+class JsonPrinter:
+    """An engine listener that writes each event as one JSON line. ``skip`` names types not to print."""
+
+    def __init__(self, out: TextIO | None = None, skip: frozenset[str] = frozenset()) -> None:
+        self.out = out or sys.stdout
+        self.skip = skip
+
+    def __call__(self, event: Event) -> None:
+        if event.type in self.skip:
+            return
+        try:
+            self.out.write(json.dumps(event.to_json(), default=_json_default) + "\n")
+            self.out.flush()
+        except (BrokenPipeError, ValueError):
+            pass  # the reader went away (| head); the run goes on and ends normally
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "to_json"):
+        return value.to_json()
+    return str(value)
+
+
+def read_script(path: Path) -> list[str]:
+    """The commands of a script file: stripped, without blank lines and ``#`` comments."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such script file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: cannot read the script: {err}") from None
+    return [line.strip() for line in text.splitlines() if line.strip() and not line.strip().startswith("#")]
+
+
+@dataclass
+class Tally:
+    """What happened during one headless run."""
+
+    executed: int = 0
+    failed: int = 0
+    failures: list[str] = field(default_factory=list)
+
+    def record(self, text: str, ok: bool) -> None:
+        if ok:
+            self.executed += 1
+        else:
+            self.failed += 1
+            self.failures.append(text)
+
+
+class _Watcher:
+    """Counts refusals and commands while one WAV file plays (a file has no per-line future)."""
+
+    def __init__(self) -> None:
+        self.rejected = 0
+        self.errors = 0
+        self.intents = 0
+
+    def __call__(self, event: Event) -> None:
+        if event.type == "rejected":
+            self.rejected += 1
+        elif event.type == "error":
+            self.errors += 1
+        elif event.type == "intent" and event.data.get("source") == "voice":
+            self.intents += 1
+
+
+async def run_headless(
+    config: Any,
+    *,
+    port: str | None = None,
+    sim: bool | None = None,
+    wav_files: tuple[Path, ...] = (),
+    script: Path | None = None,
+    listen: str = "off",
+    keep_going: bool = False,
+    out: TextIO | None = None,
+    skip_types: frozenset[str] = frozenset(),
+    on_engine: Callable[[Engine], None] | None = None,
+) -> int:
+    """Run one headless session; returns the exit status."""
+    lines = read_script(script) if script is not None else []
+    for wav in wav_files:
+        if not wav.is_file():
+            raise UserError(f"{wav}: no such WAV file")
+    engine = Engine(config, port=port, sim=sim, wav_files=wav_files, script=script, listen=listen, interactive=False)
+    engine.subscribe(JsonPrinter(out, skip_types))
+    if on_engine is not None:
+        on_engine(engine)
+    loop = asyncio.get_running_loop()
+    work: asyncio.Task[int] | None = None
+    caught: list[int] = []
+
+    def on_signal(signum: int) -> None:
+        caught.append(signum)
+        if work is not None:
+            work.cancel()
+
+    for signum in SIGNAL_EXIT:
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(signum, on_signal, signum)
+    tally = Tally()
+    status = EXIT_OK
+    try:
+        await engine.start()
+        if caught:
+            pass  # a signal during start-up: go straight to a safe stop
+        elif not engine.state.link.up:
+            engine.emit("error", message="no arm: the link did not come up; nothing was executed")
+            status = EXIT_NO_ARM
+        else:
+            work = asyncio.create_task(_work(engine, lines, wav_files, keep_going, tally, bool(script or wav_files)))
+            status = await work
+    except asyncio.CancelledError:
+        status = SIGNAL_EXIT.get(caught[0], 130) if caught else 130
+    finally:
+        for signum in SIGNAL_EXIT:
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                loop.remove_signal_handler(signum)
+        await engine.stop()
+    if caught and status == EXIT_OK:
+        status = SIGNAL_EXIT.get(caught[0], 130)
+    engine.emit("summary", executed=tally.executed, failed=tally.failed, failures=tally.failures, exit=status)
+    return status
+
+
+async def _work(
+    engine: Engine, lines: list[str], wav_files: tuple[Path, ...], keep_going: bool, tally: Tally, finite: bool
+) -> int:
+    for line in lines:
+        ok = await engine.execute(line, "script")
+        tally.record(line, ok)
+        engine.emit("done", text=line, ok=ok)
+        if not ok and not keep_going:
+            return EXIT_FAILED
+    for wav in wav_files:
+        watcher = _Watcher()
+        unsubscribe = engine.subscribe(watcher)
+        try:
+            played = await engine.play_wav(wav, realtime=False)
+        finally:
+            unsubscribe()
+        ok = played and watcher.intents > 0 and watcher.rejected == 0 and watcher.errors == 0
+        tally.record(str(wav), ok)
+        engine.emit("done", text=str(wav), ok=ok, intents=watcher.intents, rejected=watcher.rejected)
+        if not ok and not keep_going:
+            return EXIT_FAILED
+    if not finite:
+        await asyncio.Event().wait()  # until a signal cancels us
+    return EXIT_OK if tally.failed == 0 else EXIT_FAILED
