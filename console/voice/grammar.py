@@ -98,6 +98,10 @@ NUMERIC_SLOTS: dict[str, tuple[str, ...]] = {
 }
 TEXT_SLOTS: dict[str, tuple[str, ...]] = {"goto_pose": ("pose",), "save_pose": ("pose",), "action": ("name",)}
 
+#: The order slots are listed in (JSON output, readable lines); others follow in template order.
+SLOT_ORDER = ("joint", "direction", "degrees", "mm", "x", "y", "z", "action", "pose", "name", "percent",
+              "change", "state")
+
 BUILTIN_FILE = "commands.toml"
 NUMBER_LIMIT = 999  # recognizer grammars spell out every number in a range; keep them small
 _WORD = re.compile(r"[a-z][a-z']*")
@@ -303,28 +307,39 @@ class Grammar:
         return " ".join(words.split())
 
     def match(self, words: str) -> tuple[str, dict[str, Any]] | str:
-        """Normalized words -> (intent name, slots), or the reason no command fits."""
-        subject = words + " "
+        """Normalized words -> (intent name, slots) of the first rule that fits, or why none does."""
         out_of_range: str | None = None
         for rule in self.rules:
-            found = rule.regex.fullmatch(subject)  # type: ignore[union-attr]
-            if found is None:
-                continue
-            slots = dict(rule.defaults)
-            problem = None
-            for group, (list_name, slot) in rule.groups.items():
-                spoken = found.group(group)
-                if spoken is None:
-                    continue
-                value, problem = self.lists[list_name].value_of(spoken.strip())
-                if problem:
-                    break
-                slots[slot] = value
-            if problem:
-                out_of_range = out_of_range or problem
-                continue
-            return rule.intent, slots
+            result = self._match_rule(rule, words)
+            if isinstance(result, dict):
+                return rule.intent, result
+            out_of_range = out_of_range or result
         return out_of_range or f"no command matches {words!r}"
+
+    def interpretations(self, words: str) -> list[tuple[str, dict[str, Any], Rule]]:
+        """Every rule that accepts ``words``, with its reading: more than one distinct reading is an ambiguity."""
+        readings = []
+        for rule in self.rules:
+            result = self._match_rule(rule, words)
+            if isinstance(result, dict):
+                readings.append((rule.intent, result, rule))
+        return readings
+
+    def _match_rule(self, rule: Rule, words: str) -> dict[str, Any] | str | None:
+        """The slots if ``rule`` accepts ``words``; a reason if it fits but an amount is out of range."""
+        found = rule.regex.fullmatch(words + " ")  # type: ignore[union-attr]
+        if found is None:
+            return None
+        slots = dict(rule.defaults)
+        for group, (list_name, slot) in rule.groups.items():
+            spoken = found.group(group)
+            if spoken is None:
+                continue
+            value, problem = self.lists[list_name].value_of(spoken.strip())
+            if problem:
+                return problem
+            slots[slot] = value
+        return _ordered(slots)
 
     def stop_word(self, words: str) -> str | None:
         """The stop intent named by any stop word in ``words``; emergency wins over plain stop."""
@@ -449,7 +464,7 @@ class Grammar:
             before, after = self._random_fillers(rng)
             words = before + words + after
             sentence = " ".join(words)
-            found.setdefault(sentence, Intent(rule.intent, {**rule.defaults, **slots}, 1.0, sentence))
+            found.setdefault(sentence, Intent(rule.intent, _ordered({**rule.defaults, **slots}), 1.0, sentence))
         return list(found.items())
 
     def sentences_for_corpus(self, n: int = 100, seed: int = 0, fillers: bool = False) -> list[tuple[str, Intent]]:
@@ -471,7 +486,7 @@ class Grammar:
                 before, after = self._random_fillers(rng)
                 words = before + words + after
             sentence = " ".join(words)
-            found.setdefault(sentence, Intent(rule.intent, {**rule.defaults, **slots}, 1.0, sentence))
+            found.setdefault(sentence, Intent(rule.intent, _ordered({**rule.defaults, **slots}), 1.0, sentence))
         return list(found.items())
 
     def _random_fillers(self, rng: random.Random) -> tuple[list[str], list[str]]:
@@ -484,7 +499,7 @@ class Grammar:
             pairs = list(self._expand(rule.tree, representative=True))
         else:
             pairs = [self._random(rule.tree, rng) for _ in range(per_rule)]
-        return [(words, {**rule.defaults, **slots}) for words, slots in pairs]
+        return [(words, _ordered({**rule.defaults, **slots})) for words, slots in pairs]
 
     def _count_representative(self, node: Node) -> int:
         if isinstance(node, ListRef):
@@ -559,6 +574,12 @@ class Grammar:
                 spoken, value = numbers.int_to_words(number), slot_list.number_value(number)
             return spoken.split(), {node.slot: value}
         return self._random(self.expansions[node.name], rng)
+
+
+def _ordered(slots: Mapping[str, Any]) -> dict[str, Any]:
+    """Slots in SLOT_ORDER, so output reads the same whichever template matched."""
+    rank = {name: index for index, name in enumerate(SLOT_ORDER)}
+    return dict(sorted(slots.items(), key=lambda item: rank.get(item[0], len(rank))))
 
 
 # --------------------------------------------------------------------------- JSGF numbers
@@ -671,6 +692,7 @@ class _Builder:
 
     def __init__(self) -> None:
         self.lists: dict[str, SlotList] = {}
+        self.list_sources: dict[str, str] = {}
         self.expansion_text: dict[str, tuple[str, str, str]] = {}   # name -> (template, source, doc)
         self.groups: list[tuple[str, dict, str, str, bool]] = []     # (intent, group, where, doc, user)
         self.prefixes: list[str] = []
@@ -754,6 +776,7 @@ class _Builder:
                 raise self.fail(source, where, f"unknown key {sorted(unknown)[0]!r} "
                                 f"(expected {', '.join(sorted(_LIST_KEYS))})", sorted(unknown)[0])
             existing = self.lists.get(name)
+            self.list_sources[name] = source
             if "values" in spec:
                 values = self._values(spec["values"], source, where)
                 if existing is not None and existing.values is None:
@@ -850,6 +873,7 @@ class _Builder:
             sources=self.sources,
         )
         self._check_references(grammar)
+        self._check_normalized_words(grammar)
         for rule in grammar.rules:
             self._check_slots(grammar, rule)
             _compile(grammar, rule)
@@ -876,6 +900,23 @@ class _Builder:
         for rule in grammar.rules:
             source, where = rule.source.rsplit(": ", 1)
             check(rule.tree, source, where, rule.template, ())
+
+    def _check_normalized_words(self, grammar: Grammar) -> None:
+        """A word that [normalize] rewrites could never be matched: say which and what to write instead."""
+        places = [(rule.tree, *rule.source.rsplit(": ", 1), rule.template) for rule in grammar.rules]
+        places += [(grammar.expansions[name], source, where, text)
+                   for name, (text, source, where) in self.expansion_text.items()]
+        for tree, source, where, text in places:
+            for node in _walk(tree):
+                if isinstance(node, Word) and grammar.normalize(node.text) != node.text:
+                    raise self.fail(source, where, f"the word {node.text!r} is rewritten by [normalize] to "
+                                                   f"{grammar.normalize(node.text)!r}; write that instead", text)
+        for slot_list in grammar.lists.values():
+            for spoken in slot_list.values or {}:
+                if grammar.normalize(spoken) != spoken:
+                    source = self.list_sources[slot_list.name]
+                    raise self.fail(source, f"lists.{slot_list.name}.values", f"{spoken!r} is rewritten by "
+                                    f"[normalize] to {grammar.normalize(spoken)!r}; write that instead", spoken)
 
     def _check_slots(self, grammar: Grammar, rule: Rule) -> None:
         """Every way through a template must give a canonical intent exactly its slots, with valid values."""
