@@ -109,6 +109,7 @@ class Engine:
         script: str | Path | None = None,
         listen: str | None = None,
         interactive: bool = True,
+        sim_options: dict[str, Any] | None = None,
     ) -> None:
         if config is None:
             config = _default_config()
@@ -120,6 +121,7 @@ class Engine:
         self.wav_files = tuple(Path(p) for p in wav_files)
         self.script = Path(script) if script else None
         self._listen_mode = listen if listen is not None else str(_cfg(config, "voice.listen", "off"))
+        self._sim_options = dict(sim_options or {})  # e.g. {"debug": True}: tests read armsim's own pulses
         self._interactive = interactive  # False in headless runs: no spoken replies on "auto"
         self._bus = EventBus()
         self._state = ArmState()
@@ -302,7 +304,7 @@ class Engine:
                 from console.link.virtual import start_sim
 
                 baud = _cfg(self.config, "link.baud", None)
-                self._sim_arm = await asyncio.to_thread(start_sim, None, baud)
+                self._sim_arm = await asyncio.to_thread(start_sim, None, baud, **self._sim_options)
             except Exception as err:  # noqa: BLE001 - UserError or a missing build: tell the operator
                 self._fail(f"cannot start the simulated arm: {err}")
                 return False

@@ -1,0 +1,75 @@
+"""Speech through the engine: real WAV clips (espeak-ng / flite) -> the real pocketsphinx recognizer ->
+intents -> the real simulated arm. The stop word must act on a *partial* result, before the utterance ends.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from tests.fixtures.engine import board_pulses, make_engine  # noqa: F401 - fixture
+from tests.helpers import require_tool
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture
+def espeak_clip(clips):
+    require_tool("espeak-ng")
+    return lambda text: clips.clip(text, voice="espeak:en-us")
+
+
+async def test_emergency_stop_from_a_partial_result_interrupts_a_move(make_engine, espeak_clip, clips) -> None:
+    clip = espeak_clip("emergency stop")
+    engine, rec = await make_engine()
+    await engine.play_wav(clips.silence(0.3), realtime=False)  # the recognizer is loaded before the move
+    assert engine.set_speed(20)
+    motion = engine.jog("base", 80.0)  # a long move: about 3.5 s at 20 % speed
+    await rec.wait_for(lambda e: e.type == "frame")
+    played = asyncio.create_task(engine.play_wav(clip, realtime=True))
+
+    estop = await rec.wait_for(lambda e: e.type == "estop", timeout=20)
+    assert estop.data["source"] == "voice"
+    assert await motion is False
+    await played
+    # It acted on a partial: the stop came before the utterance's final result.
+    finals = [e for e in rec.of("transcript") if e.data["kind"] == "final"]
+    assert finals and finals[0].t > estop.t
+    partials_before = [e for e in rec.of("transcript") if e.data["kind"] == "partial" and e.t <= estop.t + 0.001]
+    assert partials_before or rec.events.index(estop) < rec.events.index(finals[0])
+    # Within a frame or two: setpoints sent after the e-stop.
+    late = [e for e in rec.of("frame") if e.t > estop.t]
+    assert len(late) <= 2
+    assert engine.state.estopped
+    base_deg = engine.state.joints[0]
+    assert 0.0 < base_deg < 80.0  # stopped on the way
+    # The firmware holds where it was stopped.
+    first = await board_pulses(engine)
+    await asyncio.sleep(0.2)
+    assert await board_pulses(engine, settle_s=0) == first
+    assert first[engine.model.joint("base").channel] == engine.state.pulses_us["base"]
+
+
+async def test_a_spoken_command_flows_to_transcript_and_intent(make_engine, clips) -> None:
+    engine, rec = await make_engine()
+    assert await engine.play_wav(clips.clip("open the gripper"), realtime=False)
+    final = next(e for e in rec.of("transcript") if e.data["kind"] == "final")
+    assert "open the gripper" in final.data["text"]
+    intent = rec.last("intent")
+    assert intent is not None and intent.data["name"] == "gripper"
+    assert intent.data["slots"] == {"action": "open"} and intent.data["source"] == "voice"
+    assert engine.state.last_final["text"] == final.data["text"]
+    assert engine.state.voice_available
+
+
+async def test_speech_that_is_not_a_command_never_moves_the_arm(make_engine, clips) -> None:
+    engine, rec = await make_engine()
+    before = list(engine.state.joints)
+    await engine.play_wav(clips.clip("the weather is lovely in the mountains today"), realtime=False)
+    assert rec.of("frame") == []
+    assert engine.state.joints == tuple(before)
+    finals = [e for e in rec.of("transcript") if e.data["kind"] == "final"]
+    # Either nothing was finalized, or what was heard was refused with a reason: never an executed intent.
+    if finals:
+        assert rec.of("rejected"), "a final that is not a command must be refused with a reason"
