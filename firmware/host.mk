@@ -34,15 +34,23 @@ $(HOSTBUILD)/fuzz_parser: host/fuzz_parser.c $(CORE_SRC) $(CORE_HDR) host.mk
 	$(FUZZ_CC) $(CORE_WARN) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 		-o $@ host/fuzz_parser.c $(CORE_SRC)
 
+# The fuzz run goes first so that the unit test runner's "N passed, N failed"
+# is the last line of the output.
 test: $(HOSTBUILD)/test_core $(BUILD)/armsim
-	$(HOSTBUILD)/test_core
 	$(MAKE) --no-print-directory fuzz
+	$(HOSTBUILD)/test_core
 
-# The generated corpus stays in build/; only the small seed corpus is in git.
+# The generated corpus and any crash files stay in build/; only the small seed
+# corpus (host/fuzz_seeds) is in git. The full libFuzzer log is in fuzz.log.
 fuzz: $(HOSTBUILD)/fuzz_parser
 	@mkdir -p $(HOSTBUILD)/fuzz_corpus
-	$(HOSTBUILD)/fuzz_parser -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
-		-max_len=512 $(HOSTBUILD)/fuzz_corpus host/fuzz_seeds
+	@echo "fuzz: $(FUZZ_SECONDS) s of libFuzzer on the byte parser (log: $(HOSTBUILD)/fuzz.log)"
+	@if $(HOSTBUILD)/fuzz_parser -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -max_len=512 \
+		-artifact_prefix=$(HOSTBUILD)/ $(HOSTBUILD)/fuzz_corpus host/fuzz_seeds \
+		> $(HOSTBUILD)/fuzz.log 2>&1; then \
+		echo "fuzz: $$(sed -n 's/^stat::number_of_executed_units: *//p' $(HOSTBUILD)/fuzz.log) inputs," \
+		     "no crash, no sanitizer report, every pulse within its limits"; \
+	else tail -40 $(HOSTBUILD)/fuzz.log; echo "fuzz: FAILED (reproducer in $(HOSTBUILD)/)"; exit 1; fi
 
 host-clean:
 	rm -rf $(HOSTBUILD) $(BUILD)/armsim
