@@ -6,10 +6,4 @@
 #   make toolchain   the SDCC pic16 port, built once and cached (pic.mk)
 .DEFAULT_GOAL := all
 
-include host.mk
--include pic.mk
-
-ifeq ($(wildcard pic.mk),)
-all: virtual
-	@echo "pic.mk is not there yet: built only the host simulated arm"
-endif
+include host.mk pic.mk

@@ -79,7 +79,7 @@ size: $(PIC_HEX)
 	@$(PYTHON) pic/size.py $(PIC_HEX) $(PIC_OUT)/armfw.map
 
 sim: $(PIC_HEX)
-	$(PYTHON) sim/run.py --build $(CURDIR)/$(PIC_OUT) --gpsim $(GPSIM)
+	nice $(PYTHON) sim/run.py --build $(CURDIR)/$(PIC_OUT) --gpsim $(GPSIM) --baud $(BAUD)
 
 pic-clean:
 	rm -rf $(BUILD)/pic-* $(DEV_DIR) $(BUILD)/armfw.*

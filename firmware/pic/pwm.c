@@ -6,10 +6,12 @@
  * sorted by width; equal widths share one falling edge.  An edge closer than
  * PWM_SPIN_LIMIT cycles to the previous one cannot use a fresh compare match
  * (the ISR would still be running), so the ISR busy-waits for it with a
- * 3-cycle loop; its position is then exact to +-1.5 cycles, except that an
- * edge less than PWM_SPIN_FIRST+3 cycles (2.3 us) after a compare-fired one
- * is either merged with it or placed at 2.3 us, whichever is nearer (worst
- * case 1.15 us, only when two widths differ by 1.1-1.2 us).
+ * 3-cycle loop; its position is then exact to +-1.5 cycles.  An edge closer
+ * than the shortest spin (PWM_SPIN_FIRST+3 = 2.4 us after a compare-fired
+ * edge, PWM_SPIN_CHAIN+3 = 1.6 us after a spin-fired one) shares the previous
+ * edge when that is nearer; two compare-fired widths 1.1-1.2 us apart share
+ * one edge at their midpoint.  Worst case error: 1.0 us, and only when widths
+ * are within 2.4 us of each other; otherwise every edge is exact to +-0.2 us.
  */
 #include <stdint.h>
 #include "pic18f452.h"
@@ -20,7 +22,7 @@
 #define F_FRAME 0x04
 
 /* keep in sync with pwm_isr.asm (measured in gpsim: firmware/sim) */
-#define PWM_SPIN_FIRST 20
+#define PWM_SPIN_FIRST 21
 #define PWM_SPIN_CHAIN 13
 #define PWM_SPIN_LIMIT 80       /* compare path needs < 60 cycles incl. latency */
 #define PWM_FILLER     50000U   /* three fillers + remainder complete the frame */
@@ -76,7 +78,19 @@ static void build(uint8_t *t, const uint16_t *us)
         g = T - t_act;                  /* sorted: >= 0 up to one rounding */
         base = prev_spin ? PWM_SPIN_CHAIN : PWM_SPIN_FIRST;
         if ((int16_t)g <= 0 || 2U * g <= base + 3U) {
-            r[3] = latb;                /* nearer to the previous edge: share it */
+            /* nearer to the previous edge than the shortest spin: share it */
+            if (!prev_spin && g > 10) {
+                /* more than 1 us apart: move the shared (compare-fired) edge
+                 * to the midpoint so neither channel is off by more than
+                 * g/2 <= 0.6 us; the record before r holds its delta */
+                uint8_t h = (uint8_t)(g / 2U);
+                d = (uint16_t)(r[1 - REC] | ((uint16_t)r[2 - REC] << 8)) + h;
+                r[1 - REC] = (uint8_t)d;
+                r[2 - REC] = (uint8_t)(d >> 8);
+                t_cc += h;
+                t_act += h;
+            }
+            r[3] = latb;
             continue;
         }
         if (g < PWM_SPIN_LIMIT) {

@@ -18,7 +18,8 @@
 ;   [3] latb   the LATB value written when this event fires
 ;
 ; Edge-to-edge cycle counts of the SPIN path (used by pwm.c, verified in gpsim):
-;   after a compare-fired edge:  PWM_SPIN_FIRST + 3*count
+;   after a compare-fired edge:  PWM_SPIN_FIRST + 3*count  (21: the movff edge
+;                                writes in its 2nd cycle)
 ;   after a spin-fired edge:     PWM_SPIN_CHAIN + 3*count
 ;
 ; Saves FSR0 by hand; WREG, STATUS and BSR are restored by retfie FAST (the
