@@ -202,14 +202,14 @@ def test_watchdog_holds_and_reports_trip(port):
 def test_pacing_at_9600_baud(sim_arm_factory):
     arm = sim_arm_factory(baud=9600)
     with serial.Serial(arm.path, 9600, timeout=3) as port:
-        requests = b"".join(frame(i, STATUS_REQ) for i in range(5))  # 35 bytes out
+        requests = b"".join(frame(i, STATUS_REQ) for i in range(5))  # 5 x 6 bytes out
         t0 = time.monotonic()
         port.write(requests)
         reply = port.read(5 * 46)  # 230 bytes back
         elapsed = time.monotonic() - t0
     assert len(reply) == 230
-    # the first reply starts after one 7-byte request; then 230 bytes at 960 B/s
-    expected = (7 + 230) / 960
+    # the first reply starts after one 6-byte request; then 230 bytes at 960 B/s
+    expected = (6 + 230) / 960
     assert expected * 0.9 <= elapsed <= expected + 0.25, (elapsed, expected)
 
 
