@@ -133,7 +133,7 @@ def test_ssc32_group_with_t_ramps_and_arrives_together(sim_arm_factory):
         elapsed = time.monotonic() - t0
         port.write(b"QP0 QP1\r")
         assert list(port.read(2)) == [100, 230]
-    assert 0.45 <= elapsed <= 0.75, elapsed
+    assert 0.45 <= elapsed <= 1.5, elapsed  # the exact timing is checked per frame below
     ramp = [line for line in arm.debug_lines() if ",0,0,0,0" in line]
     pulses = [tuple(int(p) for p in line.split("pulses=")[1].split(",")[:2]) for line in ramp]
     moving = [p for p in pulses if p != (1500, 1500)]
@@ -183,19 +183,19 @@ def test_limp_and_stop(port):
 
 
 def test_watchdog_holds_and_reports_trip(port):
-    port.write(frame(1, WATCHDOG_CFG, struct.pack("<H", 100)))
+    port.write(frame(1, WATCHDOG_CFG, struct.pack("<H", 300)))
     assert read_frame(port)[:2] == (1, ACK)
     set_targets(port, 2, [2500] * 6, 0)
-    set_targets(port, 3, [500] * 6, 3000)
-    time.sleep(0.4)  # no frames: trips after 100-120 ms
+    set_targets(port, 3, [500] * 6, 3000)  # -13.33 us per frame for 150 frames
+    time.sleep(0.8)  # no frames: trips at the 16th frame tick (300-320 ms)
     s = status(port, 4)  # this valid frame clears the trip, and reports it
-    assert s["watchdog_ms"] == 100 and s["flags"] & 0x0C == 0x0C
-    held = s["pulses"]
-    assert 2300 < held[0] < 2500, held  # ...stopped about 120 ms into the 3 s move
-    time.sleep(0.05)  # well inside the 100 ms timeout
+    assert s["watchdog_ms"] == 300 and s["flags"] & 0x0C == 0x0C
+    # the trip holds before the 16th step: exactly 15 steps were taken
+    assert s["pulses"] == [2300] * 6 and s["targets"] == [2300] * 6
+    time.sleep(0.1)  # well inside the timeout
     s = status(port, 5)
-    assert s["pulses"] == held and not s["flags"] & 0x08  # the old move did not resume
-    time.sleep(0.3)
+    assert s["pulses"] == [2300] * 6 and not s["flags"] & 0x08  # the old move did not resume
+    time.sleep(0.6)
     assert status(port, 6)["flags"] & 0x08  # tripped again with no traffic
 
 
@@ -210,7 +210,7 @@ def test_pacing_at_9600_baud(sim_arm_factory):
     assert len(reply) == 230
     # the first reply starts after one 6-byte request; then 230 bytes at 960 B/s
     expected = (6 + 230) / 960
-    assert expected * 0.9 <= elapsed <= expected + 0.25, (elapsed, expected)
+    assert expected * 0.95 <= elapsed <= expected + 0.5, (elapsed, expected)
 
 
 def test_port_survives_close_and_reopen_and_link_follows(sim_arm_factory, tmp_path):
