@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from console.errors import UserError
 from console.events import Event, EventBus
 from console.state import JOINTS, ArmState, TipState
 
@@ -210,7 +211,10 @@ class Engine:
             return
         self._stopping = True
         self._drop_queued("the console is shutting down")
+        was_moving = self._motion is not None and not self._motion.done()
         await self._halt_motion()
+        if was_moving:
+            self.emit("stopped", source="shutdown")
         if self._pending is not None and not self._pending.answer.done():
             self._pending.answer.set_result(False)
         if self._voice is not None:
@@ -553,10 +557,7 @@ class Engine:
             self._spawn(self.set_listening(str(mode)))
             return True
         if name == "speed":
-            if "percent" in slots:
-                return self.set_speed(int(slots["percent"]))
-            step = 25 if slots.get("change") == "faster" else -25
-            return self.set_speed(self._state.speed_percent + step)
+            return self._speak_speed(intent, source, text)
         if name == "status":
             self.emit("status", **self._state.to_json())
             return True
@@ -761,6 +762,18 @@ class Engine:
         self._publish_state()
         return True
 
+    def _speak_speed(self, intent: Any, source: str, text: str) -> bool:
+        """A spoken speed change: the planner's ladder (faster/slower) and bounds, then set_speed."""
+        from console.arm.planner import apply_speed
+
+        result = apply_speed(self.limits, intent)
+        if _is_rejection(result):
+            self._reject(text, result.reason, source)
+            return False
+        limits, reply = result
+        self._say(reply)
+        return self.set_speed(int(round(limits.speed_scale * 100)))
+
     def _key_intent(self, text: str, name: str, slots: dict[str, Any]) -> asyncio.Future[bool]:
         done = self._future()
         intent = _make_intent(name, slots, text)
@@ -879,8 +892,9 @@ class Engine:
             self._record_plan(plan)
             return True
         self._record_plan(plan)
-        if getattr(plan, "needs_confirmation", False):
-            reason = str(getattr(plan, "confirmation_reason", "") or plan.description)
+        question = getattr(plan, "needs_confirmation", None)
+        if question:
+            reason = question if isinstance(question, str) else plan.description
             if not await self._ask(reason):
                 self._reject(cmd.text, "not confirmed", cmd.source)
                 return False
@@ -926,7 +940,8 @@ class Engine:
         return _make_plan_from(Plan, [], f"saved the current pose as {name!r}")
 
     def _record_plan(self, plan: Any) -> None:
-        steps = [getattr(s, "label", str(s)) for s in _plan_steps(plan)]
+        every = plan.all_steps() if hasattr(plan, "all_steps") else _plan_steps(plan)
+        steps = [getattr(s, "label", str(s)) for s in every]
         self._state.last_plan = {"description": plan.description, "steps": steps}
         self.emit("plan", description=plan.description, steps=steps)
 
@@ -952,14 +967,20 @@ class Engine:
         task = asyncio.create_task(self._run_executor(plan), name=f"motion {cmd.text}")
         final = _final_joints(plan)
         self._begin_motion(task, cmd.source, final)
+        refused: str | None = None
         try:
             completed = await asyncio.shield(task)
         except asyncio.CancelledError:
             if not task.done():
                 raise
             completed = False
+        except UserError as err:  # execution.UnsafePlan: the executor's last gate refused it, nothing moved
+            completed, refused = False, str(err)
         finally:
             self._end_motion(task)
+        if refused is not None:
+            self._reject(cmd.text, refused, cmd.source)
+            return False
         await self._settle_wire()
         if completed and final is not None and self._motion is task:
             self._state.joints = tuple(final)
@@ -1270,9 +1291,9 @@ def _as_dict(obj: Any) -> dict[str, Any]:
 
 
 def _is_rejection(result: Any) -> bool:
-    return result is not None and type(result).__name__ == "Rejection" or hasattr(result, "reason") and not hasattr(
-        result, "steps"
-    ) and not hasattr(result, "slots")
+    from console.voice.intents import Rejection
+
+    return isinstance(result, Rejection)
 
 
 def _is_plan(obj: Any) -> bool:
@@ -1284,6 +1305,9 @@ def _plan_steps(plan: Any) -> list[Any]:
 
 
 def _final_joints(plan: Any) -> list[float] | None:
+    """Where the plan ends (None for a plan that loops until stopped: it has no end)."""
+    if getattr(plan, "loop_steps", None):
+        return None
     steps = _plan_steps(plan)
     for step in reversed(steps):
         traj = getattr(step, "trajectory", None)

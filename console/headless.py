@@ -119,13 +119,17 @@ async def run_headless(
     out: TextIO | None = None,
     skip_types: frozenset[str] = frozenset(),
     on_engine: Callable[[Engine], None] | None = None,
+    engine_options: dict[str, Any] | None = None,
 ) -> int:
     """Run one headless session; returns the exit status."""
     lines = read_script(script) if script is not None else []
     for wav in wav_files:
         if not wav.is_file():
             raise UserError(f"{wav}: no such WAV file")
-    engine = Engine(config, port=port, sim=sim, wav_files=wav_files, script=script, listen=listen, interactive=False)
+    engine = Engine(
+        config, port=port, sim=sim, wav_files=wav_files, script=script, listen=listen, interactive=False,
+        **(engine_options or {}),
+    )
     engine.subscribe(JsonPrinter(out, skip_types))
     if on_engine is not None:
         on_engine(engine)
