@@ -102,11 +102,18 @@ class SimArm:
             self.debug_lines.append(raw.decode("utf-8", "replace").rstrip())
 
 
-def start_sim(link_path: str | os.PathLike | None = None, baud: int | None = None, debug: bool = False) -> SimArm:
+def start_sim(
+    link_path: str | os.PathLike | None = None,
+    baud: int | None = None,
+    debug: bool = False,
+    capture_debug: bool = True,
+) -> SimArm:
     """Start ``armsim`` and wait for its pty path. Raises UserError when it is not built or fails to start.
 
     ``link_path`` makes a stable symlink to the pty (restart with the same path and clients reconnect);
     ``baud`` paces the simulated wire at baud/10 bytes/s (armsim's default is 115200; 0 = unpaced).
+    ``debug`` makes armsim print its pulse lines; they are collected in ``SimArm.debug_lines`` unless
+    ``capture_debug`` is False, in which case they go to our own stderr.
     """
     binary = armsim_path()
     if not binary.exists():
@@ -125,7 +132,7 @@ def start_sim(link_path: str | os.PathLike | None = None, baud: int | None = Non
         argv,
         stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE if debug else None,
+        stderr=subprocess.PIPE if debug and capture_debug else None,
     )
     assert process.stdout is not None
     ready, _, _ = select.select([process.stdout], [], [], START_TIMEOUT_S)

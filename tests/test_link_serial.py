@@ -1,0 +1,209 @@
+"""ArmLink against the real simulated arm (firmware/build/armsim) over a real pty.
+
+Nothing here is mocked: the bytes go through pyserial, a Linux pty and the firmware's C core, and the
+pulses are read back through the firmware's own STATUS reply (and its --debug pulse trace).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+
+import pytest
+
+from console.errors import UserError
+from console.link import protocol
+from console.link.serial_link import ArmLink, LinkState
+
+pytestmark = pytest.mark.timeout(60)
+
+A = [1000, 1200, 1400, 1600, 1800, 2000]
+B = [2000, 1800, 1600, 1400, 1200, 1000]
+
+
+@contextlib.asynccontextmanager
+async def running(url: str, **options) -> AsyncIterator[ArmLink]:
+    link = ArmLink(url, options.pop("baud", 115200), **options)
+    task = asyncio.create_task(link.run())
+    try:
+        await link.wait_state(LinkState.UP, timeout=5)
+        yield link
+    finally:
+        await link.close()
+        await task
+
+
+async def settled_status(link: ArmLink, timeout: float = 5.0) -> protocol.Status:
+    """Status once the board reports no motion."""
+    deadline = asyncio.get_running_loop().time() + timeout
+    while True:
+        status = await link.request_status()
+        if not status.moving or asyncio.get_running_loop().time() > deadline:
+            return status
+        await asyncio.sleep(0.05)
+
+
+async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with running(arm.path) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        status = await settled_status(link)
+        assert list(status.pulses) == A and list(status.targets) == A
+        assert link.wire_pulses == A and link.current_targets == A
+        # The watchdog was configured at connect, as [link] watchdog_ms says.
+        assert status.watchdog_enabled and status.watchdog_ms == 500
+        assert status.version_text == "1.0.0" == link.version
+        assert status.crc_errors == 0 and status.other_errors == 0
+        stats = link.stats
+        assert stats.acks >= 2 and stats.timeouts == 0 and stats.retries == 0
+        assert stats.rtt_p50_ms is not None and stats.rtt_p95_ms >= stats.rtt_p50_ms > 0
+        assert stats.bytes_out > 0 and stats.bytes_in > 0 and stats.frames_in >= stats.acks
+    await asyncio.sleep(0.05)
+    lines = arm.debug_lines()
+    assert lines and lines[-1].endswith("pulses=" + ",".join(map(str, A)))
+
+
+async def test_a_timed_move_interpolates_on_the_board(sim_arm_factory):
+    arm = sim_arm_factory()
+    async with running(arm.path) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        link.send_targets(B, 600)
+        await link.wait_idle()
+        await asyncio.sleep(0.2)
+        mid = await link.request_status()
+        assert mid.moving and list(mid.targets) == B
+        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, mid.pulses))
+        final = await settled_status(link)
+        assert list(final.pulses) == B
+
+
+async def test_stop_preempts_a_queued_move(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with running(arm.path) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        link.send_targets(B, 2000)  # a slow move starts
+        await link.wait_idle()
+        await asyncio.sleep(0.3)
+        link.send_targets(A, 0)  # queued behind nothing yet ...
+        link.stop()  # ... and the stop takes its place in the same instant
+        assert link.current_targets is None
+        await link.wait_idle()
+        first = await link.request_status()
+        await asyncio.sleep(0.3)
+        second = await link.request_status()
+        assert not second.moving
+        assert list(second.pulses) == list(first.pulses) == list(second.targets), "the arm holds where it stopped"
+        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, second.pulses)), "stopped mid-move"
+        assert link.wire_pulses == B, "the queued move never reached the wire"
+        assert link.stats.coalesced == 0
+
+
+async def test_stop_goes_before_a_setpoint_asked_after_it(sim_arm_factory):
+    arm = sim_arm_factory()
+    async with running(arm.path) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        link.stop()
+        link.send_targets(B, 0)  # resume after the stop: must win, being newer
+        await link.wait_idle()
+        assert list((await settled_status(link)).pulses) == B
+
+
+async def test_setpoints_coalesce_latest_wins(sim_arm_factory):
+    arm = sim_arm_factory(baud=9600)
+    async with running(arm.path, baud=9600) as link:
+        for i in range(50):  # far faster than 9600 baud can carry
+            link.send_targets([1000 + 10 * i] * 6, 0)
+        await link.wait_idle()
+        assert link.stats.coalesced > 0
+        status = await settled_status(link)
+        assert list(status.pulses) == [1490] * 6
+        assert link.stats.frames_out < 50
+
+
+async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with running(arm.path, watchdog_ms=200) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        link.send_targets(B, 3000)
+        await link.wait_idle()
+        await asyncio.sleep(0.5)  # heartbeats keep the slow move going
+        alive = await link.request_status()
+        assert alive.moving and list(alive.targets) == B and alive.watchdog_ms == 200
+        link.heartbeats_paused = True
+        await asyncio.sleep(0.5)  # > 200 ms without a frame: the firmware must hold
+        # Read the trace before asking (a STATUS_REQ is a valid frame and feeds the watchdog again).
+        trace_before = arm.debug_lines()[-1]
+        await asyncio.sleep(0.2)
+        assert arm.debug_lines()[-1] == trace_before, "no output changed while the watchdog held"
+        held = await link.request_status()
+        assert not held.moving
+        assert list(held.targets) == list(held.pulses), "tripping holds: targets := current pulses"
+        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses))
+        assert trace_before.endswith("pulses=" + ",".join(map(str, held.pulses)))
+
+
+async def test_reconnects_after_the_arm_is_killed_and_restarted(sim_arm_factory, tmp_path):
+    link_path = tmp_path / "ttyARM"
+    arm = sim_arm_factory(link=link_path)
+    states: list[str] = []
+    async with running(str(link_path), on_event=lambda e: states.append(e.data.get("state"))) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        arm.process.kill()  # as abrupt as pulling the cable
+        arm.process.wait()
+        await link.wait_state(LinkState.DISCONNECTED, timeout=3)
+        await asyncio.sleep(0.3)  # some failed reopen attempts, nothing may crash
+        assert link.state == LinkState.DISCONNECTED
+        arm = sim_arm_factory(link=link_path)
+        await link.wait_state(LinkState.UP, timeout=5)
+        await link.wait_idle()
+        status = await settled_status(link)
+        assert list(status.pulses) == A, "the current targets are re-sent to the restarted board"
+        assert link.stats.reconnects == 1
+    assert "disconnected" in states and states.count("up") == 2
+
+
+async def test_a_missing_port_is_a_clear_error(tmp_path):
+    link = ArmLink(str(tmp_path / "no-such-tty"), 115200)
+    with pytest.raises(UserError) as err:
+        await link.run()
+    text = str(err.value)
+    assert "no-such-tty" in text and "armconsole ports" in text and "--sim" in text
+
+
+async def test_a_port_without_permission_names_the_dialout_group(tmp_path):
+    import os
+
+    if os.geteuid() == 0:
+        pytest.skip("root can open anything: no permission error to provoke")
+    path = tmp_path / "locked"
+    path.write_text("")
+    path.chmod(0)
+    link = ArmLink(str(path), 115200)
+    with pytest.raises(UserError) as err:
+        await link.run()
+    assert "dialout" in str(err.value) and str(path) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("code", "words"),
+    [(13, ["permission denied", "dialout", "--sim"]), (2, ["does not exist", "armconsole ports"]), (16, ["busy"])],
+)
+def test_open_errors_name_the_port_and_the_fix(code, words):
+    # pyserial's own exception, as serial_for_url raises it (we run as root here, so EACCES cannot be
+    # provoked for real; the test above does it where it can).
+    import serial
+
+    from console.link.serial_link import port_error
+
+    exc = serial.SerialException(code, f"could not open port /dev/ttyUSB0: [Errno {code}] ...")
+    text = str(port_error("/dev/ttyUSB0", exc))
+    assert "/dev/ttyUSB0" in text
+    for word in words:
+        assert word in text
