@@ -10,7 +10,10 @@ console/link/protocol.py, so the two implementations check each other.
 from __future__ import annotations
 
 import os
+import signal
+import socket
 import struct
+import subprocess
 import time
 
 import pytest
@@ -229,3 +232,66 @@ def test_port_survives_close_and_reopen_and_link_follows(sim_arm_factory, tmp_pa
         port.write(b"VER\r")
         assert port.read_until(b"\r").startswith(b"ARMFW")
     assert second.stop() == 0
+
+
+def test_burst_at_full_line_rate_loses_nothing(port):
+    # 100 SET_TARGETS back to back (2000 bytes, about 174 ms at 115200), then a burst of ASCII lines
+    frames = b"".join(
+        frame(i, SET_TARGETS, struct.pack("<7H", *[1000 + 10 * i] * 6, 0)) for i in range(100)
+    )
+    port.write(frames)
+    replies = [read_frame(port)[:2] for _ in range(100)]
+    assert replies == [(i, ACK) for i in range(100)]
+    assert status(port)["pulses"] == [1990] * 6
+    port.write(b"".join(b"#%dP%d\r" % (i % 6, 600 + i) for i in range(300)) + b"QP0 QP5\r")
+    assert list(port.read(2)) == [(600 + 294) // 10, (600 + 299) // 10]
+    s = status(port, 201)
+    assert s["frames_ok"] == 102 and s["ascii_errors"] == 0 and s["crc_errors"] == 0
+
+
+def test_fd_mode_on_a_socketpair_and_sigint(armsim_binary):
+    ours, theirs = socket.socketpair()
+    with ours:
+        proc = subprocess.Popen(
+            [str(armsim_binary), "--fd", str(theirs.fileno()), "--baud", "0"],
+            pass_fds=[theirs.fileno()],
+            stdout=subprocess.PIPE,
+        )
+        theirs.close()
+        try:
+            assert proc.stdout.readline().decode().strip() == f"fd:{proc.args[2]}"
+            ours.settimeout(2)
+            ours.sendall(b"#4P1700\rVER\rQP4\r")
+            got = b""
+            while len(got) < 13:
+                got += ours.recv(64)
+            assert got == b"ARMFW 1.0.0\r" + bytes([170])
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(5) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+
+
+def test_fd_mode_ends_on_eof(armsim_binary):
+    ours, theirs = socket.socketpair()
+    proc = subprocess.Popen(
+        [str(armsim_binary), "--fd", str(theirs.fileno())], pass_fds=[theirs.fileno()], stdout=subprocess.PIPE
+    )
+    theirs.close()
+    try:
+        proc.stdout.readline()
+        ours.close()  # nobody will ever talk to it again
+        assert proc.wait(5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
+def test_bad_arguments_are_refused(armsim_binary):
+    result = subprocess.run([str(armsim_binary), "--baud", "fast"], capture_output=True, text=True, timeout=5)
+    assert result.returncode == 2 and "bad argument" in result.stderr and "usage" in result.stderr
