@@ -99,6 +99,8 @@ class Result:
         starts = self.frame_starts(c0, c1)
         rows = []
         for s in starts:
+            if s + 30000 > c1:          # pulses may still be running at c1
+                continue
             row = []
             for ch in range(6):
                 w = [wid for r, wid in p[ch] if r == s]
@@ -111,6 +113,7 @@ class Scenario:
     def __init__(self, name, cod, workdir, baud=115200, gpsim="gpsim"):
         self.name, self.cod, self.workdir, self.baud, self.gpsim = name, cod, workdir, baud, gpsim
         self.now = 0            # cycles
+        self.busy_until = 0     # when the last queued byte has been received
         self.cmds = []
         self.marks = {}
 
@@ -129,18 +132,28 @@ class Scenario:
         return self.now
 
     def byte_cycles(self):
-        return 10 * 10000000 // self.baud          # 10 bits per byte
+        # gpsim 0.31's usart module sends back-to-back bytes 11 bit times apart
+        # (measured: 11450 cycles per byte at 9600), one more than 8N1 needs
+        return 11 * 10000000 // self.baud
 
     def send(self, data, label=None):
-        """Queue bytes now; returns (first_cycle, cycle when the last byte has arrived)."""
+        """Queue bytes now (they follow any still queued, back to back at line
+        rate); returns (first_cycle, cycle when the last byte has arrived)."""
         if isinstance(data, str):
             data = data.encode("ascii")
-        start = self.now
+        start = max(self.now, self.busy_until)
         if label:
             self.marks[label] = start
         for b in data:
             self.cmds.append("U1.tx = %d" % b)
-        return start, start + len(data) * self.byte_cycles()
+        self.busy_until = start + len(data) * self.byte_cycles()
+        return start, self.busy_until
+
+    def after(self, ms, reply_bytes=0):
+        """Wait until the sent bytes are in, plus ms, plus the time the board
+        needs to send reply_bytes at this baud rate."""
+        return self.until(max(self.now, self.busy_until) + int(ms * CYCLES_PER_MS)
+                          + reply_bytes * self.byte_cycles())
 
     def run(self):
         os.makedirs(self.workdir, exist_ok=True)

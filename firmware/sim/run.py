@@ -79,13 +79,12 @@ def sc_pulses(ctx, C):
     windows = []
     for ws in sets:
         s.send(group(ws))
-        s.wait_ms(60)                        # reply-free line, two frames to settle
+        s.after(60)                          # reply-free line, two frames to settle
         t0 = s.now
         s.wait_ms(100)                       # five frames on a quiet bus
         windows.append((ws, t0, s.now))
-    s.send(frame(7, MSG_STATUS_REQ))
-    t_st = s.now
-    s.wait_ms(20)
+    t_st, _ = s.send(frame(7, MSG_STATUS_REQ))
+    s.after(20, 46)
     r = s.run()
     all_starts = []
     for i, (ws, t0, t1) in enumerate(windows):
@@ -120,16 +119,15 @@ def sc_ramp(ctx, C):
     s = ctx.scenario("ramp")
     s.wait_ms(5)
     s.send(group(start))
-    s.wait_ms(100)
-    t_cmd = s.now
-    s.send(group(goal, t=1000))
-    s.wait_ms(300)
+    s.after(100)
+    _, t_cmd = s.send(group(goal, t=1000))
+    s.after(300)
     t_q1 = s.now
     s.send("Q\r")
-    s.wait_ms(1100)
+    s.after(1100)
     t_q2 = s.now
     s.send("Q\r")
-    s.wait_ms(100)
+    s.after(100, 1)
     r = s.run()
     rows = r.widths_per_frame(t_cmd - 2 * FRAME_CYCLES, s.now)
     mono, arrive, bad = True, {}, []
@@ -171,13 +169,13 @@ def sc_qp(ctx, C):
     s = ctx.scenario("qp")
     s.wait_ms(5)
     s.send(group(ws))
-    s.wait_ms(60)
+    s.after(60)
     t_q = s.now
     s.send("QP0 qp1 QP 2QP3QP4QP5\r")
-    s.wait_ms(20)
+    s.after(20, 6)
     t_v = s.now
     s.send("ver\r")
-    s.wait_ms(20)
+    s.after(20, 12)
     r = s.run()
     got = r.tx_between(t_q, t_v)
     want = bytes(w // 10 for w in ws)
@@ -191,12 +189,12 @@ def sc_clamp(ctx, C):
     s = ctx.scenario("clamp")
     s.wait_ms(5)
     s.send("#0P100#1P3000#2P499#3P2501#4P65535#5P01501\r")
-    s.wait_ms(60)
+    s.after(60)
     t0 = s.now
     s.wait_ms(45)
     t1 = s.now
     s.send(frame(1, MSG_SET, u16(50, 9000, 1, 60000, 2600, 400, 0)))
-    s.wait_ms(60)
+    s.after(60, 6)
     t2 = s.now
     s.wait_ms(45)
     r = s.run()
@@ -215,29 +213,29 @@ def sc_garbage(ctx, C):
     s = ctx.scenario("garbage")
     s.wait_ms(5)
     s.send(group(ws))
-    s.wait_ms(60)
+    s.after(60)
     t_g = s.now
     s.send(b"HELLO\r#9P1500\r#1X\r#2P\r\x01\x02\xff\x80zz\r#3P2000#\x1b\r")
     good = frame(5, MSG_SET, u16(2000, 2000, 2000, 2000, 2000, 2000, 0))
     bad = bytearray(good)
     bad[-1] ^= 0x40                                   # corrupt the CRC
-    s.wait_ms(20)
+    s.after(20)
     t_b = s.now
     s.send(bytes(bad))
-    s.wait_ms(20)
+    s.after(20, 7)
     t_b2 = s.now
     flipped = bytearray(good)
     flipped[6] ^= 0x01                                # corrupt a payload byte
     s.send(bytes(flipped))
-    s.wait_ms(20)
+    s.after(20, 7)
     t_l = s.now
     s.send(b"\xa5\xff\x01\x02")                       # LEN beyond the maximum
-    s.wait_ms(60)
+    s.after(60, 7)
     t_quiet = s.now
     s.wait_ms(45)
     t_ok = s.now
     s.send(good)
-    s.wait_ms(80)
+    s.after(80, 6)
     r = s.run()
     C.check("ASCII garbage gets no reply", r.tx_between(t_g, t_b) == b"", repr(r.tx_between(t_g, t_b)))
     for name, a, b in (("corrupted CRC", t_b, t_b2), ("corrupted payload", t_b2, t_l)):
@@ -262,20 +260,20 @@ def sc_watchdog(ctx, C):
     s = ctx.scenario("watchdog")
     s.wait_ms(5)
     s.send(frame(1, MSG_SET, u16(500, 500, 500, 500, 500, 500, 0)))
-    s.wait_ms(40)
+    s.after(40, 6)
     s.send(frame(2, MSG_WD, u16(200)))
-    s.wait_ms(10)
-    t_go, _ = s.send(frame(3, MSG_SET, u16(2500, 2500, 2500, 2500, 2500, 2000, 2000)))
-    s.wait_ms(700)
+    s.after(10, 6)
+    _, t_go = s.send(frame(3, MSG_SET, u16(2500, 2500, 2500, 2500, 2500, 2000, 2000)))
+    s.after(700, 6)
     t_st = s.now
     s.send(frame(4, MSG_STATUS_REQ))
-    s.wait_ms(10)
+    s.after(10, 46)
     t_hb = s.now
     s.send(frame(5, MSG_HB))
-    s.wait_ms(10)
+    s.after(10, 6)
     t_st2 = s.now
     s.send(frame(6, MSG_STATUS_REQ))
-    s.wait_ms(200)
+    s.after(20, 46)
     r = s.run()
     rows = r.widths_per_frame(t_go, s.now)
     ch0 = [(c, row[0]) for c, row in rows]
@@ -284,7 +282,7 @@ def sc_watchdog(ctx, C):
         if a != b:
             last_change = c1
     held = ch0[-1][1] if ch0 else None
-    after = (last_change - t_go) / MS if last_change else None
+    after = (last_change - t_go) / MS if last_change else None   # t_go: last byte of the last frame in
     C.check("watchdog stops motion after its 200 ms timeout",
             held is not None and 500 < held < 2500 and after is not None and 180 <= after <= 260,
             "held at %s us, last change %.0f ms after the last frame" % (held, after or -1))
@@ -305,20 +303,20 @@ def sc_burst(ctx, C):
     s = ctx.scenario("burst")
     s.wait_ms(5)
     s.send(group([1500] * 6))
-    s.wait_ms(40)
+    s.after(40)
     n = 80
     t0 = s.now
     data = b"".join(frame(i, MSG_HB) for i in range(n))
     _, t_end = s.send(data)
-    s.until(t_end + 30 * MS)
+    s.after(30, 12)
     t1 = s.now
     lines = 40
     text = b"".join(b"#%dP%dQP%d\r" % (i % 6, 1000 + 10 * i, i % 6) for i in range(lines))
     _, t_end2 = s.send(text)
-    s.until(t_end2 + 30 * MS)
+    s.after(30, 4)
     t2 = s.now
     s.send(frame(200, MSG_STATUS_REQ))
-    s.wait_ms(20)
+    s.after(20, 46)
     r = s.run()
     fr, other = parse_frames(r.tx_between(t0, t1))
     seqs = [f[0] for f in fr if f[1] == MSG_ACK and f[3]]
