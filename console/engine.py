@@ -153,8 +153,7 @@ class Engine:
         self._state_flush: asyncio.TimerHandle | None = None
         self._last_link_view: tuple[Any, ...] = ()
         self._last_link_event_t = 0.0
-        self._frame_times: list[float] = []  # send times of setpoints (benchmarks read it)
-        self.record_frame_times = False
+        self.confirm_timeout_s = CONFIRM_TIMEOUT_S  # a plan waiting for yes/cancel is cancelled after this
 
     # ------------------------------------------------------------------ listeners and state
 
@@ -331,6 +330,15 @@ class Engine:
             await self._adopt_board_pose()
         return True
 
+    async def _resync_after_stop(self) -> None:
+        """After a stop the board holds where its interpolation was, a little short of the last setpoint:
+        read that back so the state (and the next motion's start) is where the arm really is."""
+        await asyncio.sleep(0.05)
+        if self._link is None or self._state.moving or self._stopping:
+            return
+        await self._adopt_board_pose()
+        self._publish_state(now=True)
+
     async def _adopt_board_pose(self) -> None:
         """Start from where the board says the servos are, so the first move does not assume a pose.
 
@@ -347,6 +355,8 @@ class Engine:
         from console.arm import servo
 
         joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
+        if self._state.moving:
+            return  # a new motion started meanwhile: it owns the picture now
         if self._check_in_limits(joints):
             self._state.joints = self._state.targets = joints
             self._state.pulses_us = servo.pulses_by_joint(self.model, pulses)
@@ -577,6 +587,7 @@ class Engine:
         if first:
             self.emit("estop", source=source)
         self._publish_state()
+        self._spawn(self._resync_after_stop())
 
     def halt(self, source: str = "keyboard") -> None:
         """Plain "stop": hold where the arm is, drop queued commands, do not latch."""
@@ -584,6 +595,7 @@ class Engine:
         self._drop_queued("stopped")
         self.emit("stopped", source=source)
         self._publish_state()
+        self._spawn(self._resync_after_stop())
 
     def resume(self, source: str = "keyboard") -> bool:
         """Clear the e-stop latch so motion is accepted again (the arm stays where it is)."""
@@ -946,7 +958,7 @@ class Engine:
         self.emit("plan", description=plan.description, steps=steps)
 
     async def _ask(self, reason: str) -> bool:
-        timeout_s = float(_cfg(self.config, "safety.confirm_timeout_s", CONFIRM_TIMEOUT_S))
+        timeout_s = self.confirm_timeout_s
         answer: asyncio.Future[bool] = self._future()
         self._pending = _Pending(reason, answer, timeout_s)
         self._state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
@@ -1058,8 +1070,6 @@ class Engine:
         from console.arm import servo
 
         now = time.monotonic()
-        if self.record_frame_times:
-            self._frame_times.append(now)
         by_joint = {name: int(v) for name, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
         self._state.pulses_us = by_joint
         self._state.joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, list(pulses_by_channel)))

@@ -85,7 +85,9 @@ async def test_emergency_stop_latches_until_resume(make_engine) -> None:
     assert not await engine.submit_text("open the gripper", source="voice")
     assert "emergency" in rec.last("rejected").data["reason"]
     await asyncio.sleep(0.3)
+    # After the stop the state is where the firmware holds (its interpolation lags the last setpoint).
     assert (await board_pulses(engine))[engine.model.joint("base").channel] == engine.state.pulses_us["base"]
+    stopped_at = engine.state.joints[0]
 
     assert engine.resume("keyboard")
     assert await engine.jog("base", 1.0)
