@@ -70,7 +70,7 @@ CASES = [
     ("wave hello", "action", {"name": "wave"}),
     ("go home", "action", {"name": "home"}),
     ("park the arm", "action", {"name": "park"}),
-    ("nod", "action", {"name": "nod"}),
+    ("nod yes", "action", {"name": "nod"}),
     # speed {percent} | {change}
     ("set the speed to fifty percent", "speed", {"percent": 50}),
     ("speed 80%", "speed", {"percent": 80}),
@@ -140,6 +140,7 @@ def test_fillers_do_not_change_the_meaning(plain: str, padded: str) -> None:
     ("turn the base sideways", "no command matches"),
     ("move the elbow left", "no command matches"),          # the elbow bends up and down
     ("please", "no command matches 'please'"),
+    ("nod", "no command matches 'nod'"),                    # too close to "no" (cancel) to move the arm
     ("turn left thirty five", "no command matches"),        # an amount needs its unit
     ("turn the base left five hundred degrees", "amount 500 degrees is out of range (1 to 180 degrees)"),
     ("move up forty centimeters", "amount 40 centimeters is out of range (1 to 30 centimeters)"),
