@@ -15,16 +15,18 @@ What the engine sees is three calls and some read-only state:
 
 Two boards are spoken (``board=``):
 
-``binary`` -- the project's PIC firmware (``firmware/PROTOCOL.md``). Every frame is acknowledged. Up to
-``window`` frames may be unacknowledged at once. The rule that keeps retries from ever reordering motion: a
+``binary`` -- the project's PIC firmware (``firmware/PROTOCOL.md``). Every frame is acknowledged. Several
+frames may be unacknowledged at once: at most ``window``, and no more than ``max_in_flight_ms`` of wire time
+(but always ``MIN_IN_FLIGHT``, so the wire does not idle while ACKs travel back and the host wakes up). Bounding by wire time keeps a stop from
+queueing behind a long train of setpoints at 9600 baud, while 115200 still gets a deep enough pipe to run at
+full speed. The rule that keeps retries from ever reordering motion: a
 motion frame (targets, stop, limp) that times out is resent, with the same SEQ so the board's duplicate
 check drops it if it had in fact arrived, only if it is still the newest frame on the wire; if a newer motion
 frame followed, the old one is obsolete and dropped. Keep-alive frames (heartbeat, status request) are never
 sent while a motion frame awaits its ACK, and are not retried (the next one is due soon anyway). After
 ``retries`` failed resends the link reports DEGRADED and a motion message goes back to the queue as a fresh
 frame, so a stop is never given up on. The ACK deadline is ``ack_timeout_ms`` plus the wire time of the bytes
-still ahead of the frame: at 9600 baud a full window is 160 ms of wire, and a fixed 40 ms would only count
-the queue as timeouts.
+still ahead of the frame (and their replies): a fixed 40 ms would count a busy 9600 baud queue as timeouts.
 
 ``ssc32`` -- a stock Lynxmotion SSC-32, which never acknowledges. Moves are confirmed by polling: ``Q`` until
 it answers "done", then ``QP`` for every channel, compared with the targets to the board's 10 us resolution.
@@ -59,6 +61,7 @@ DEGRADED_HOLD_S = 1.0  # a fault keeps the link DEGRADED this long after the las
 RECONNECT_MIN_S = 0.1
 RECONNECT_MAX_S = 2.0
 READ_TIMEOUT_S = 0.05
+MIN_IN_FLIGHT = 3  # frames always allowed in flight, whatever the baud rate
 
 
 class LinkState(str, Enum):
@@ -210,7 +213,8 @@ class ArmLink:
         watchdog_ms: int = 500,
         status_poll_ms: int = 250,
         stream_hz: int = 50,
-        window: int = 8,
+        window: int = 16,
+        max_in_flight_ms: float = 30.0,
         reconnect_max_s: float = RECONNECT_MAX_S,
     ) -> None:
         if board not in ("binary", "ssc32"):
@@ -226,6 +230,7 @@ class ArmLink:
         self.status_poll_s = status_poll_ms / 1000
         self.stream_period_s = 1 / stream_hz if stream_hz > 0 else 0.0
         self.window = max(1, window)
+        self.max_in_flight_s = max_in_flight_ms / 1000
         self.reconnect_max_s = reconnect_max_s
 
         self.stats = LinkStats()
@@ -478,8 +483,12 @@ class ArmLink:
         elif self._last_motion in ("stop", "limp"):
             self._urgent.append(self._last_motion)
 
-    def _publish_status(self, status: protocol.Status | Ssc32Status) -> None:
+    def _publish_status(self, status: protocol.Status | Ssc32Status, complete: bool = True) -> None:
+        """Record and announce a status; ``complete=False`` when more of it (the SSC-32's QP) is on its way."""
         self.last_status = status
+        if not complete:
+            self._emit("status", status=status)
+            return
         for future in self._status_waiters:
             if not future.done():
                 future.set_result(status)
@@ -573,8 +582,9 @@ class _Session:
             timeout = max(0.0, self.next_deadline(time.monotonic()) - time.monotonic())
             link._wake.clear()
             if self.lost is None and not link._closed:
-                with contextlib.suppress(asyncio.TimeoutError):
-                    await asyncio.wait_for(link._wake.wait(), min(timeout, 0.25))
+                timer = self.loop.call_later(min(timeout, 0.25), link._wake.set)
+                await link._wake.wait()
+                timer.cancel()
         return "closed" if link._closed else (self.lost or "closed")
 
     async def on_connect(self) -> None: ...
@@ -679,13 +689,19 @@ class _BinarySession(_Session):
         return min(deadlines) if deadlines else now + 0.25
 
     async def step(self, now: float) -> None:
-        await self._expire(now)
+        # Let bytes the reader already handed over be decoded first: on a busy machine an ACK can sit in
+        # the loop's queue at the moment its deadline passes, and that is not a lost frame.
+        await asyncio.sleep(0)
+        await self._expire(time.monotonic())
         while self.lost is None:
             message = self._next_message(time.monotonic())
             if message is None:
                 return
             if not await self._send(message):
                 return
+
+    def _in_flight_bytes(self) -> int:
+        return sum(len(p.wire) for p in self.outstanding.values())
 
     def _motion_outstanding(self) -> bool:
         return any(p.message.TYPE in protocol.MOTION_TYPES for p in self.outstanding.values())
@@ -694,6 +710,8 @@ class _BinarySession(_Session):
         """Pick what to write next, most important first; None when nothing may go now."""
         link = self.link
         if len(self.outstanding) >= link.window:
+            return None
+        if len(self.outstanding) >= MIN_IN_FLIGHT and self._in_flight_bytes() * 10 / link.baud >= link.max_in_flight_s:
             return None
         if link._urgent:
             kind = link._urgent.popleft()
@@ -830,6 +848,8 @@ class _Ssc32Session(_Session):
         self._last_poll = 0.0
         self._parser_errors = 0
         self._want_pulses = False
+        self._status_asked = False  # request_status(): answer with Q and QP both
+        self._moving = False
         self.channels = list(range(CHANNELS))
 
     async def on_connect(self) -> None:
@@ -860,14 +880,15 @@ class _Ssc32Session(_Session):
         if isinstance(reply, ssc32.VersionReply):
             link.version = reply.text
         elif isinstance(reply, ssc32.MovingReply):
-            if not reply.moving and self._confirming:
-                self._want_pulses = True
-            moving = reply.moving
+            self._moving = reply.moving
+            if (not reply.moving and self._confirming) or self._status_asked:
+                self._want_pulses = True  # a QP follows: the status is complete with it
             pulses = link.last_status.pulses if isinstance(link.last_status, Ssc32Status) else (0,) * CHANNELS
-            link._publish_status(Ssc32Status(tuple(pulses), moving))
+            link._publish_status(Ssc32Status(tuple(pulses), reply.moving), complete=not self._want_pulses)
         elif isinstance(reply, ssc32.PulsesReply):
             pulses = tuple(reply.pulses.get(ch, 0) for ch in self.channels)
-            link._publish_status(Ssc32Status(pulses, False))
+            self._status_asked = False
+            link._publish_status(Ssc32Status(pulses, self._moving))
             if self._confirming and link.wire_pulses is not None:
                 wanted = link.wire_pulses
                 if all(w == 0 or abs(w - p) < 10 for w, p in zip(wanted, pulses)):
@@ -930,6 +951,7 @@ class _Ssc32Session(_Session):
                 self._want_pulses = False
                 self._ask("QP", ssc32.query_pulses(self.channels))
             elif self.want_status or now - self._last_poll >= link.status_poll_s:
+                self._status_asked = self._status_asked or self.want_status
                 self.want_status = False
                 self._last_poll = now
                 self._ask("Q", ssc32.query_moving())

@@ -1,0 +1,99 @@
+"""ArmLink with board="ssc32" (no acks, moves confirmed by Q/QP polling) against the real armsim.
+
+The firmware speaks the SSC-32 subset on the same port as its binary frames, so the simulated arm stands in
+for a stock Lynxmotion SSC-32 here: the console sends only ASCII lines and reads only the raw query bytes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+import pytest
+
+from console.link.serial_link import ArmLink, LinkEvent, LinkState, Ssc32Status
+
+pytestmark = pytest.mark.timeout(60)
+
+A = [1000, 1200, 1400, 1600, 1800, 2000]
+B = [1500, 1500, 1500, 1500, 1500, 1500]
+
+
+@contextlib.asynccontextmanager
+async def running(url: str, events: list[LinkEvent], **options):
+    link = ArmLink(url, 115200, board="ssc32", on_event=events.append, status_poll_ms=50, **options)
+    task = asyncio.create_task(link.run())
+    try:
+        await link.wait_state(LinkState.UP, timeout=5)
+        yield link
+    finally:
+        await link.close()
+        await task
+
+
+async def confirmed(events: list[LinkEvent], count: int, timeout: float = 5.0) -> list[int]:
+    deadline = asyncio.get_running_loop().time() + timeout
+    while True:
+        done = [e for e in events if e.type == "confirmed"]
+        if len(done) >= count:
+            return done[count - 1].data["pulses"]
+        assert asyncio.get_running_loop().time() < deadline, "the move was never confirmed"
+        await asyncio.sleep(0.02)
+
+
+async def test_moves_are_confirmed_by_polling(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    events: list[LinkEvent] = []
+    async with running(arm.path, events) as link:
+        assert link.version == "ARMFW 1.0.0"
+        link.send_targets(A, 300)
+        assert await confirmed(events, 1) == A
+        link.send_targets(B, 0)
+        assert await confirmed(events, 2) == B
+        assert isinstance(link.last_status, Ssc32Status) and list(link.last_status.pulses) == B
+        stats = link.stats
+        assert stats.frames_out >= 4 and stats.frames_in >= 4 and stats.timeouts == 0 and stats.decode_errors == 0
+        assert stats.rtt_p50_ms is not None
+    await asyncio.sleep(0.05)
+    assert arm.debug_lines()[-1].endswith("pulses=" + ",".join(map(str, B)))
+
+
+async def test_stop_holds_mid_move_and_limp_turns_outputs_off(sim_arm_factory):
+    arm = sim_arm_factory()
+    events: list[LinkEvent] = []
+    async with running(arm.path, events) as link:
+        link.send_targets(A, 0)
+        await confirmed(events, 1)
+        link.send_targets(B, 2000)
+        await asyncio.sleep(0.4)
+        assert (await link.request_status()).moving
+        link.stop()
+        await asyncio.sleep(0.1)
+        held = await link.request_status()
+        await asyncio.sleep(0.3)
+        later = await link.request_status()
+        assert not later.moving and later.pulses == held.pulses, "the arm holds where it stopped"
+        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses) if a != b)
+        link.limp()
+        await asyncio.sleep(0.1)
+        assert list((await link.request_status()).pulses) == [0] * 6
+
+
+async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
+    # A pty with nobody behind it: the port opens, VER gets no answer, the link must not claim UP.
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        events: list[LinkEvent] = []
+        link = ArmLink(os.ttyname(slave), 115200, board="ssc32", on_event=events.append, status_poll_ms=50)
+        task = asyncio.create_task(link.run())
+        await asyncio.sleep(0.5)
+        assert link.state == LinkState.CONNECTING
+        assert link.stats.timeouts >= 1
+        await link.close()
+        await task
+    finally:
+        os.close(master)
+        os.close(slave)
