@@ -59,9 +59,10 @@ def parse_frames(data):
 
 
 class Result:
-    def __init__(self, latb, tx):
+    def __init__(self, latb, tx, other=None):
         self.latb = latb        # [(cycle, value)] every LATB write
         self.tx = tx            # [(cycle, byte)] every TXREG write
+        self.other = other or {}  # {"_name": [(cycle, value)]} for Scenario.watch
 
     def tx_between(self, c0, c1=None):
         return bytes(b for c, b in self.tx if c >= c0 and (c1 is None or c < c1))
@@ -110,8 +111,9 @@ class Result:
 
 
 class Scenario:
-    def __init__(self, name, cod, workdir, baud=115200, gpsim="gpsim"):
+    def __init__(self, name, cod, workdir, baud=115200, gpsim="gpsim", watch=()):
         self.name, self.cod, self.workdir, self.baud, self.gpsim = name, cod, workdir, baud, gpsim
+        self.watch = list(watch)    # extra RAM symbols whose writes are logged
         self.now = 0            # cycles
         self.busy_until = 0     # when the last queued byte has been received
         self.cmds = []
@@ -173,7 +175,14 @@ class Scenario:
             "log on %s" % log,
             "log w _LATB",
             "log w _TXREG",
-        ] + self.cmds + ["quit"]
+        ]
+        addrs = symbol_addresses(os.path.join(os.path.dirname(os.path.abspath(self.cod)), "armfw.map"))
+        watch = {}
+        for w in self.watch:
+            if w in addrs:
+                watch["%03X" % addrs[w]] = w
+                lines.append("log w 0x%x" % addrs[w])
+        lines += self.cmds + ["quit"]
         with open(stc, "w") as f:
             f.write("\n".join(lines) + "\n")
         if os.path.exists(log):
@@ -183,15 +192,27 @@ class Scenario:
                              timeout=600)
         with open(os.path.join(self.workdir, self.name + ".out"), "wb") as f:
             f.write(out.stdout)
-        return parse_log(log, self.now)
+        return parse_log(log, self.now, watch)
 
 
 _CYC = re.compile(r"0x([0-9A-Fa-f]{16}) p18f")
-_WR = re.compile(r"Wrote: 0x([0-9A-Fa-f]+) to \S+\(0x0F(8A|AD)\)")
+_WR = re.compile(r"Wrote: 0x([0-9A-Fa-f]+) to (\S+)\(0x0([0-9A-Fa-f]{3})\)")
 
 
-def parse_log(path, end_cycle):
-    latb, tx, cyc = [], [], None
+def symbol_addresses(mapfile):
+    """{symbol: address} of the data symbols in a gplink map (statics too)."""
+    out = {}
+    pat = re.compile(r"^\s*(\S+)\s+0x([0-9a-fA-F]+)\s+data\s")
+    if os.path.exists(mapfile):
+        for line in open(mapfile):
+            m = pat.match(line)
+            if m:
+                out[m.group(1)] = int(m.group(2), 16)
+    return out
+
+
+def parse_log(path, end_cycle, watch=None):
+    latb, tx, other, cyc = [], [], {}, None
     if not os.path.exists(path):
         raise RuntimeError("gpsim wrote no log %s" % path)
     with open(path, errors="replace") as f:
@@ -203,5 +224,11 @@ def parse_log(path, end_cycle):
             m = _WR.search(line)
             if m and cyc is not None and cyc < end_cycle:
                 v = int(m.group(1), 16) & 0xFF
-                (latb if m.group(2) == "8A" else tx).append((cyc, v))
-    return Result(latb, tx)
+                addr = m.group(3).upper()
+                if addr == "F8A":
+                    latb.append((cyc, v))
+                elif addr == "FAD":
+                    tx.append((cyc, v))
+                elif watch and addr in watch:
+                    other.setdefault(watch[addr], []).append((cyc, v))
+    return Result(latb, tx, other)

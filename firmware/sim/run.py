@@ -299,8 +299,24 @@ def sc_watchdog(ctx, C):
             "flags %s, ch0 %s" % (flags2, rows[-1][1][0] if rows else None))
 
 
+def ring_fill(r, c0, c1):
+    """largest RX ring fill (bytes received, not yet given to the core) in [c0, c1)"""
+    ev = sorted([(c, "h", v) for c, v in r.other.get("_rx_head", [])] +
+                [(c, "t", v) for c, v in r.other.get("_rx_tail", [])])
+    h = t = 0
+    best = 0
+    for c, k, v in ev:
+        if k == "h":
+            h = v
+        else:
+            t = v
+        if c0 <= c < c1:
+            best = max(best, (h - t) & 0xFF)
+    return best
+
+
 def sc_burst(ctx, C):
-    s = ctx.scenario("burst")
+    s = ctx.scenario("burst", watch=("_rx_head", "_rx_tail", "_uart_rx_overflows"))
     s.wait_ms(5)
     s.send(group([1500] * 6))
     s.after(40)
@@ -334,6 +350,10 @@ def sc_burst(ctx, C):
         p = st[0][2]
         errs = [p[27 + 2 * i] | p[28 + 2 * i] << 8 for i in range(4)]  # frames_ok.., ascii_errors
     C.check("no receive errors counted", errs is not None and errs[1:] == [0, 0, 0], "counters %s" % errs)
+    fill = ring_fill(r, t0, t2)
+    ovf = [c for c, v in r.other.get("_uart_rx_overflows", []) if c >= t0]
+    C.check("RX ring never overflows during the bursts", not ovf and fill < 128,
+            "max fill %d of 128 bytes, %d overflow writes" % (fill, len(ovf)))
 
 
 SCENARIOS = [sc_boot, sc_pulses, sc_ramp, sc_qp, sc_clamp, sc_garbage, sc_watchdog, sc_burst]
@@ -343,9 +363,10 @@ class Ctx:
     def __init__(self, args):
         self.args = args
 
-    def scenario(self, name):
+    def scenario(self, name, watch=()):
         return Scenario(name, os.path.join(self.args.build, "armfw.cod"),
-                        os.path.join(self.args.build, "sim"), baud=self.args.baud, gpsim=self.args.gpsim)
+                        os.path.join(self.args.build, "sim"), baud=self.args.baud, gpsim=self.args.gpsim,
+                        watch=watch)
 
 
 def main():
