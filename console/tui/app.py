@@ -96,7 +96,8 @@ class ArmConsoleApp(App):
         tui = getattr(self.config, "tui", None)
         self.theme_name = theme or getattr(tui, "theme", None) or DEFAULT_THEME
         self.keymap = keymap_from_config(keys if keys is not None else getattr(tui, "keys", None))
-        self.steps = JogSteps()
+        motion = getattr(self.config, "motion", None)
+        self.steps = JogSteps(getattr(motion, "jog_step_deg", None), getattr(motion, "cartesian_step_mm", None))
         self.deadman = Deadman(self.set_timer, self._end_held_jog)
         self.demo_clips = demo_clips()
         self._demo_next = 0

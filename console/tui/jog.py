@@ -28,21 +28,30 @@ DEADMAN_TIMEOUT_S = 0.5
 
 
 class JogSteps:
-    """The selected jog step: one index into both step tables, moved with [ and ]."""
+    """The selected jog step: one index into both step tables, moved with [ and ].
 
-    def __init__(self, index: int = DEFAULT_STEP_INDEX) -> None:
-        self.index = index
+    The config's ``[motion] jog_step_deg`` / ``cartesian_step_mm`` pick the
+    starting step; a value not in the tables is added to them.
+    """
+
+    def __init__(self, joint_deg: float | None = None, cartesian_mm: float | None = None) -> None:
+        self.joint_steps = sorted(set(JOINT_STEPS_DEG) | ({float(joint_deg)} if joint_deg else set()))
+        self.cartesian_steps = sorted(set(CARTESIAN_STEPS_MM) | ({float(cartesian_mm)} if cartesian_mm else set()))
+        start = float(joint_deg) if joint_deg else JOINT_STEPS_DEG[DEFAULT_STEP_INDEX]
+        self.index = self.joint_steps.index(start)
 
     def change(self, delta: int) -> None:
-        self.index = min(len(JOINT_STEPS_DEG) - 1, max(0, self.index + delta))
+        self.index = min(len(self.joint_steps) - 1, max(0, self.index + delta))
 
     @property
     def joint_deg(self) -> float:
-        return JOINT_STEPS_DEG[self.index]
+        return self.joint_steps[self.index]
 
     @property
     def cartesian_mm(self) -> float:
-        return CARTESIAN_STEPS_MM[self.index]
+        """The fingertip step at the same rank as the joint step (the tables may differ in length)."""
+        rank = self.index / max(1, len(self.joint_steps) - 1)
+        return self.cartesian_steps[round(rank * (len(self.cartesian_steps) - 1))]
 
     def describe(self) -> str:
         return f"{self.joint_deg:g}°/{self.cartesian_mm:g}mm"

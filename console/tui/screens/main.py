@@ -63,6 +63,7 @@ class MainScreen(Screen):
 
     def log_event(self, event: Any) -> None:
         self.query_one(EventLog).add(event)
+        self.query_one(IntentPanel).note(event)
 
     # ----------------------------------------------------------------- enabled / disabled actions
 

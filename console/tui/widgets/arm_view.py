@@ -62,7 +62,7 @@ def side_view(points3d: Sequence[Sequence[float]], heading_deg: float, reach: fl
     canvas = BrailleCanvas(columns, rows)
     ux, uy = math.cos(math.radians(heading_deg)), math.sin(math.radians(heading_deg))
     flat = [(p[0] * ux + p[1] * uy, p[2]) for p in points3d]
-    bounds = (-0.35 * reach, reach, 0.0, reach)
+    bounds = (-0.15 * reach, reach, 0.0, reach)
     dots = _fit([*flat, (bounds[0], 0.0), (bounds[1], 0.0)], bounds, canvas)
     canvas.line(dots[-2], dots[-1])  # the table
     for a, b in zip(dots[:-3], dots[1:-2]):

@@ -43,8 +43,14 @@ class EventLog(RichLog):
         super().__init__(id=id, classes="panel", max_lines=500, wrap=True, markup=False)
         self.border_title = "Log"
         self.t0: float | None = None
+        self._link_state: str | None = None
 
     def add(self, event: Any) -> None:
+        if event.type == "link":
+            # link events also carry statistics; only a change of state is news
+            if event.data.get("state") == self._link_state:
+                return
+            self._link_state = event.data.get("state")
         line = describe(event)
         if line is None:
             return

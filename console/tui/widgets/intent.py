@@ -13,11 +13,15 @@ from console.tui.widgets.render import progress_bar, slots_text
 class IntentPanel(StatePanel):
     def __init__(self, *, id: str | None = "intent") -> None:
         super().__init__("Intent", id=id)
+        self.latest = ""  # "intent" or "rejected": whichever event came last is the verdict shown
+
+    def note(self, event: Any) -> None:
+        if event.type in ("intent", "rejected"):
+            self.latest = event.type
 
     def render_markup(self, state: Any, width: int) -> str:
         intent, rejection = state.last_intent, state.last_rejection
-        # Whichever came last is the verdict on the operator's last command.
-        if rejection and (not intent or rejection.get("t", 0) >= intent.get("t", 0)):
+        if rejection and (self.latest == "rejected" or not intent):
             verdict = (f"[$arm-rejected]✗ rejected[/] “{escape(str(rejection.get('text', '')))}”\n"
                        f"[$arm-rejected]{escape(str(rejection.get('reason', '')))}[/]")
         elif intent:

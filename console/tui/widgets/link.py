@@ -29,22 +29,23 @@ def link_markup(link: Any) -> str:
         value = s.get(key)
         return "—" if value is None else f"{value:.1f}"
 
-    errors = sum(int(s.get(k) or 0) for k in ("crc_errors", "timeouts", "errors"))
+    errors = sum(int(s.get(k) or 0) for k in ("crc_errors", "decode_errors", "timeouts"))
     return "\n".join([
         f"[{colour}]■ {escape(link.state)}[/] {where}",
         f"[$arm-muted]baud[/] {link.baud or '—'}  [$arm-muted]board[/] {escape(str(link.board or '—'))}",
-        f"[$arm-muted]in[/]  {n('bytes_in')} B {n('frames_in')} fr  [$arm-muted]out[/] {n('bytes_out')} B "
-        f"{n('frames_out')} fr",
+        f"[$arm-muted]in[/] {n('bytes_in')}B/{n('frames_in')}f  [$arm-muted]out[/] {n('bytes_out')}B/"
+        f"{n('frames_out')}f",
         f"[$arm-muted]ack[/] {n('acks')} [$arm-muted]nak[/] {n('naks')} [$arm-muted]retry[/] {n('retries')} "
         f"[$arm-muted]err[/] {'[$arm-rejected]' + str(errors) + '[/]' if errors else '0'}",
-        f"[$arm-muted]rtt[/] {ms('rtt_last')} ms  [$arm-muted]p95[/] {ms('rtt_p95')} ms",
+        f"[$arm-muted]rtt[/] {ms('rtt_last_ms')} ms [$arm-muted]p95[/] {ms('rtt_p95_ms')} ms "
+        f"[$arm-muted]reconn[/] {n('reconnects')}",
     ])
 
 
 class LinkPanel(Vertical):
     DEFAULT_CSS = """
     LinkPanel { height: auto; }
-    LinkPanel > Static { height: auto; }
+    LinkPanel > Static { height: auto; text-wrap: nowrap; text-overflow: ellipsis; }
     LinkPanel > Sparkline { height: 1; }
     """
 
@@ -60,6 +61,6 @@ class LinkPanel(Vertical):
         link = state.link
         self.query_one("#link-text", Static).update(Content.from_markup(link_markup(link)))
         sparkline = self.query_one("#rtt-sparkline", Sparkline)
-        sparkline.data = list(link.rtt_ms)
+        sparkline.data = list(link.rtt_ms) or list((link.stats or {}).get("rtt_history_ms", ()))
         sparkline.display = len(sparkline.data) > 1
         self.set_class(link.state not in ("up",), "link-down")

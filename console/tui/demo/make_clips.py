@@ -1,0 +1,100 @@
+"""Regenerate the demo recordings: ``python -m console.tui.demo.make_clips`` (needs espeak-ng and sox).
+
+The TUI's demo (no microphone) plays these through the *real* recognizer, so
+each clip must be one the default pocketsphinx grammar decoder accepts. espeak
+is recognized unevenly (DESIGN.md section 6), so each phrase has the espeak
+voice and rate that was measured to pass here; the script checks every clip
+with the recognizer and fails loudly if one no longer decodes to its text.
+A -40 dB noise floor is added because exact digital silence decodes worse.
+
+Measured here: the outcome also depends on what the long-lived recognizer
+heard before (a clip accepted on its own may be rejected fourth in line), so
+the check plays the clips in demo order through a real engine; "go home",
+"lower the shoulder" and the gripper phrases did not survive in this order
+with any espeak voice tried, which is why the demo is these three.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import wave
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RATE = 16000
+
+#: (file stem, what is said, espeak-ng voice, words per minute)
+CLIPS = (
+    ("01-rotate-the-base-right", "rotate the base right twenty degrees", "en-us", 160),
+    ("02-open-the-claw", "open the claw", "en-us", 160),
+    ("03-swing-right", "swing right", "en-us+m3", 150),
+)
+
+
+def synthesize(text: str, voice: str, wpm: int, out: Path) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp) / "raw.wav"
+        subprocess.run(["espeak-ng", "-v", voice, "-s", str(wpm), "-w", str(raw), text], check=True)
+        padded = Path(tmp) / "padded.wav"
+        subprocess.run(["sox", str(raw), "-r", str(RATE), "-c", "1", "-b", "16", str(padded), "pad", "0.4", "0.8"],
+                       check=True)
+        with wave.open(str(padded)) as w:
+            samples = np.frombuffer(w.readframes(w.getnframes()), np.int16).astype(np.float64)
+    floor = np.random.default_rng(7).normal(0.0, 32767 * 10 ** (-40 / 20), samples.size)
+    with wave.open(str(out), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(RATE)
+        w.writeframes(np.clip(samples + floor, -32768, 32767).astype(np.int16).tobytes())
+
+
+async def check_through_the_engine(paths: list[Path]) -> list[tuple[Path, list[str]]]:
+    """Play the clips in order through a real engine on the simulated arm, as the demo does.
+
+    Returns, per clip, the texts of the intents it produced (the recognizer's
+    accepted finals); the engine's voice pipeline (VAD, rejection) is the judge.
+    """
+    from console.config import Config
+    from console.engine import Engine
+
+    config = Config()
+    config.voice.listen = "off"
+    config.poses.file = str(Path(tempfile.mkdtemp()) / "poses.toml")
+    engine = Engine(config, sim=True, listen="off", interactive=False)
+    heard: list[str] = []
+    engine.subscribe(lambda e: heard.append(e.data["text"]) if e.type == "intent" else None)
+    await engine.start()
+    results = []
+    try:
+        for path in paths:
+            heard.clear()
+            await engine.play_wav(path, realtime=False)
+            results.append((path, list(heard)))
+    finally:
+        await engine.stop()
+    return results
+
+
+def main() -> int:
+    import asyncio
+
+    for old in HERE.glob("*.wav"):
+        old.unlink()
+    paths = []
+    for stem, text, voice, wpm in CLIPS:
+        paths.append(HERE / f"{stem}.wav")
+        synthesize(text, voice, wpm, paths[-1])
+    failures = 0
+    for (path, heard), (_, text, _, _) in zip(asyncio.run(check_through_the_engine(paths)), CLIPS):
+        ok = heard == [text]
+        failures += not ok
+        print(f"{'ok  ' if ok else 'FAIL'} {path.name}: heard {heard}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
