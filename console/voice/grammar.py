@@ -104,7 +104,12 @@ SLOT_ORDER = ("joint", "direction", "degrees", "mm", "x", "y", "z", "action", "p
 
 BUILTIN_FILE = "commands.toml"
 NUMBER_LIMIT = 999  # recognizer grammars spell out every number in a range; keep them small
-_WORD = re.compile(r"[a-z][a-z']*")
+_WORD = re.compile(r"[^\W\d_][\w']*")  # a letter (any script: a vosk model may not be English), then letters
+
+
+def _is_word(text: str) -> bool:
+    """A lower-case word the grammar can hold: letters of any script, apostrophes inside."""
+    return bool(_WORD.fullmatch(text)) and text == text.lower() and "_" not in text
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
 
 
@@ -196,7 +201,7 @@ def _parse_sequence(tokens: list[str], pos: int, text: str) -> tuple[Node, int]:
                 raise TemplateError(f"bad expansion reference {token!r} in {text!r}")
             items.append(RuleRef(name))
         else:
-            if not _WORD.fullmatch(token):
+            if not _is_word(token):
                 raise TemplateError(f"{token!r} in {text!r} is not a lower-case word")
             items.append(Word(token))
         pos += 1
@@ -297,13 +302,13 @@ class Grammar:
     def normalize(self, text: str) -> str:
         """Typed or recognized text -> the lower-case, space-separated words the grammar is written in."""
         text = text.lower().replace("_", " ").replace("%", " percent ")
-        text = re.sub(r"(?<=[0-9])(?=[a-z])|(?<=[a-z])(?=[0-9])", " ", text)
-        text = re.sub(r"(?<![0-9a-z])-(?=[0-9])", " -", text)  # keep "-50" as a negative number
-        text = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", text)       # "thirty-five", "e-stop"
-        text = re.sub(r"[^a-z0-9'\s-]|(?<![a-z])'|'(?![a-z])", " ", text)
+        text = re.sub(r"(?<=[0-9])(?=[^\W\d_])|(?<=[^\W\d_])(?=[0-9])", " ", text)  # "20mm"
+        text = re.sub(r"(?<!\w)-(?=[0-9])", " -", text)   # keep "-50" a negative number ...
+        text = re.sub(r"-(?![0-9])|(?<=\w)-", " ", text)  # ... every other hyphen separates words
+        text = re.sub(r"[^\w\s'-]|_|(?<!\w)'|'(?!\w)", " ", text)
         words = " ".join(text.split())
         for old, new in self.normalize_map.items():
-            words = re.sub(rf"(?<![a-z0-9']){re.escape(old)}(?![a-z0-9'])", new, words)
+            words = re.sub(rf"(?<![\w']){re.escape(old)}(?![\w'])", new, words)
         return " ".join(words.split())
 
     def match(self, words: str) -> tuple[str, dict[str, Any]] | str:
@@ -363,8 +368,9 @@ class Grammar:
             rules[f"x_{name}"] = self._jsgf(tree)
         for name in self._used_lists():
             rules[f"list_{name}"] = _jsgf_list(self.lists[name])
-        rules["digit"] = " | ".join(numbers.ONES[1:])
-        rules["n1_99"] = " | ".join(_jsgf_below_100(1, 99))
+        if any(self.lists[name].range for name in self._used_lists()):  # shared pieces of number rules
+            rules["digit"] = " | ".join(numbers.ONES[1:])
+            rules["n1_99"] = " | ".join(_jsgf_below_100(1, 99))
         body = "(" + " | ".join(command_refs) + ")"
         if self.prefixes:
             rules["filler_prefix"] = " | ".join(self.prefixes)
@@ -663,15 +669,17 @@ def default_grammar() -> Grammar:
     return load_grammar()
 
 
-def load_grammar(extra: Iterable[Path | str] = ()) -> Grammar:
+def load_grammar(extra: Iterable[Path | str] = (), builtin: bool = True) -> Grammar:
     """The built-in ``commands.toml`` extended by ``extra`` files; user sentences are tried first.
 
-    Raises ``UserError`` naming the file, the line (where it can be found) and
-    the key for anything wrong in a file.
+    ``builtin=False`` loads only ``extra``: a grammar in another language for
+    a non-English vosk model, say. Raises ``UserError`` naming the file, the
+    line (where it can be found) and the key for anything wrong in a file.
     """
-    builtin = resources.files("console.voice").joinpath(BUILTIN_FILE).read_text(encoding="utf-8")
     builder = _Builder()
-    builder.add(builtin, f"built-in {BUILTIN_FILE}", user=False)
+    if builtin:
+        text = resources.files("console.voice").joinpath(BUILTIN_FILE).read_text(encoding="utf-8")
+        builder.add(text, f"built-in {BUILTIN_FILE}", user=False)
     for path in extra:
         path = Path(path)
         try:
@@ -729,7 +737,7 @@ class _Builder:
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise self.fail(source, where, "expected a list of phrases (strings)")
         for phrase in value:
-            if not phrase.split() or not all(_WORD.fullmatch(w) for w in phrase.split()):
+            if not phrase.split() or not all(_is_word(w) for w in phrase.split()):
                 raise self.fail(source, where, f"{phrase!r} is not lower-case words", phrase)
         return [" ".join(p.split()) for p in value]
 
@@ -796,7 +804,7 @@ class _Builder:
         values: dict[str, str | int] = {}
         for spoken, value in raw.items():
             words = " ".join(spoken.split())
-            if not words or not all(_WORD.fullmatch(w) for w in words.split()):
+            if not words or not all(_is_word(w) for w in words.split()):
                 raise self.fail(source, f"{where}.values", f"{spoken!r} is not lower-case words", spoken)
             if isinstance(value, bool) or not isinstance(value, (str, int)):
                 raise self.fail(source, f"{where}.values", f"the value of {spoken!r} must be a string or an integer",
@@ -858,6 +866,9 @@ class _Builder:
             raise self.fail(source, where, str(err), template) from err
 
     def build(self) -> Grammar:
+        if not self.groups:
+            raise UserError(f"grammar ({', '.join(self.sources) or 'no files'}) has no sentences: "
+                            "add [[intents.NAME]] tables with sentences = [...]")
         expansions = {name: self._parse(text, source, where)
                       for name, (text, source, where) in self.expansion_text.items()}
         user_rules, builtin_rules = [], []
