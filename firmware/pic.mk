@@ -47,7 +47,7 @@ $(SDCC):
 	@nice sh toolchain/bootstrap.sh >/dev/null
 
 # device header + library generated from gputils' p18f452.inc (SDCC's are non-free)
-$(DEV_DIR)/pic18f452.h $(DEV_DIR)/pic18f452.c: toolchain/gen_device.py
+$(DEV_DIR)/pic18f452.h $(DEV_DIR)/pic18f452.c &: toolchain/gen_device.py
 	@test -n "$(GPUTILS_INC)" || { echo "p18f452.inc not found: install gputils" >&2; exit 1; }
 	@mkdir -p $(DEV_DIR)
 	$(PYTHON) toolchain/gen_device.py $(GPUTILS_INC) $(DEV_DIR)
