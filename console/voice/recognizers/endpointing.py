@@ -100,7 +100,7 @@ class UtteranceDetector:
         if ep.in_speech and not self._in_speech:
             self._in_speech = True
             yield SpeechStart(ep.speech_start)
-        if speech is not None:
+        if speech:
             yield SpeechFrame(np.frombuffer(speech, dtype=np.int16), self.audio_time)
         if self._in_speech and not ep.in_speech:
             self._in_speech = False
@@ -111,11 +111,12 @@ class UtteranceDetector:
         if not self._in_speech:
             self._buffer = np.zeros(0, dtype=np.int16)
             return
-        rest = self._dither(self._buffer)
-        self._seen += rest.size
+        # end_stream fails on an empty buffer: complete the last frame with the noise floor
+        rest = self._dither(np.concatenate([self._buffer, np.zeros(self.frame - self._buffer.size, np.int16)]))
+        self._seen += self._buffer.size
         self._buffer = np.zeros(0, dtype=np.int16)
         speech = self._endpointer.end_stream(rest.tobytes())
-        if speech is not None:
+        if speech:
             yield SpeechFrame(np.frombuffer(speech, dtype=np.int16), self.audio_time)
         self._in_speech = False
         yield SpeechEnd(self.audio_time, self.audio_time)

@@ -34,11 +34,17 @@ from console.voice.recognizers.endpointing import SpeechEnd, SpeechFrame, Speech
 
 GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
 
-DEFAULT_MAX_PHONE_GAP = 0.9
-"""Accept a final only if (phone-loop score - grammar score) per 10 ms frame is at most this (log units).
+DEFAULT_MAX_PHONE_GAP = 0.15
+"""Accept a final only if log(phone-loop score) - log(grammar score) is at most this.
 
-Tuned on the benchmark corpus: see docs/voice.md for the curve of accuracy against false accepts.
+In-grammar speech scores about as well under the grammar as under free phones (gap <= 0.1); other speech
+fits the grammar worse (gap 0.1-0.6). Tuned on the benchmark corpus: docs/voice.md has the trade-off curve.
 """
+
+DEFAULT_MAX_DISAGREEMENT = 0.5
+"""Accept a final only if the n-gram decoder's words differ from the grammar's by at most this word error
+rate (or mean the same intent). Exact agreement rejected a third of correct commands from espeak voices;
+half the words still separates commands from other speech."""
 
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
@@ -123,17 +129,19 @@ class PocketsphinxRecognizer:
     backend = "pocketsphinx"
 
     def __init__(self, grammar: Any, model_path: str | None = None, *,
-                 max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP, require_agreement: bool = True,
-                 vad_mode: int = 2, vad_window: float = 0.3, partial_every: int = 1) -> None:
-        from pocketsphinx import NGramModel
-
+                 max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP,
+                 max_disagreement: float | None = DEFAULT_MAX_DISAGREEMENT,
+                 vad_mode: int = 2, vad_window: float = 0.3, partial_every: int = 1,
+                 decoder_options: dict[str, Any] | None = None) -> None:
         self.grammar = grammar
+        self.decoder_options = dict(decoder_options or {})
         self.max_phone_gap = max_phone_gap
-        self.require_agreement = require_agreement
+        self.max_disagreement = max_disagreement
+        self.require_agreement = max_disagreement is not None
         self.partial_every = max(1, partial_every)
         self.detector = UtteranceDetector(vad_mode=vad_mode, window=vad_window)
         self.decoders: dict[str, Any] = {}
-        sentences = command_sentences(grammar) if require_agreement else []
+        sentences = command_sentences(grammar) if self.require_agreement else []
         words = {w.lower() for w in grammar.vocabulary()} | {w for s in sentences for w in s.split()}
         with tempfile.TemporaryDirectory(prefix="armconsole-ps-") as tmp:
             dictionary = os.path.join(tmp, "commands.dict")
@@ -155,7 +163,7 @@ class PocketsphinxRecognizer:
                         dictionary: str, tmp: str) -> None:
         from pocketsphinx import NGramModel, get_model_path
 
-        grammar_decoder = _decoder(model_path, bestpath=False, dict=dictionary)
+        grammar_decoder = _decoder(model_path, bestpath=False, dict=dictionary, **self.decoder_options)
         try:
             grammar_decoder.add_jsgf_string(GRAMMAR, grammar.to_jsgf())
         except (RuntimeError, ValueError) as err:
@@ -164,7 +172,7 @@ class PocketsphinxRecognizer:
         self.decoders[GRAMMAR] = grammar_decoder
 
         if self.require_agreement:
-            ngram_decoder = _decoder(model_path, dict=dictionary)
+            ngram_decoder = _decoder(model_path, dict=dictionary, **self.decoder_options)
             arpa = os.path.join(tmp, "commands.arpa")
             with open(arpa, "w", encoding="utf-8") as out:
                 out.write(build_ngram_arpa(sentences))
@@ -173,7 +181,7 @@ class PocketsphinxRecognizer:
             self.decoders[NGRAM] = ngram_decoder
 
         if self.max_phone_gap is not None:
-            phone_decoder = _decoder(model_path, dict=dictionary)
+            phone_decoder = _decoder(model_path, dict=dictionary, **self.decoder_options)
             phone_lm = None if model_path else get_model_path("en-us/en-us-phone.lm.bin")
             phone_decoder.add_allphone_file(PHONES, phone_lm)
             phone_decoder.activate_search(PHONES)
@@ -285,21 +293,35 @@ class PocketsphinxRecognizer:
     def _rejection(self, text: str, details: dict[str, Any]) -> str | None:
         if not text:
             return "nothing in the command grammar matched"
-        if self.require_agreement:
+        if self.max_disagreement is not None:
             other = details.get("ngram_text") or ""
-            if not _same_command(text, other, self._parse):
+            disagreement = word_error_rate(text, other)
+            details["disagreement"] = disagreement
+            if disagreement > self.max_disagreement and not _same_command(text, other, self._parse):
                 return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
         gap = details.get("phone_gap")
         if self.max_phone_gap is not None and gap is not None and gap > self.max_phone_gap:
-            return f"the sound fits no command well (score gap {gap:.2f} > {self.max_phone_gap:.2f})"
+            return f"the sound fits no command well (phone-loop gap {gap:.2f} > {self.max_phone_gap:.2f})"
         return None
 
     def _confidence(self, details: dict[str, Any], reason: str | None) -> float:
-        """0..1 from the phone-loop gap: 1 when the grammar explains the audio as well as free phones do."""
+        """0..1: half from the two decoders' agreement, half from the phone-loop gap (0.5 at the threshold)."""
+        agreement = 1.0 - min(1.0, details.get("disagreement", 0.0))
         gap = details.get("phone_gap")
-        limit = self.max_phone_gap or DEFAULT_MAX_PHONE_GAP
-        base = 0.9 if gap is None else float(np.clip(1.0 - 0.5 * max(gap, 0.0) / limit, 0.0, 1.0))
-        return round(base * (0.5 if reason else 1.0), 3)
+        limit = DEFAULT_MAX_PHONE_GAP if self.max_phone_gap is None or self.max_phone_gap > 10 else self.max_phone_gap
+        fit = 0.5 if gap is None else 1.0 / (1.0 + math.exp((gap - limit) / 0.05))
+        return round(0.5 * agreement + 0.5 * fit, 3)
+
+
+def word_error_rate(reference: str, hypothesis: str) -> float:
+    """Word edits (substitutions, insertions, deletions) from ``reference`` to ``hypothesis`` per reference word."""
+    ref, hyp = reference.split(), hypothesis.split()
+    row = list(range(len(hyp) + 1))
+    for i, word in enumerate(ref, 1):
+        diagonal, row[0] = row[0], i
+        for j, other in enumerate(hyp, 1):
+            diagonal, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, diagonal + (word != other))
+    return row[len(hyp)] / max(1, len(ref))
 
 
 def _same_command(a: str, b: str, parse) -> bool:

@@ -1,0 +1,359 @@
+#!/usr/bin/env python3
+"""Voice benchmark: synthetic speech through the real recognizers, scored as the arm would see it.
+
+Not a test (it takes minutes): run it nice'd, e.g. ``nice python benchmarks/voice_benchmark.py --jobs 2``.
+
+Corpus (generated once, cached under ${XDG_CACHE_HOME:-~/.cache}/armconsole/voice-corpus, never in git):
+voices x speeds x N commands from the grammar (``Grammar.sentences_for_corpus``), clean and with pink noise
+at 20 and 10 dB SNR, plus out-of-grammar sentences and noise-only clips.
+
+Per backend and condition it prints intent accuracy (the right intent with the right slots), wrong-intent
+rate (an intent executed that is not what was said: the dangerous error), rejection rate, false accepts on
+out-of-grammar and noise clips, latency from the end of speech to the final intent (p50, p95), latency of
+"stop" from its partial result, real-time factor, and memory. For pocketsphinx it also prints the trade-off
+curve of the phone-loop threshold: accuracy against false accepts, with and without n-gram agreement, which
+is how ``DEFAULT_MAX_PHONE_GAP`` was chosen.
+
+Latency here = (stream time when the result came out - true end of speech in the clip) + the compute time of
+the call that produced it: what a live microphone would see, without waiting in real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from tests.fixtures.audio import ClipMaker, read_clip  # noqa: E402  (clip synthesis shared with the tests)
+
+VOICES = ("flite:slt", "flite:rms", "flite:awb", "flite:kal16", "espeak:en-us")
+SPEEDS = (0.85, 1.0, 1.2)
+CONDITIONS = ("clean", "20dB", "10dB")
+STOP_PHRASES = ("stop", "emergency stop", "stop stop", "halt", "freeze", "abort")
+
+OUT_OF_GRAMMAR = (
+    "what is the weather like today", "please call my mother", "the meeting starts at nine",
+    "i would like a cup of coffee", "turn on the kitchen lights", "how old are you",
+    "play some music", "where did i leave my keys", "this is a very long sentence about nothing",
+    "open the front door", "can you hear me now", "the quick brown fox jumps over the lazy dog",
+    "let me think about it", "send an email to john", "what time is it",
+    "i am going to the store", "remind me tomorrow morning", "the cat is sleeping on the sofa",
+    "good morning everybody", "set an alarm for seven", "tell me a joke",
+    "my favourite colour is blue", "drive to the airport", "how much does it cost",
+    "the printer is out of paper", "we need more chairs", "read me the news",
+    "book a table for two", "is it going to rain", "thank you very much",
+    "water the plants", "who won the game last night", "my phone battery is low",
+    "bring me a sandwich", "turn the music down", "close the window please",
+    "the train was late again", "how do you spell necessary", "i like green apples",
+    "show me the pictures", "the door is locked", "count the sheep",
+    "dinner will be ready soon", "what a beautiful day", "switch off the television",
+    "write that down", "my name is robert", "lock the car",
+    "the children are playing outside", "order a pizza",
+)
+NOISE_LEVELS_DBFS = (-50, -40, -30, -20)
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "armconsole" / "voice-corpus"
+
+
+@dataclass
+class Clip:
+    path: str
+    kind: str  # "command" | "oog" | "noise" | "stop"
+    condition: str
+    voice: str
+    speed: float
+    text: str = ""
+    expected: tuple | None = None  # (name, sorted slot items)
+    speech_end: float = 0.0
+
+
+def true_speech_end(samples: np.ndarray) -> float:
+    """End of the last 10 ms frame within 40 dB of the loudest one (the synthesizer's trailing silence out)."""
+    frames = samples[: samples.size // 160 * 160].astype(np.float64).reshape(-1, 160)
+    energy = np.mean(frames**2, axis=1)
+    active = np.nonzero(energy > energy.max() * 1e-4)[0]
+    return float((active[-1] + 1) * 160 / 16000) if active.size else 0.0
+
+
+def key_of(intent) -> tuple:
+    return (intent.name, tuple(sorted((k, str(v)) for k, v in intent.slots.items())))
+
+
+def build_corpus(args, grammar) -> list[Clip]:
+    from console.voice import intents
+
+    maker = ClipMaker(cache_dir())
+    commands = grammar.sentences_for_corpus(args.commands, seed=0)
+    clips: list[Clip] = []
+    t0 = time.monotonic()
+    for voice in args.voices:
+        for speed in args.speeds:
+            for text, intent in commands:
+                clean = maker.clean(text, voice, speed)
+                end = true_speech_end(read_clip(clean))
+                for condition in args.conditions:
+                    snr = None if condition == "clean" else float(condition.rstrip("dB"))
+                    path = maker.clip(text, voice, speed, snr, seed=hash((text, voice)) % 1000)
+                    clips.append(Clip(str(path), "command", condition, voice, speed, text, key_of(intent), end))
+        for text in STOP_PHRASES:
+            for speed in args.speeds:
+                path = maker.clean(text, voice, speed)
+                clips.append(Clip(str(path), "stop", "clean", voice, speed, text, None,
+                                  true_speech_end(read_clip(path))))
+        for text in OUT_OF_GRAMMAR[: args.oog]:
+            if isinstance(intents.parse(text, grammar), intents.Intent):
+                continue  # a sentence the grammar does accept is not out of grammar
+            path = maker.clean(text, voice, 1.0)
+            clips.append(Clip(str(path), "oog", "clean", voice, 1.0, text))
+    for level in NOISE_LEVELS_DBFS:
+        for seed in range(args.noise_seeds):
+            clips.append(Clip(str(maker.noise_only(2.5, level, seed)), "noise", f"{level}dBFS", "-", 1.0))
+    clips.append(Clip(str(maker.silence(2.0)), "noise", "silence", "-", 1.0))
+    print(f"corpus: {len(clips)} clips in {cache_dir()} ({time.monotonic() - t0:.0f} s to prepare)", flush=True)
+    return clips
+
+
+# -- decoding (in worker processes) ------------------------------------------------------------------------
+
+_STATE: dict = {}
+
+
+def rss_mb(field_name: str = "VmRSS") -> float:
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith(field_name + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _init(backend: str, model: str | None, options: dict) -> None:
+    from console.voice import grammar, recognizers
+
+    os.nice(0)
+    g = grammar.load_grammar()
+    before = rss_mb()
+    t0 = time.monotonic()
+    _STATE["recognizer"] = recognizers.create(backend, g, model, **options)
+    _STATE["load_s"] = time.monotonic() - t0
+    _STATE["rss_model"] = rss_mb() - before
+    _STATE["grammar"] = g
+
+
+def decode(clip: Clip) -> dict:
+    from console.voice import intents
+    from console.voice.audio import read_wav
+
+    recognizer = _STATE["recognizer"]
+    recognizer.reset()
+    samples = read_wav(clip.path)
+    finals, stop_latency, compute = [], None, 0.0
+    for start in range(0, samples.size + 480, 480):
+        t0 = time.perf_counter()
+        results = recognizer.accept(samples[start:start + 480]) if start < samples.size else recognizer.flush()
+        dt = time.perf_counter() - t0
+        compute += dt
+        for result in results:
+            if result.kind == "partial":
+                if stop_latency is None and intents.stop_word(result.text) is not None:
+                    stop_latency = result.audio_time - clip.speech_end + dt
+            else:
+                finals.append({"text": result.text, "rejected": result.rejected, "latency":
+                               result.audio_time - clip.speech_end + dt, "details": {
+                                   k: v for k, v in result.details.items() if k != "words"}})
+    return {"finals": finals, "stop_latency": stop_latency, "compute": compute,
+            "duration": samples.size / 16000, "rss_peak": rss_mb("VmHWM"), "rss_model": _STATE["rss_model"],
+            "load_s": _STATE["load_s"]}
+
+
+# -- scoring -----------------------------------------------------------------------------------------------
+
+@dataclass
+class Policy:
+    """How a pocketsphinx final is judged: n-gram disagreement (word error rate) and phone-loop gap limits
+    (None: that check is off)."""
+
+    max_dis: float | None = None
+    max_gap: float | None = None
+
+    def accepts(self, final: dict, parse_same) -> bool:
+        from console.voice.recognizers.pocketsphinx_backend import word_error_rate
+
+        d = final["details"]
+        if not final["text"]:
+            return False
+        if "ngram_text" not in d:  # vosk: its own decision
+            return final["rejected"] is None
+        other = d.get("ngram_text") or ""
+        if (self.max_dis is not None and word_error_rate(final["text"], other) > self.max_dis
+                and not parse_same(final["text"], other)):
+            return False
+        gap = d.get("phone_gap")
+        return not (self.max_gap is not None and gap is not None and gap > self.max_gap)
+
+
+@dataclass
+class Score:
+    n: int = 0
+    correct: int = 0
+    wrong: int = 0
+    rejected: int = 0
+    latencies: list = field(default_factory=list)
+
+
+def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar) -> dict[str, Score]:
+    from console.voice import intents
+    from console.voice.recognizers.pocketsphinx_backend import _same_command, word_error_rate
+
+    def parse(text):
+        return intents.parse(text, grammar)
+
+    def same(a, b):
+        return _same_command(a, b, parse)
+
+    table: dict[str, Score] = {}
+    for clip, out in zip(clips, outputs):
+        if clip.kind == "stop":
+            continue
+        s = table.setdefault(clip.kind + ":" + clip.condition if clip.kind == "command" else clip.kind, Score())
+        s.n += 1
+        accepted = []
+        for final in out["finals"]:
+            if policy.accepts(final, same):
+                parsed = parse(final["text"])
+                if isinstance(parsed, intents.Intent):
+                    accepted.append((key_of(parsed), final["latency"]))
+        if not accepted:
+            s.rejected += 1
+        elif clip.kind == "command" and all(k == clip.expected for k, _ in accepted):
+            s.correct += 1
+            s.latencies.append(accepted[-1][1])
+        else:
+            s.wrong += 1
+    return table
+
+
+def pct(a: int, n: int) -> str:
+    return f"{100 * a / n:5.1f}%" if n else "   - "
+
+
+def quantile(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    values = sorted(values)
+    return values[min(len(values) - 1, int(math.ceil(q * len(values))) - 1)]
+
+
+def report(backend: str, clips: list[Clip], outputs: list[dict], grammar, policy: Policy) -> None:
+    table = score(clips, outputs, policy, grammar)
+    print(f"\n== {backend}: max_disagreement={policy.max_dis} max_phone_gap={policy.max_gap}")
+    print(f"{'condition':18} {'n':>5} {'accuracy':>9} {'wrong':>7} {'rejected':>9} {'p50 ms':>7} {'p95 ms':>7}")
+    for name in sorted(table):
+        s = table[name]
+        if name.startswith("command"):
+            print(f"{name:18} {s.n:5d} {pct(s.correct, s.n):>9} {pct(s.wrong, s.n):>7} {pct(s.rejected, s.n):>9}"
+                  f" {1000 * quantile(s.latencies, .5):7.0f} {1000 * quantile(s.latencies, .95):7.0f}")
+        else:
+            print(f"{name:18} {s.n:5d}  false accepts {pct(s.wrong, s.n)}  rejected {pct(s.rejected, s.n)}")
+    stops = [o["stop_latency"] for c, o in zip(clips, outputs) if c.kind == "stop"]
+    heard = [s for s in stops if s is not None]
+    print(f"stop from partial: heard {len(heard)}/{len(stops)}, latency after the word ends "
+          f"p50 {1000 * quantile(heard, .5):.0f} ms, p95 {1000 * quantile(heard, .95):.0f} ms")
+    compute = sum(o["compute"] for o in outputs)
+    duration = sum(o["duration"] for o in outputs)
+    print(f"real-time factor {compute / duration:.3f} ({compute:.0f} s of decoding for {duration:.0f} s of audio); "
+          f"model load {outputs[0]['load_s']:.2f} s, +{outputs[0]['rss_model']:.0f} MB RSS, "
+          f"peak RSS {max(o['rss_peak'] for o in outputs):.0f} MB")
+    per_voice: dict[str, list[int]] = {}
+    for clip, out in zip(clips, outputs):
+        if clip.kind == "command" and clip.condition == "clean":
+            ok = score([clip], [out], policy, grammar)["command:clean"].correct
+            per_voice.setdefault(f"{clip.voice}@{clip.speed}", []).append(ok)
+    print("clean accuracy by voice@speed: " + ", ".join(
+        f"{k} {100 * sum(v) / len(v):.0f}%" for k, v in sorted(per_voice.items())))
+
+
+def tradeoff(clips: list[Clip], outputs: list[dict], grammar) -> None:
+    """Accuracy (clean, 10 dB) against false accepts (out-of-grammar, noise) for each rejection policy."""
+    print("\n== pocketsphinx trade-off: n-gram disagreement limit x phone-loop gap limit")
+    print(f"{'max_dis':>7} {'max_gap':>8} {'clean acc':>9} {'clean wrong':>11} {'20dB acc':>8} {'10dB acc':>8} "
+          f"{'oog FA':>7} {'noise FA':>8}")
+    for dis in (None, 1.0, 0.67, 0.5, 0.34, 0.0):
+        for gap in (None, 0.3, 0.2, 0.15, 0.1, 0.05):
+            t = score(clips, outputs, Policy(dis, gap), grammar)
+
+            def col(name, attr):
+                s = t.get(name)
+                return pct(getattr(s, attr), s.n) if s else "   - "
+            print(f"{str(dis):>7} {str(gap):>8} {col('command:clean', 'correct'):>9} "
+                  f"{col('command:clean', 'wrong'):>11} {col('command:20dB', 'correct'):>8} "
+                  f"{col('command:10dB', 'correct'):>8} {col('oog', 'wrong'):>7} {col('noise', 'wrong'):>8}")
+
+
+def run_backend(backend: str, model: str | None, clips: list[Clip], jobs: int, options: dict) -> list[dict]:
+    t0 = time.monotonic()
+    with ProcessPoolExecutor(jobs, initializer=_init, initargs=(backend, model, options)) as pool:
+        outputs = list(pool.map(decode, clips, chunksize=8))
+    print(f"{backend}: decoded {len(clips)} clips in {time.monotonic() - t0:.0f} s with {jobs} job(s)", flush=True)
+    return outputs
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--backend", choices=("pocketsphinx", "vosk", "all"), default="all")
+    parser.add_argument("--model", default=os.environ.get("VOSK_MODEL_PATH"), help="an ENGLISH vosk model")
+    parser.add_argument("--voices", nargs="+", default=list(VOICES))
+    parser.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS))
+    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
+    parser.add_argument("--commands", type=int, default=100)
+    parser.add_argument("--oog", type=int, default=len(OUT_OF_GRAMMAR), help="out-of-grammar sentences per voice")
+    parser.add_argument("--noise-seeds", type=int, default=5)
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--dump", metavar="FILE", help="pickle the clips and raw outputs, for analysis")
+    parser.add_argument("--quick", action="store_true", help="2 voices, 1 speed, 30 commands, 20 oog: for tuning")
+    args = parser.parse_args()
+    if args.quick:
+        args.voices, args.speeds, args.commands, args.oog, args.noise_seeds = (
+            ["flite:slt", "espeak:en-us"], [1.0], 30, 20, 2)
+
+    from console.voice import grammar as grammar_module
+    from console.voice.recognizers import pocketsphinx_backend
+
+    g = grammar_module.load_grammar()
+    clips = build_corpus(args, g)
+    if args.backend in ("pocketsphinx", "all"):
+        # decode once with the phone-loop gap computed but not applied; policies are applied when scoring
+        outputs = run_backend("pocketsphinx", None, clips, args.jobs, {"max_phone_gap": 1e9, "max_disagreement": 1e9})
+        if args.dump:
+            import pickle
+
+            with open(args.dump, "wb") as out:
+                pickle.dump((clips, outputs), out)
+        report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP))
+        tradeoff(clips, outputs, g)
+    if args.backend in ("vosk", "all"):
+        if not args.model:
+            print("\n== vosk: skipped, no English model (set VOSK_MODEL_PATH or --model; "
+                  "`armconsole models --download` on a machine with internet)")
+        else:
+            outputs = run_backend("vosk", args.model, clips, args.jobs, {})
+            report("vosk", clips, outputs, g, Policy())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
