@@ -74,7 +74,7 @@ def sc_pulses(ctx, C):
         [1500, 1503, 1505, 1507, 1520, 1600],     # edges closer than one ISR: spin path
         [1000, 1000, 1001, 2499, 2500, 1011],     # coincident and 1 us apart
     ]
-    s = ctx.scenario("pulses")
+    s = ctx.scenario("pulses", watch=("_pwm_ptrh",))
     s.wait_ms(5)
     windows = []
     for ws in sets:
@@ -106,6 +106,20 @@ def sc_pulses(ctx, C):
     periods = sorted(set(b - a for a, b in zip(all_starts, all_starts[1:]) if b - a < 2 * FRAME_CYCLES))
     C.check("frame period 20.000 ms", periods == [FRAME_CYCLES],
             "periods (cycles) %s" % periods)
+    # servo ISR length: vector -> edge write is goto + movff (4 cycles), the
+    # pointer store is 8 cycles before the end of retfie FAST
+    t0, t1 = windows[0][1], windows[2][2]
+    ptr = [c for c, v in r.other.get("_pwm_ptrh", []) if t0 <= c < t1]
+    edges = [c for c, v in r.latb if t0 <= c < t1]
+    lens = []
+    for e in edges:
+        nxt = [p for p in ptr if p > e]
+        if nxt:
+            lens.append(4 + (nxt[0] - e) + 8)
+    C.check("servo ISR (compare-fired, no close edges) fits its budget of 60 cycles",
+            lens and max(lens) <= 60,
+            "%s cycles from vector to the end of retfie (+3-4 latency)" %
+            sorted(set(lens)))
     fr, _ = parse_frames(r.tx_between(t_st))
     st = [f for f in fr if f[1] == MSG_STATUS and f[0] == 7 and f[3]]
     C.check("STATUS reports the pulses on the pins",
