@@ -2,8 +2,18 @@
 
 Why a separate executor: planning is pure and can take its time; execution is about time only. The plan's
 samples are sent on absolute deadlines (``loop.time()`` of the start plus the sample's time), so scheduling
-jitter never accumulates into a slower motion; each setpoint carries ``move_ms`` = the time to the next one,
-so the firmware interpolates smoothly inside the frame.
+jitter never accumulates into a slower motion; each setpoint carries ``move_ms``, the time the firmware takes
+to interpolate to it, so the servos move smoothly between setpoints.
+
+Why ``move_ms`` is two frames, not one: the firmware's 20 ms servo frames and ours are not in phase (two
+clocks), so now and then two setpoints land in one servo frame and none in the next. With ``move_ms`` = one
+frame the firmware would jump two samples' worth in one frame: measured on armsim, up to 1.5 times the speed
+limit. Interpolating each setpoint over two frames (``LEAD_FRAMES``) absorbs the beat and a frame of
+jitter; the cost is a constant lag of about two frames (40 ms), and the final setpoint is still reached
+exactly. The same lead is added to timed segments. What remains: when jitter still puts two setpoints in one
+servo frame, that frame moves up to (1 + 1/LEAD_FRAMES) = 1.5 times a sample's step, and the next one less;
+averaged over a few frames the speed limit holds (tests/test_execution_sim.py measures both). A setpoint more
+than half a frame late shifts the rest of the schedule instead of catching up (``late_frames`` counts them).
 
 Stop: ``stop()`` sets a flag that the loop checks before every send, calls ``link.stop()`` at once (the link
 puts it ahead of every queue and drops unsent setpoints), and wakes the sleeping loop. No setpoint is sent
@@ -11,7 +21,7 @@ after ``stop()`` returns. Call it on the event loop's thread (from elsewhere: ``
 
 Slow links: one 6-channel line is about 46 bytes, 48 ms at 9600 baud, so streaming 50 setpoints a second
 needs at least 38400 baud. Below that the executor sends *timed segments*: every k-th sample, with
-``move_ms`` = k frames, k chosen so that a segment takes at least four line times on the wire. The firmware's
+``move_ms`` = k frames (plus the lead), k chosen so that a segment takes at least four line times on the wire. The firmware's
 linear interpolation between segment points keeps the average speed of each segment, so no limit is exceeded.
 
 Last gate: before the first frame, every sample of every step is checked once more against the joint limits
@@ -44,6 +54,10 @@ LINE_BYTES = 46
 SEGMENT_LINE_TIMES = 4
 #: Progress callbacks at most this often within a step (plus one at every step's start and end).
 PROGRESS_PERIOD_S = 0.1
+#: Each setpoint's move_ms reaches this many frames ahead (see the module docstring: phase beat).
+LEAD_FRAMES = 2
+#: A setpoint later than this (in frames) shifts the rest of the schedule rather than catching up.
+LATE_SHIFT_FRAMES = 0.5
 #: Consecutive steps must join to within this (degrees), or the arm would jump between them.
 JOIN_TOLERANCE_DEG = 0.01
 
@@ -84,10 +98,12 @@ ProgressCallback = Callable[[Progress], None]
 class Executor:
     """Plays plans on one link. One plan at a time; ``stop()`` ends the current one within a frame."""
 
-    def __init__(self, link: Link, model: ArmModel, frame_s: float = 0.02, segment_s: float | None = None):
+    def __init__(self, link: Link, model: ArmModel, frame_s: float = 0.02, segment_s: float | None = None,
+                 lead_frames: int = LEAD_FRAMES):
         self.link = link
         self.model = model
         self.frame_s = frame_s
+        self.lead_frames = max(1, int(lead_frames))
         self.segment_s = segment_s if segment_s is not None else _segment_for(link, frame_s)
         self.stopped = False
         self.running = False
@@ -189,11 +205,14 @@ class Executor:
                 if self.stopped:
                     return False
                 now = loop.time()
-                if now - deadline > self.frame_s:  # far behind (the loop was blocked): shift, don't burst
+                if now - deadline > LATE_SHIFT_FRAMES * self.frame_s:
+                    # Behind (the loop was busy): shift the rest of the schedule instead of catching up,
+                    # which would bunch setpoints into one servo frame and break the speed limit.
                     clock.step_start += now - deadline
                     self.late_frames += 1
                 t = float(traj.times[i])
-                move_s = self.frame_s if prev_t is None else max(t - prev_t, 0.001)
+                interval = self.frame_s if prev_t is None else max(t - prev_t, 0.001)
+                move_s = interval + (self.lead_frames - 1) * self.frame_s
                 pulses = servo.joints_to_pulses(self.model, traj.joints[i])
                 self.link.send_targets(pulses, int(round(move_s * 1000)))
                 clock.last_send, clock.last_move_s = now, move_s

@@ -54,7 +54,7 @@ async def test_every_sample_goes_out_once_in_order_never_early():
     started = asyncio.get_running_loop().time()
     assert await ex.run(plan) is True
     np.testing.assert_array_equal(sent_pulses(link), expected_pulses(plan))
-    assert {ms for _, _, ms in link.sent} == {20}
+    assert {ms for _, _, ms in link.sent} == {40}  # two frames: see LEAD_FRAMES
     # Absolute deadlines: sample k never leaves before start + k frames.
     for k, (t, _, _) in enumerate(link.sent):
         assert t - started >= k * 0.02 - 0.002
@@ -152,11 +152,12 @@ async def test_slow_links_get_timed_segments():
     assert await ex.run(plan)
     moves = [ms for _, _, ms in link.sent]
     assert len(link.sent) < len(plan.steps[0].trajectory) / 5
-    assert all(ms <= 200 for ms in moves) and sum(moves[1:]) == pytest.approx(plan.duration * 1000, abs=1)
+    segments = [ms - 20 for ms in moves]  # each move_ms carries one frame of lead (LEAD_FRAMES = 2)
+    assert all(ms <= 200 for ms in segments) and sum(segments[1:]) == pytest.approx(plan.duration * 1000, abs=1)
     assert link.sent[-1][1] == servo.joints_to_pulses(MODEL, plan.goal)
     # Each segment's average speed stays within the base's limit (the firmware interpolates linearly).
     base = np.array([p[0] for _, p, _ in link.sent], dtype=float)
-    speed = np.abs(np.diff(base)) / np.array(moves[1:]) * 1000 / 10.0  # deg/s at 10 us/deg
+    speed = np.abs(np.diff(base)) / np.array(segments[1:]) * 1000 / 10.0  # deg/s at 10 us/deg
     assert np.all(speed <= LIMITS.speed[0] + 0.5)
 
 

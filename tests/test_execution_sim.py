@@ -1,0 +1,237 @@
+"""Actions on the simulated arm: the real firmware core (firmware/build/armsim) behind a pty, the real ArmLink.
+
+What reached the servos is read from armsim's ``--debug`` trace (the pulse of every channel at every 20 ms
+servo frame where something changed) and from the board's STATUS reply. Nothing here is mocked; the only
+wrapper records which setpoints the executor handed to the real link, as the engine's tap does.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import re
+from collections.abc import AsyncIterator
+
+import numpy as np
+import pytest
+
+from console.arm import actions, motion, planner, servo
+from console.arm.actions import Plan, PlanStep
+from console.arm.model import ArmModel
+from console.execution import LEAD_FRAMES, Executor, UnsafePlan
+from console.link.serial_link import ArmLink, LinkState
+from console.voice.intents import Intent, Rejection
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
+
+MODEL = ArmModel.lynx6()
+LIMITS = motion.MotionLimits(speed_scale=1.0)
+US_PER_DEG = np.array([j.servo.us_per_deg for j in MODEL.joints])
+#: A channel's pulse change in one servo frame at the speed limit, plus 1 us of rounding on our side and 1 us
+#: in the firmware's interpolation. The setpoints handed to the link obey it exactly.
+MAX_STEP_US = LIMITS.speed * US_PER_DEG * 0.02 + 2.0
+#: On the servo output, a frame that received two setpoints (timing jitter between two unsynchronised
+#: clocks) moves up to 1 + 1/LEAD_FRAMES times that (console/execution.py); over WINDOW frames the speed
+#: limit holds to within the lag's swing of LEAD_FRAMES samples.
+BUNCH_FACTOR = 1.0 + 1.0 / LEAD_FRAMES
+WINDOW = 10
+WINDOW_FACTOR = 1.0 + LEAD_FRAMES / WINDOW
+
+
+class Tap:
+    """The real link, with a note of every setpoint handed to it (what the engine's tap also does)."""
+
+    def __init__(self, link: ArmLink) -> None:
+        self.link = link
+        self.sent: list[list[int]] = []
+        self.baud = link.baud
+
+    def send_targets(self, pulses, move_ms):
+        self.sent.append(list(pulses))
+        self.link.send_targets(pulses, move_ms)
+
+    def stop(self):
+        self.link.stop()
+
+
+@contextlib.asynccontextmanager
+async def connected(path: str) -> AsyncIterator[ArmLink]:
+    link = ArmLink(path, 115200)
+    task = asyncio.create_task(link.run())
+    try:
+        await link.wait_state(LinkState.UP, timeout=10)
+        yield link
+    finally:
+        await link.close()
+        await task
+
+
+async def settled(link: ArmLink, timeout: float = 10.0):
+    deadline = asyncio.get_running_loop().time() + timeout
+    while True:
+        status = await link.request_status()
+        if not status.moving or asyncio.get_running_loop().time() > deadline:
+            return status
+        await asyncio.sleep(0.05)
+
+
+async def power_up_at_home(link: ArmLink) -> None:
+    """armsim starts with its outputs off (0 us); like the engine, command the home pose once."""
+    link.send_targets(servo.joints_to_pulses(MODEL, MODEL.home), 0)
+    await link.wait_idle()
+    status = await settled(link)
+    assert list(status.pulses) == servo.joints_to_pulses(MODEL, MODEL.home)
+
+
+def trace(arm, skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(frame numbers (N,), pulses (N, 6) by channel) from armsim's debug lines, after the first ``skip``."""
+    frames, pulses = [], []
+    for line in arm.debug_lines()[skip:]:
+        m = re.match(r"frame=(\d+) pulses=([\d,]+)", line)
+        if m:
+            frames.append(int(m.group(1)))
+            pulses.append([int(v) for v in m.group(2).split(",")])
+    return np.array(frames), np.array(pulses, dtype=float).reshape(-1, 6)
+
+
+def by_joint(pulses_by_channel: np.ndarray) -> np.ndarray:
+    """Channel-indexed pulses -> joint order (the default map is the identity; keep it honest anyway)."""
+    return pulses_by_channel[..., [j.channel for j in MODEL.joints]]
+
+
+def assert_trace_within_limits(frames: np.ndarray, pulses: np.ndarray) -> None:
+    joints = by_joint(pulses)
+    angles = np.array([[servo.pulse_to_angle(j.servo, p) for j, p in zip(MODEL.joints, row)] for row in joints])
+    assert np.all(angles >= np.array(MODEL.min_deg) - 0.1), "a pulse below a joint limit reached the servo"
+    assert np.all(angles <= np.array(MODEL.max_deg) + 0.1), "a pulse beyond a joint limit reached the servo"
+    if len(frames) > 1:
+        # The trace lists only frames where a pulse changed: fill in the frames between (nothing moved).
+        every = np.arange(frames[0], frames[-1] + 1)
+        held = joints[np.searchsorted(frames, every, side="right") - 1]
+        per_frame = np.max(np.abs(np.diff(held, axis=0)) / MAX_STEP_US, axis=0)
+        assert np.all(per_frame <= BUNCH_FACTOR), f"a servo jumped in one frame: {per_frame}"
+        if len(held) > WINDOW:
+            windowed = np.max(np.abs(held[WINDOW:] - held[:-WINDOW]) / (WINDOW * MAX_STEP_US), axis=0)
+            assert np.all(windowed <= WINDOW_FACTOR), f"a servo moved faster than its limit: {windowed}"
+
+
+def assert_setpoints_within_limits(sent: list[list[int]]) -> None:
+    pulses = by_joint(np.array(sent, dtype=float))
+    assert np.all(np.abs(np.diff(pulses, axis=0)) <= MAX_STEP_US), "a setpoint broke a speed limit"
+
+
+async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        tap = Tap(link)
+        ex = Executor(tap, MODEL)
+        await power_up_at_home(link)
+        skip = len(arm.debug_lines())
+        joints = np.array(MODEL.home)
+        spot = actions.Spot(actions.DEFAULT_PICK_XYZ)
+        place = actions.Spot(actions.DEFAULT_PLACE_XYZ)
+        builders = [
+            ("turn", lambda q: actions.turn(MODEL, LIMITS, q, "left", 40)),
+            ("nod", lambda q: actions.nod(MODEL, LIMITS, q)),
+            ("pick", lambda q: actions.pick_plan(MODEL, LIMITS, q, spot)),
+            ("place", lambda q: actions.place_plan(MODEL, LIMITS, q, place)),
+            ("grip", lambda q: actions.grip(MODEL, LIMITS, q)),
+            ("release", lambda q: actions.release(MODEL, LIMITS, q)),
+            ("wave", lambda q: actions.wave(MODEL, LIMITS, q, times=1)),
+            ("dance", lambda q: actions.dance(MODEL, LIMITS, q)),
+            ("park", lambda q: actions.park(MODEL, LIMITS, q)),
+            ("home", lambda q: actions.home(MODEL, LIMITS, q)),
+        ]
+        for name, build in builders:
+            plan = build(joints)
+            before = len(tap.sent)
+            assert await ex.run(plan) is True, name
+            await link.wait_idle()
+            status = await settled(link)
+            goal = servo.joints_to_pulses(MODEL, plan.goal)
+            assert list(status.pulses) == goal, name  # the arm got exactly where the plan ends
+            assert tap.sent[-1] == goal
+            assert len(tap.sent) - before >= plan.duration / 0.02 - len(plan.steps), name  # streamed, not jumped
+            joints = np.array(plan.goal)
+        frames, pulses = trace(arm, skip)
+    assert len(frames) > 500
+    assert_setpoints_within_limits(tap.sent)
+    assert_trace_within_limits(frames, pulses)
+
+
+async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        ex = Executor(Tap(link), MODEL)
+        await power_up_at_home(link)
+        skip = len(arm.debug_lines())
+        plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
+        assert await ex.run(plan)
+        await link.wait_idle()
+        await settled(link)
+        frames, pulses = trace(arm, skip)
+    base = by_joint(pulses)[:, 0]
+    assert len(base) > 20
+    assert np.all(np.diff(base) * np.sign(base[-1] - base[0]) >= 0)  # never backwards
+    assert base[-1] == servo.joints_to_pulses(MODEL, plan.goal)[MODEL.joint("base").channel]
+    others = by_joint(pulses)[:, 1:]
+    assert np.all(others == others[0])  # only the base moved
+    assert_trace_within_limits(frames, pulses)
+
+
+async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        tap = Tap(link)
+        ex = Executor(tap, MODEL)
+        await power_up_at_home(link)
+        plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
+        task = asyncio.create_task(ex.run(plan))
+        await asyncio.sleep(1.5)
+        ex.stop()
+        sent_at_stop = len(tap.sent)
+        assert await task is False
+        await link.wait_idle()
+        held = await link.request_status()
+        await asyncio.sleep(0.3)
+        later = await link.request_status()
+        assert len(tap.sent) == sent_at_stop  # nothing after stop()
+        assert not later.moving and later.pulses == held.pulses  # the arm holds still
+        # It stopped where the last setpoint put it, give or take the one frame in flight.
+        last = np.array(tap.sent[-1], dtype=float)
+        assert np.all(np.abs(np.array(held.pulses) - last) <= MAX_STEP_US[[j.channel for j in MODEL.joints]])
+        frames, pulses = trace(arm)
+    assert frames[-1] <= held.frame_count  # no pulse changed after the board had the stop
+    np.testing.assert_array_equal(pulses[-1], held.pulses)
+    # ... and the dance was well under way: this was a stop in mid-motion, not after the end.
+    assert plan.duration > 5.0 and sent_at_stop < plan.duration / 0.02 / 2
+
+
+async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        tap = Tap(link)
+        ex = Executor(tap, MODEL)
+        await power_up_at_home(link)
+        skip = len(arm.debug_lines())
+        before = await settled(link)
+        home = np.array(MODEL.home)
+        # Through the planner: refused with a reason, no plan exists to run.
+        context = planner.PlanContext(MODEL, LIMITS, home)
+        refusal = planner.plan(Intent("move_to", {"x": 420, "y": 0, "z": 60}), context)
+        assert isinstance(refusal, Rejection) and "beyond reach" in refusal.reason
+        refusal = planner.plan(Intent("move", {"direction": "down", "mm": 250}), context)
+        assert isinstance(refusal, Rejection) and "below the table" in refusal.reason
+        # A hand-made plan whose second half dives into the table: the executor's last check refuses it.
+        dive = home.copy()
+        dive[1:4] = (79.0, -138.0, -25.0)
+        samples = np.linspace(home, dive, 50)
+        bad = Plan([PlanStep("dive", motion.Trajectory(np.arange(50) * 0.02, samples))], "dive")
+        with pytest.raises(UnsafePlan):
+            await ex.run(bad)
+        await asyncio.sleep(0.2)
+        after = await link.request_status()
+        frames, _ = trace(arm, skip)
+    assert tap.sent == []
+    assert after.pulses == before.pulses
+    assert len(frames) == 0  # not one pulse changed
