@@ -207,3 +207,63 @@ def test_open_errors_name_the_port_and_the_fix(code, words):
     assert "/dev/ttyUSB0" in text
     for word in words:
         assert word in text
+
+
+async def test_stop_does_not_wait_for_a_full_window(sim_arm_factory):
+    arm = sim_arm_factory(baud=9600)
+    async with running(arm.path, baud=9600, window=3) as link:
+        link.heartbeats_paused = True
+        await link.wait_idle()
+        for i in range(3):  # three setpoints in flight: the window is full for ~60 ms at 9600 baud
+            link.send_targets([1000 + 100 * i] * 6, 0)
+            await asyncio.sleep(0.002)
+        assert link.in_flight == 3
+        link.stop()
+        await asyncio.sleep(0.005)
+        assert link.in_flight == 4 and not link.pending, "the stop went out at once, past the window"
+        await link.wait_idle()
+        link.heartbeats_paused = False
+        status = await link.request_status()
+        assert not status.moving and list(status.pulses) == [1200] * 6 == link.wire_pulses
+
+
+async def test_socket_urls_work_too(sim_arm_factory):
+    """``socket://`` through pyserial's URL handlers: a TCP relay in front of the simulated arm's pty."""
+    import os
+    import socket
+    import threading
+    import tty
+
+    arm = sim_arm_factory()
+    fd = os.open(arm.path, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(fd)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def relay() -> None:
+        conn, _ = server.accept()
+
+        def pty_to_socket() -> None:
+            with contextlib.suppress(OSError):
+                while data := os.read(fd, 4096):
+                    conn.sendall(data)
+
+        threading.Thread(target=pty_to_socket, daemon=True).start()
+        with contextlib.suppress(OSError):
+            while data := conn.recv(4096):
+                os.write(fd, data)
+        conn.close()
+
+    thread = threading.Thread(target=relay, daemon=True)
+    thread.start()
+    try:
+        async with running(f"socket://127.0.0.1:{port}") as link:
+            link.send_targets(A, 0)
+            await link.wait_idle()
+            assert list((await settled_status(link)).pulses) == A
+    finally:
+        server.close()
+        thread.join(2)
+        os.close(fd)

@@ -247,6 +247,7 @@ class ArmLink:
         self._urgent: deque[str] = deque()  # "stop" / "limp", in the order asked
         self._setpoint: tuple[tuple[int, ...], int, float] | None = None  # pulses, move_ms, time asked
         self._last_motion: str | None = None  # "targets" | "stop" | "limp": what to say again on reconnect
+        self._next_seq = 1
         self.setpoint_latency_ms: deque[float] = deque(maxlen=RTT_WINDOW)  # asked -> written
 
         self._wake: asyncio.Event | None = None
@@ -605,7 +606,6 @@ class _BinarySession(_Session):
         self.decoder = protocol.FrameDecoder()
         self._seen = protocol.DecoderStats()
         self.outstanding: dict[int, _Outstanding] = {}
-        self._next_seq = 1
         self._order = 0
         self._newest_motion = -1  # order of the newest motion frame written
         self._control: deque[protocol.Message] = deque()  # watchdog config, queued at connect
@@ -709,13 +709,13 @@ class _BinarySession(_Session):
     def _next_message(self, now: float) -> protocol.Message | None:
         """Pick what to write next, most important first; None when nothing may go now."""
         link = self.link
+        if link._urgent:  # stop and limp ignore the window: they must never wait for ACKs
+            kind = link._urgent.popleft()
+            return protocol.Stop() if kind == "stop" else protocol.Limp()
         if len(self.outstanding) >= link.window:
             return None
         if len(self.outstanding) >= MIN_IN_FLIGHT and self._in_flight_bytes() * 10 / link.baud >= link.max_in_flight_s:
             return None
-        if link._urgent:
-            kind = link._urgent.popleft()
-            return protocol.Stop() if kind == "stop" else protocol.Limp()
         keepalive_ok = not self._motion_outstanding()
         if self._control and keepalive_ok:
             return self._control.popleft()
@@ -738,9 +738,15 @@ class _BinarySession(_Session):
         return None
 
     def _allocate_seq(self) -> int:
+        """The next SEQ, never 0 (the board's "unknown" in a NAK), kept across reconnects.
+
+        Continuing the count after a reconnect matters: the board drops a frame with the SEQ and TYPE of the
+        last one it accepted as a duplicate, and a new session starting again at 1 could repeat exactly that.
+        """
+        link = self.link
         while True:
-            seq = self._next_seq
-            self._next_seq = 1 if seq >= 255 else seq + 1  # 0 is the board's "unknown SEQ" in a NAK
+            seq = link._next_seq
+            link._next_seq = 1 if seq >= 255 else seq + 1
             if seq not in self.outstanding:
                 return seq
 
