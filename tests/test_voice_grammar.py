@@ -84,9 +84,13 @@ def test_corpus_sample_is_balanced_across_intents(grammar) -> None:
     for _, intent in corpus:
         per_intent[intent.name] = per_intent.get(intent.name, 0) + 1
     assert set(CANONICAL_SLOTS) <= set(per_intent)
-    # Intents take turns: the small ones (cancel has five sentences) run out, none crowds the others out.
-    assert min(per_intent.values()) >= 4
-    assert max(per_intent.values()) <= 2 * 150 / len(per_intent)
+    # Intents take turns: big ones get equal shares, a small one (cancel has four sentences) gives all it has.
+    share = max(per_intent.values())
+    every_sentence = {}
+    for sentence, intent in grammar.examples():
+        every_sentence.setdefault(intent.name, set()).add(sentence)
+    for name, count in per_intent.items():
+        assert count >= share - 1 or count == len(every_sentence[name]), name
 
 
 def test_pocketsphinx_accepts_the_jsgf_and_its_fsg_accepts_every_example(grammar, decoder, examples) -> None:

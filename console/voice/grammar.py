@@ -474,26 +474,37 @@ class Grammar:
         return list(found.items())
 
     def sentences_for_corpus(self, n: int = 100, seed: int = 0, fillers: bool = False) -> list[tuple[str, Intent]]:
-        """A balanced sample of ``n`` distinct commands for the benchmark: intents take turns."""
+        """A balanced sample of ``n`` distinct commands for the benchmark.
+
+        Intents take turns, so jog and move (thousands of sentences) cannot
+        crowd out cancel (four); an intent that runs out of sentences drops out.
+        """
         from console.voice.intents import Intent  # intents imports this module
 
         rng = random.Random(seed)
         by_intent: dict[str, list[Rule]] = {}
         for rule in self.rules:
             by_intent.setdefault(rule.intent, []).append(rule)
-        found: dict[str, Intent] = {}
-        for attempt in range(200 * n):
-            if len(found) >= n:
-                break
-            intent = list(by_intent)[attempt % len(by_intent)]
-            rule = rng.choice(by_intent[intent])
-            words, slots = self._random(rule.tree, rng)
-            if fillers:
-                before, after = self._random_fillers(rng)
-                words = before + words + after
-            sentence = " ".join(words)
-            found.setdefault(sentence, Intent(rule.intent, _ordered({**rule.defaults, **slots}), 1.0, sentence))
-        return list(found.items())
+        pools: list[list[tuple[str, Intent]]] = []
+        for rules in by_intent.values():
+            pool: dict[str, Intent] = {}
+            for _ in range(10 * n):
+                if len(pool) >= n:
+                    break
+                rule = rng.choice(rules)
+                words, slots = self._random(rule.tree, rng)
+                if fillers:
+                    before, after = self._random_fillers(rng)
+                    words = before + words + after
+                sentence = " ".join(words)
+                pool.setdefault(sentence, Intent(rule.intent, _ordered({**rule.defaults, **slots}), 1.0, sentence))
+            pools.append(list(pool.items()))
+        taken: dict[str, Intent] = {}
+        for turn in range(n):
+            for pool in pools:
+                if turn < len(pool) and len(taken) < n:
+                    taken.setdefault(*pool[turn])
+        return list(taken.items())
 
     def _random_fillers(self, rng: random.Random) -> tuple[list[str], list[str]]:
         before = rng.choice(self.prefixes).split() if self.prefixes and rng.random() < 0.15 else []
