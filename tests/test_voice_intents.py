@@ -7,10 +7,12 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from console.cli import main
 from console.voice import intents
-from console.voice.grammar import JOG_DIRECTIONS, JOINTS
+from console.voice.grammar import JOG_DIRECTIONS, JOINTS, _canonical_problem, default_grammar
 from console.voice.intents import Intent, Rejection, parse, stop_word
 from tests.helpers import REPO
 
@@ -234,3 +236,35 @@ def test_the_pure_modules_import_no_adapters() -> None:
 
 def test_parse_uses_the_default_grammar_once() -> None:
     assert intents.grammar_module.default_grammar() is intents.grammar_module.default_grammar()
+
+
+# ------------------------------------------------------------------------------------------ properties
+
+VOCABULARY = sorted(default_grammar().vocabulary())
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(VOCABULARY), min_size=0, max_size=12))
+def test_word_salad_is_rejected_or_a_well_formed_intent(words: list[str]) -> None:
+    """Any sequence of grammar words: never an exception, never an intent with non-canonical slots."""
+    result = parse(" ".join(words))
+    if isinstance(result, Intent):
+        assert _canonical_problem(result.name, result.slots) is None
+    else:
+        assert result.reason
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=60))
+def test_any_typed_text_gives_an_answer(text: str) -> None:
+    result = parse(text)
+    assert isinstance(result, (Intent, Rejection))
+    assert stop_word(text) in (None, "stop", "emergency_stop")
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(min_value=0, max_value=10_000))
+def test_random_examples_parse_back_for_any_seed(seed: int) -> None:
+    for sentence, expected in default_grammar().examples(20, seed=seed):
+        got = parse(sentence)
+        assert isinstance(got, Intent) and (got.name, got.slots) == (expected.name, expected.slots), sentence
