@@ -58,3 +58,21 @@ def test_number_pattern_does_not_split_words() -> None:
     assert re.fullmatch(numbers.NUMBER_PATTERN, "seventeen ")
     assert not re.fullmatch(numbers.NUMBER_PATTERN, "seven teen ")
     assert not re.fullmatch(numbers.NUMBER_PATTERN, "sevent ")
+
+
+@given(st.lists(st.sampled_from(sorted(numbers.NUMBER_WORDS)), min_size=1, max_size=7))
+def test_whatever_the_pattern_matches_parses(words: list[str]) -> None:
+    """The matcher finds numbers with the pattern and then parses them: the two must agree."""
+    text = " ".join(words)
+    if re.fullmatch(numbers.NUMBER_PATTERN, text + " "):
+        numbers.words_to_int(text)
+    else:
+        with pytest.raises(ValueError):
+            numbers.words_to_int(text)
+
+
+def test_a_thousand() -> None:
+    assert numbers.words_to_int("a thousand") == 1000
+    assert numbers.words_to_int("a thousand and one") == 1001
+    with pytest.raises(ValueError):
+        numbers.words_to_int("zero thousand")

@@ -340,7 +340,10 @@ class Grammar:
             spoken = found.group(group)
             if spoken is None:
                 continue
-            value, problem = self.lists[list_name].value_of(spoken.strip())
+            try:
+                value, problem = self.lists[list_name].value_of(spoken.strip())
+            except ValueError:  # numbers.NUMBER_PATTERN and words_to_int agree (tested); never guess if not
+                return None
             if problem:
                 return problem
             slots[slot] = value

@@ -46,7 +46,7 @@ def _number_regex() -> str:
                  f"|{_alternatives(TEENS)} |{ones} )")
     hundreds = f"(?:(?:{ones}|a) hundred (?:(?:and )?{below_100})?)"
     below_1000 = f"(?:{hundreds}|{below_100}|zero )"
-    thousands = f"(?:{below_1000}thousand (?:(?:and )?(?:{hundreds}|{below_100}))?)"
+    thousands = f"(?:(?:{hundreds}|{below_100}|a )thousand (?:(?:and )?(?:{hundreds}|{below_100}))?)"
     words = f"(?:{thousands}|{below_1000})"
     return f"(?:(?:{_alternatives(NEGATIVE_WORDS)} )?{words}|-?[0-9]+ )"
 
@@ -83,7 +83,7 @@ def words_to_int(text: str) -> int:
 def _parse_below_million(words: list[str], text: str) -> int:
     if "thousand" in words:
         at = words.index("thousand")
-        high = _parse_below_thousand(words[:at], text)
+        high = 1 if words[:at] == ["a"] else _parse_below_thousand(words[:at], text)
         rest = words[at + 1:]
         if rest[:1] == ["and"]:
             rest = rest[1:]
