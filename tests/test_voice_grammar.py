@@ -43,7 +43,8 @@ def examples(grammar) -> list:
 
 def test_the_builtin_grammar_has_well_over_100_distinct_commands(grammar) -> None:
     # Counting each number range as one value: different commands, not different amounts.
-    assert grammar.sentence_count(full=False) >= 1000
+    assert grammar.command_count() >= 1000
+    assert grammar.command_count() <= grammar.sentence_count(full=False) < grammar.sentence_count(full=True)
     assert len({s for s, _ in grammar.examples()}) >= 500
 
 

@@ -43,7 +43,7 @@ def test_the_documented_user_file_loads_and_works(tmp_path) -> None:
 def test_the_documented_sizes_are_current() -> None:
     grammar = load_grammar()
     commands = re.search(r"spells out \*\*([0-9,]+) different commands\*\*", DOC).group(1)
-    assert int(commands.replace(",", "")) == grammar.sentence_count(full=False)
+    assert int(commands.replace(",", "")) == grammar.command_count()
     assert f"{len(grammar.rules)} sentence templates" in DOC
     assert f"vocabulary is {len(grammar.vocabulary())} words" in DOC
     assert f"covering set of {len(grammar.examples())} example sentences" in DOC

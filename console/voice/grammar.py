@@ -433,6 +433,13 @@ class Grammar:
             total *= (len(self.prefixes) + 1) * (len(self.suffixes) + 1)
         return total
 
+    def command_count(self) -> int:
+        """The number of different commands: distinct sentences, each number range counted as one value."""
+        one_each = {name: SlotList(name, range=(sl.range[0], sl.range[0])) if sl.range else sl
+                    for name, sl in self.lists.items()}
+        single = Grammar(self.rules, one_each, self.expansions, [], [], {}, {}, [])
+        return len({" ".join(words) for rule in self.rules for words, _ in single._expand(rule.tree, False)})
+
     def _count(self, node: Node, full: bool) -> int:
         if isinstance(node, Word):
             return 1
