@@ -217,3 +217,25 @@ def test_limits_from_a_config_section():
     assert limits.max_speed_deg_s[1] == motion.DEFAULT_MAX_SPEED_DEG_S[1]
     assert limits.speed_scale == 0.5
     assert math.isclose(limits.accel[0], motion.DEFAULT_MAX_ACCEL_DEG_S2[0] * 0.25)
+
+
+@settings(max_examples=100, deadline=None)
+@given(start=safe_vectors(), goal=safe_vectors(), limits=limit_sets())
+def test_wire_pulses_of_a_move_stay_within_speed_and_limits(start, goal, limits):
+    """The same property in what goes on the wire: whole microseconds, clamped to each channel's window."""
+    from console.arm import servo
+
+    try:
+        traj = motion.joint_move(MODEL, limits, start, goal)
+    except Rejected:
+        return
+    pulses = np.array([servo.joints_to_pulses(MODEL, q) for q in traj.joints], dtype=float)
+    order = [j.channel for j in MODEL.joints]
+    by_joint = pulses[:, order]
+    us_per_deg = np.array([j.servo.us_per_deg for j in MODEL.joints])
+    lo = np.array([servo.angle_to_pulse(j.servo, j.min_deg) for j in MODEL.joints])
+    hi = np.array([servo.angle_to_pulse(j.servo, j.max_deg) for j in MODEL.joints])
+    assert np.all(by_joint >= np.minimum(lo, hi)) and np.all(by_joint <= np.maximum(lo, hi))
+    if len(traj) > 1:
+        # Rounding to whole microseconds: at most 1 us per frame beyond the exact sample difference.
+        assert np.all(np.abs(np.diff(by_joint, axis=0)) <= limits.speed * us_per_deg * traj.dt + 1.0)
