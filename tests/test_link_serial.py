@@ -219,7 +219,10 @@ async def test_stop_does_not_wait_for_a_full_window(sim_arm_factory):
             await asyncio.sleep(0.002)
         assert link.in_flight == 3
         link.stop()
-        await asyncio.sleep(0.005)
+        for _ in range(20):  # well before the first ACK can be back (27 ms of wire at 9600 baud)
+            await asyncio.sleep(0.001)
+            if not link.pending:
+                break
         assert link.in_flight == 4 and not link.pending, "the stop went out at once, past the window"
         await link.wait_idle()
         link.heartbeats_paused = False
