@@ -1,0 +1,218 @@
+"""Engine benchmark: setpoint-stream jitter at 50 Hz and CPU use while idle-listening.
+
+Runs the real engine on the real simulated arm (firmware/build/armsim on a pty, paced at the configured
+115200 baud) and prints, from one run:
+
+* setpoint stream jitter: the deviation of each interval between two setpoints handed to the link from the
+  20 ms frame period (p50 / p99 / max), for a planned motion (the executor) and for a held jog (the jog
+  tracker), with the recognizer decoding live-paced audio at the same time (the worst realistic case);
+* the link's own asked -> written latency of setpoints (p50 / p99), i.e. how late they reach the wire;
+* CPU use of the console process (all its threads) and of armsim, in % of one core: idle (link
+  heartbeats only), and idle-listening (the recognizer fed live-paced room noise, as from a microphone).
+
+    python benchmarks/engine_benchmark.py [--seconds 8]
+
+Goals (issue 7): jitter p99 <= 3 ms, idle-listening CPU <= 15 % of one core. The TUI benchmark adds the UI
+frame time on top of the same figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import statistics
+import sys
+import tempfile
+import time
+import wave
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from console.config import Config  # noqa: E402
+from console.engine import Engine  # noqa: E402
+from console.events import Event  # noqa: E402
+
+FRAME_MS = 20.0
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def percentile(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+def process_cpu_s(pid: int) -> float:
+    """utime + stime of a process (all threads), in seconds."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def room_noise_wav(path: Path, seconds: float, level_dbfs: float = -50.0, seed: int = 1) -> Path:
+    """Pink-ish noise at a quiet room level: what an idle microphone delivers."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * 16000)
+    spectrum = np.fft.rfft(rng.normal(size=n))
+    f = np.arange(spectrum.size)
+    f[0] = 1
+    noise = np.fft.irfft(spectrum / np.sqrt(f), n)
+    noise = noise / (np.sqrt(np.mean(noise**2)) + 1e-12) * 32768 * 10 ** (level_dbfs / 20)
+    with wave.open(str(path), "wb") as wav:
+        wav.setnchannels(1)
+        wav.setsampwidth(2)
+        wav.setframerate(16000)
+        wav.writeframes(np.clip(noise, -32768, 32767).astype(np.int16).tobytes())
+    return path
+
+
+class FrameClock:
+    """Send times of `frame` events, in segments: one per motion (a `plan` event or ``new_segment()``).
+
+    Only intervals inside a motion are stream intervals; the pause between two motions is not jitter.
+    """
+
+    def __init__(self) -> None:
+        self.segments: list[list[float]] = [[]]
+
+    def __call__(self, event: Event) -> None:
+        if event.type == "frame":
+            self.segments[-1].append(event.t)
+        elif event.type == "plan":
+            self.new_segment()
+
+    def new_segment(self) -> None:
+        if self.segments[-1]:
+            self.segments.append([])
+
+    @property
+    def frames(self) -> int:
+        return sum(len(s) for s in self.segments)
+
+    def jitter_ms(self) -> list[float]:
+        out: list[float] = []
+        for times in self.segments:
+            out.extend(abs(v - FRAME_MS) for v in np.diff(np.array(times)) * 1000.0)
+        return out
+
+
+async def measure_cpu(engine: Engine, seconds: float) -> tuple[float, float]:
+    me, sim = os.getpid(), engine.sim_arm.pid
+    c0, s0, t0 = process_cpu_s(me), process_cpu_s(sim), time.monotonic()
+    await asyncio.sleep(seconds)
+    c1, s1, t1 = process_cpu_s(me), process_cpu_s(sim), time.monotonic()
+    wall = t1 - t0
+    return 100.0 * (c1 - c0) / wall, 100.0 * (s1 - s0) / wall
+
+
+def report_jitter(name: str, clock: FrameClock) -> None:
+    j = clock.jitter_ms()
+    print(f"  {name:<34} frames {clock.frames:5d}  jitter p50 {percentile(j, 0.5):5.2f} ms  "
+          f"p99 {percentile(j, 0.99):5.2f} ms  max {max(j) if j else float('nan'):5.2f} ms")
+
+
+async def bare_timer_jitter(seconds: float) -> list[float]:
+    """The machine's own floor: a bare asyncio loop waking every 20 ms on absolute deadlines, no engine."""
+    loop = asyncio.get_running_loop()
+    times = []
+    deadline = loop.time()
+    while len(times) < seconds * 50:
+        deadline += FRAME_MS / 1000
+        await asyncio.sleep(max(0.0, deadline - loop.time()))
+        times.append(time.monotonic())
+    return [abs(v - FRAME_MS) for v in np.diff(np.array(times)) * 1000.0]
+
+
+async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock, FrameClock]:
+    """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long."""
+    planned = FrameClock()
+    unsubscribe = engine.subscribe(planned)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        for text in ("turn left 40 degrees", "turn right 40 degrees"):
+            if not await engine.execute(text, "script"):
+                raise SystemExit(f"benchmark motion {text!r} was refused: {engine.state.last_rejection}")
+    unsubscribe()
+    held = FrameClock()
+    unsubscribe = engine.subscribe(held)
+    t0 = time.monotonic()
+    sign = 1.0
+    while time.monotonic() - t0 < seconds / 2:
+        held.new_segment()
+        presses = []
+        # A key held for 0.8 s, autorepeat every 40 ms, 3 degrees a press: faster than the wrist may turn at
+        # this speed, so the tracker streams without pause (stopping on the target ends a motion).
+        for _ in range(20):
+            presses.append(engine.jog("wrist", sign * 3.0))
+            await asyncio.sleep(0.04)
+        await asyncio.gather(*presses)
+        sign = -sign
+    unsubscribe()
+    return planned, held
+
+
+async def main(seconds: float) -> None:
+    config = Config()
+    config.voice.listen = "off"
+    with tempfile.TemporaryDirectory() as tmp:
+        config.poses.file = str(Path(tmp) / "poses.toml")
+        noise = room_noise_wav(Path(tmp) / "room.wav", seconds * 3 + 10)
+        engine = Engine(config, listen="off", interactive=False)
+        await engine.start()
+        try:
+            assert engine.state.link.up, "the simulated arm did not come up (make -C firmware virtual)"
+            print(f"engine + simulated arm ({engine.state.link.port}, {engine.state.link.baud} baud), "
+                  f"Python {sys.version.split()[0]}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+
+            floor = await bare_timer_jitter(min(seconds, 4.0))
+            print(f"  machine floor: bare asyncio 20 ms timer, no engine: jitter p50 {percentile(floor, 0.5):5.2f} ms  "
+                  f"p99 {percentile(floor, 0.99):5.2f} ms  max {max(floor):5.2f} ms")
+
+            # Idle: nothing but the link's heartbeats and status polls.
+            idle_console, idle_sim = await measure_cpu(engine, seconds)
+
+            # Idle-listening: live-paced room noise through the recognizer thread, as from a microphone.
+            listening = asyncio.create_task(engine.play_wav(noise, realtime=True))
+            await asyncio.sleep(1.0)  # recognizer loaded and running
+            listen_console, listen_sim = await measure_cpu(engine, seconds)
+
+            # Setpoint streams while the recognizer keeps decoding, then again with voice quiet.
+            assert engine.set_speed(25)
+            busy = await stream_phase(engine, seconds)
+            listening.cancel()
+            await asyncio.sleep(0.5)
+            quiet = await stream_phase(engine, seconds)
+            engine.emergency_stop("benchmark")
+
+            print("setpoint stream at 50 Hz, deviation of each interval from 20 ms:")
+            for label, (planned, held) in (("recognizer decoding live audio", busy), ("recognizer idle", quiet)):
+                print(f" {label}:")
+                report_jitter("planned motions (executor)", planned)
+                report_jitter("held jog key (jog tracker)", held)
+            latency = list(engine.link.setpoint_latency_ms)
+            if latency:
+                print(f"  link asked -> written latency (last {len(latency)}): p50 {percentile(latency, 0.5):5.2f} ms  "
+                      f"p99 {percentile(latency, 0.99):5.2f} ms")
+            print("CPU, % of one core (console process, all threads | armsim):")
+            print(f"  idle, link heartbeats only         {idle_console:5.1f} %  | {idle_sim:5.1f} %")
+            print(f"  idle-listening (live room noise)   {listen_console:5.1f} %  | {listen_sim:5.1f} %")
+            jitter = [j for clock in (*busy, *quiet) for j in clock.jitter_ms()]
+            p99 = percentile(jitter, 0.99)
+            print(f"goals: jitter p99 {p99:.2f} ms (<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
+                  f"idle-listening CPU {listen_console:.1f} % (<= 15 %: {'met' if listen_console <= 15 else 'NOT met'})")
+            if statistics.mean(jitter) > 5:
+                print("note: the machine is loaded (2 cores shared); rerun on a quiet machine for clean figures")
+        finally:
+            await engine.stop()
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=8.0, help="length of each measurement")
+    args = parser.parse_args()
+    asyncio.run(main(args.seconds))
