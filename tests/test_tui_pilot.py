@@ -1,0 +1,221 @@
+"""The console driven as a user drives it (Textual's pilot), with the real engine and the real simulated arm.
+
+Nothing is mocked: ``live_engine`` is the real Engine, which starts
+firmware/build/armsim (the firmware's C core on a pty) and talks to it over
+the real ArmLink; speech is a committed espeak-ng WAV through the real
+pocketsphinx recognizer. "On the wire" is checked against the firmware itself:
+its STATUS reply and the pulses it prints in debug mode.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from console.tui.app import ArmConsoleApp, demo_clips
+from console.tui.widgets.intent import IntentPanel
+from console.tui.widgets.joints import JointsPanel
+from console.tui.widgets.link import LinkPanel
+from console.tui.widgets.voice import VoicePanel
+from tests.fixtures.app import wait_until
+from tests.fixtures.engine import board_pulses
+
+pytestmark = pytest.mark.timeout(120)
+
+SIZE = (100, 32)
+
+
+def text_of(widget) -> str:
+    """What a panel shows right now, as plain text."""
+    if isinstance(widget, LinkPanel):
+        return str(widget.query_one("#link-text").render())
+    return widget.render().plain
+
+
+def channel(engine, joint: str) -> int:
+    return engine.model.joint(joint).channel
+
+
+async def started(pilot, app) -> None:
+    await wait_until(pilot, lambda: app.engine_started and app.engine.state.link.up, 20, "the engine and link up")
+    await pilot.pause(0.1)
+
+
+async def idle(pilot, engine, timeout: float = 15) -> None:
+    await wait_until(pilot, lambda: not engine.state.moving, timeout, "the motion to finish")
+
+
+async def test_a_jog_key_changes_the_target_and_the_pulse_on_the_armsim(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        before_target = engine.state.targets[0]
+        before_wire = (await board_pulses(engine))[channel(engine, "base")]
+
+        await pilot.press("q")  # base +, one step
+        step = app.steps.joint_deg
+        await wait_until(pilot, lambda: abs(engine.state.targets[0] - (before_target + step)) < 1e-6, 5,
+                         "the base target to move by one step")
+        await idle(pilot, engine)
+        await pilot.pause(0.1)
+
+        pulse = engine.state.pulses_us["base"]
+        assert pulse != before_wire
+        assert (await board_pulses(engine))[channel(engine, "base")] == pulse  # what the firmware outputs
+        assert engine.sim_arm.last_pulses()[channel(engine, "base")] == pulse  # its PWM trace agrees
+        shown = text_of(app.screen.query_one(JointsPanel)).splitlines()[0]
+        assert f"{before_target + step:+.1f}" in shown and str(pulse) in shown
+
+
+async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_engine) -> None:
+    clip = next(p for p in demo_clips() if "rotate-the-base-right" in p.name)
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        start = engine.state.joints[0]
+        app.play_demo_clip(clip)  # what the n key and the palette's "Demo: play" do
+        await wait_until(pilot, lambda: engine.state.last_final is not None, 30, "a final transcript")
+        await wait_until(pilot, lambda: abs(engine.state.targets[0] - start) > 1, 10, "the base target to change")
+        await idle(pilot, engine)
+        await pilot.pause(0.15)
+
+        assert "rotate the base right twenty degrees" in text_of(app.screen.query_one(VoicePanel))
+        intent_text = text_of(app.screen.query_one(IntentPanel))
+        assert "jog" in intent_text and "joint=base" in intent_text and "degrees=20" in intent_text
+        assert abs(abs(engine.state.joints[0] - start) - 20) < 0.5
+        assert f"{engine.state.joints[0]:+.1f}" in text_of(app.screen.query_one(JointsPanel)).splitlines()[0]
+        assert (await board_pulses(engine))[channel(engine, "base")] == engine.state.pulses_us["base"]
+
+
+async def test_the_estop_key_stops_a_move_in_progress_even_from_the_command_line(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        engine.set_speed(20)
+        start = engine.state.joints[0]
+        await pilot.press("colon")  # focus the command line, then type as spoken
+        await pilot.press(*"turn the base left eighty degrees", "enter")
+        await wait_until(pilot, lambda: engine.state.moving and abs(engine.state.joints[0] - start) > 2, 10,
+                         "the base to start moving")
+        assert app.screen.focused is not None  # the command line still has focus
+        await pilot.press("ctrl+c")
+        await wait_until(pilot, lambda: engine.state.estopped and not engine.state.moving, 3, "the e-stop")
+
+        stopped_at = engine.state.joints[0]
+        assert 2 < abs(stopped_at - start) < 78  # stopped on the way
+        held = await board_pulses(engine)
+        await pilot.pause(0.3)
+        assert await board_pulses(engine, settle_s=0) == held  # the firmware holds
+        assert "E-STOP" in str(app.screen.query_one("#status").render())
+        # Motion keys are now disabled (greyed in the footer), and a press says why instead of moving.
+        await pilot.press("escape")  # leave the command line
+        assert not app.screen.active_bindings["q"].enabled
+        await pilot.press("q")
+        await pilot.pause(0.2)
+        assert engine.state.joints[0] == stopped_at
+        assert any("E-STOP is latched" in n.message for n in app._notifications)
+        # ctrl+r resumes; the key works again.
+        await pilot.press("ctrl+r")
+        await wait_until(pilot, lambda: not engine.state.estopped, 2, "resume")
+        assert app.screen.active_bindings["q"].enabled
+
+
+async def test_estop_works_on_every_screen(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        for open_keys in (["f1"], ["p"], ["P"]):
+            await pilot.press(*open_keys)
+            await pilot.pause(0.1)
+            screen = type(app.screen).__name__
+            await pilot.press("f12")
+            await wait_until(pilot, lambda: live_engine.state.estopped, 2, f"e-stop on {screen}")
+            live_engine.resume()
+            await pilot.press("escape")
+            await pilot.pause(0.1)
+
+
+async def test_a_pose_saved_in_the_editor_round_trips_through_the_pose_file(live_engine, console_config) -> None:
+    pose_file = Path(console_config.poses.file)
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        await pilot.press("q", "q")  # move the base away from home first
+        await idle(pilot, engine)
+        saved = list(engine.state.joints)
+
+        await pilot.press("p")
+        await pilot.click("#pose-name")
+        await pilot.press(*"bench", "ctrl+n")
+        await wait_until(pilot, lambda: pose_file.exists() and "bench" in pose_file.read_text(), 3,
+                         "the pose in the pose file")
+        assert tomllib.loads(pose_file.read_text())  # a valid, human-editable TOML file
+        assert engine.poses.get("bench") == pytest.approx(saved, abs=0.01)
+        await pilot.press("escape")
+
+        await pilot.press("a", "a", "a", "a")  # base elsewhere
+        await idle(pilot, engine)
+        assert abs(engine.state.joints[0] - saved[0]) > 5
+
+        await pilot.press("p")
+        names = engine.poses.names()
+        pose_list = app.screen.query_one("#pose-list")
+        pose_list.highlighted = list(names).index("bench")
+        await pilot.press("ctrl+g")
+        await wait_until(pilot, lambda: max(abs(a - b) for a, b in zip(engine.state.joints, saved)) < 0.5, 15,
+                         "the arm to arrive at the saved pose")
+        await idle(pilot, engine)
+        base = (await board_pulses(engine))[channel(engine, "base")]
+        assert base == engine.state.pulses_us["base"]
+
+
+async def test_the_pose_editor_refuses_values_outside_the_limits(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        await pilot.press("p")
+        await pilot.click("#pose-name")
+        await pilot.press(*"bad")
+        base = app.screen.query_one("#pose-base")
+        base.value = "170"  # the base's limit is far below
+        await pilot.press("ctrl+s")
+        await pilot.pause(0.1)
+        message = str(app.screen.query_one("#pose-message").render())
+        assert "not saved" in message and "base" in message
+        assert "bad" not in live_engine.poses.names()
+
+
+async def test_the_link_panel_shows_a_disconnect_and_the_reconnect(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        panel = app.screen.query_one(LinkPanel)
+        await wait_until(pilot, lambda: text_of(panel).startswith("■ up"), 3, "the panel to show up")
+
+        await pilot.press("k")
+        await wait_until(pilot, lambda: "disconnected" in text_of(panel), 5, "the panel to show the disconnect")
+        assert panel.has_class("link-down")
+        assert not app.screen.active_bindings["o"].enabled  # motion disabled while the link is down
+
+        await pilot.press("k")
+        await wait_until(pilot, lambda: text_of(panel).startswith("■ up"), 20, "the panel to show the reconnect")
+        assert not panel.has_class("link-down")
+        assert app.screen.active_bindings["o"].enabled
+        assert "(simulated arm)" in text_of(panel)
+
+
+async def test_leaving_the_app_stops_the_engine_and_the_simulated_arm(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        sim = live_engine.sim_arm
+        assert sim.running
+        await pilot.press("ctrl+q")
+    assert not sim.running
+    assert not live_engine.state.link.up
