@@ -130,6 +130,8 @@ class Executor:
 
         A plan with ``loop_steps`` repeats them until stopped, so it only ever returns False.
         """
+        if self.running:
+            raise RuntimeError("the executor is already running a plan: stop it first")
         self._check(plan)
         loop = asyncio.get_running_loop()
         self.stopped, self.running = False, True

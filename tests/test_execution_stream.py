@@ -103,6 +103,8 @@ async def test_stop_wakes_a_sleeping_run_at_once():
     ex = Executor(link, MODEL)
     task = asyncio.create_task(ex.run(plan))
     await asyncio.sleep(0.1)
+    with pytest.raises(RuntimeError, match="already running"):
+        await ex.run(plan)  # one plan at a time
     t0 = time.monotonic()
     ex.stop()
     assert await task is False
