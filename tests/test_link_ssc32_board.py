@@ -97,3 +97,30 @@ async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
     finally:
         os.close(master)
         os.close(slave)
+
+
+async def test_a_fast_stream_at_9600_coalesces_instead_of_queueing(sim_arm_factory):
+    # A 6-servo group line is ~46 bytes: 48 ms at 9600 baud, so 50 Hz does not fit. The link must keep
+    # only the newest setpoint rather than pile lines up in the OS buffer, and confirm the last one.
+    arm = sim_arm_factory(baud=9600)
+    events: list[LinkEvent] = []
+    link = ArmLink(arm.path, 9600, board="ssc32", on_event=events.append, status_poll_ms=50)
+    task = asyncio.create_task(link.run())
+    try:
+        await link.wait_state(LinkState.UP, timeout=5)
+        last = A
+        for i in range(30):
+            last = [1000 + 10 * i + 100 * ch for ch in range(6)]
+            link.send_targets(last, 0)
+            await asyncio.sleep(0.02)
+        deadline = asyncio.get_running_loop().time() + 5
+        while not any(e.type == "confirmed" and e.data["pulses"] == last for e in events):
+            assert asyncio.get_running_loop().time() < deadline, "the last setpoint was never confirmed"
+            await asyncio.sleep(0.02)
+        assert link.stats.coalesced > 0
+        written = len(link.setpoint_latency_ms)  # one entry per move line written
+        assert written < 30 and written + link.stats.coalesced == 30
+        assert not [e for e in events if e.type == "fault" and e.data["kind"] == "mismatch"]
+    finally:
+        await link.close()
+        await task

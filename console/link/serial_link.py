@@ -251,6 +251,8 @@ class ArmLink:
         self.setpoint_latency_ms: deque[float] = deque(maxlen=RTT_WINDOW)  # asked -> written
 
         self._wake: asyncio.Event | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop_thread = 0
         self._close_event: asyncio.Event | None = None
         self._closed = False
         self._run_task: asyncio.Task | None = None
@@ -368,6 +370,8 @@ class ArmLink:
         a typo should stop the console at once. Once the port has worked, losing it only means
         DISCONNECTED and reopening with a backoff up to ``reconnect_max_s``.
         """
+        self._loop = asyncio.get_running_loop()
+        self._loop_thread = threading.get_ident()
         self._wake = asyncio.Event()
         self._close_event = asyncio.Event()
         self._run_task = asyncio.current_task()
@@ -434,8 +438,13 @@ class ArmLink:
     # --- shared bookkeeping ---------------------------------------------------------------------------
 
     def _kick(self) -> None:
-        if self._wake is not None:
+        """Wake the sender. Safe from any thread (asyncio.Event itself is not)."""
+        if self._wake is None or self._loop is None:
+            return
+        if threading.get_ident() == self._loop_thread:
             self._wake.set()
+        else:
+            self._loop.call_soon_threadsafe(self._wake.set)
 
     def _set_state(self, state: LinkState, reason: str = "") -> None:
         if state == self.state:
@@ -849,45 +858,49 @@ class _Ssc32Session(_Session):
     def __init__(self, link: ArmLink, port: serial.SerialBase) -> None:
         super().__init__(link, port)
         self.parser = ssc32.ReplyParser()
-        self._question: tuple[str, float, float] | None = None  # kind, asked at, deadline
+        # kind, asked at, deadline, and how many moves had been sent then (an answer about an older move
+        # must not confirm or refute the newest one)
+        self._question: tuple[str, float, float, int] | None = None
+        self._moves = 0
         self._confirming = False  # a move was sent and is not confirmed yet
         self._last_poll = 0.0
         self._parser_errors = 0
         self._want_pulses = False
         self._status_asked = False  # request_status(): answer with Q and QP both
         self._moving = False
+        self._quiet_until = 0.0
         self.channels = list(range(CHANNELS))
 
     async def on_connect(self) -> None:
         link = self.link
         await self.write(ssc32.cancel())  # drop any half line the board holds from before
-        self._ask("VER", ssc32.query_version())
+        await self._ask("VER", ssc32.query_version())
         link._restate_motion()
 
     def on_bytes(self, data: bytes) -> None:
         for reply in self.parser.feed(data):
             self.stats.frames_in += 1
             self.link._answered()
-            rtt = None
+            about_move = self._moves
             if self._question is not None:
-                rtt = (time.monotonic() - self._question[1]) * 1000
+                self.stats.record_rtt((time.monotonic() - self._question[1]) * 1000)
+                about_move = self._question[3]
                 self._question = None
-            if rtt is not None:
-                self.stats.record_rtt(rtt)
-            self._on_reply(reply)
+            self._on_reply(reply, current=about_move == self._moves)
         if self.parser.errors != self._parser_errors:
             new = self.parser.errors - self._parser_errors
             self._parser_errors = self.parser.errors
             self.stats.decode_errors += new
             self.link._fault("decode", f"{new} unexpected byte(s) from the SSC-32")
 
-    def _on_reply(self, reply: ssc32.Reply) -> None:
+    def _on_reply(self, reply: ssc32.Reply, current: bool) -> None:
+        """``current``: the question was asked after the newest move was sent, so it can confirm that move."""
         link = self.link
         if isinstance(reply, ssc32.VersionReply):
             link.version = reply.text
         elif isinstance(reply, ssc32.MovingReply):
             self._moving = reply.moving
-            if (not reply.moving and self._confirming) or self._status_asked:
+            if (not reply.moving and self._confirming and current) or self._status_asked:
                 self._want_pulses = True  # a QP follows: the status is complete with it
             pulses = link.last_status.pulses if isinstance(link.last_status, Ssc32Status) else (0,) * CHANNELS
             link._publish_status(Ssc32Status(tuple(pulses), reply.moving), complete=not self._want_pulses)
@@ -895,7 +908,7 @@ class _Ssc32Session(_Session):
             pulses = tuple(reply.pulses.get(ch, 0) for ch in self.channels)
             self._status_asked = False
             link._publish_status(Ssc32Status(pulses, self._moving))
-            if self._confirming and link.wire_pulses is not None:
+            if self._confirming and current and link.wire_pulses is not None:
                 wanted = link.wire_pulses
                 if all(w == 0 or abs(w - p) < 10 for w, p in zip(wanted, pulses)):
                     self._confirming = False
@@ -904,33 +917,36 @@ class _Ssc32Session(_Session):
                     link._fault("mismatch", f"SSC-32 reports {list(pulses)}, sent {wanted}")
                     self._confirming = False
 
-    def _ask(self, kind: str, line: bytes) -> None:
-        now = time.monotonic()
-        reply_bytes = {"Q": 1, "QP": CHANNELS, "VER": 32}[kind]
-        wire = self.wire_time(len(line) + reply_bytes) + max(0.0, self._wire_free_at - now)
-        self._question = (kind, now, now + self.link.ack_timeout_s + wire)
+    async def _ask(self, kind: str, line: bytes) -> None:
+        """Write a query and remember it: the answer is raw bytes that only make sense knowing the question."""
         {"Q": self.parser.expect_moving, "VER": self.parser.expect_version}.get(
             kind, lambda: self.parser.expect_pulses(self.channels)
         )()
-        self.loop.create_task(self._write_counted(line))
-
-    async def _write_counted(self, data: bytes) -> None:
-        if await self.write(data):
+        now = time.monotonic()
+        reply_bytes = {"Q": 1, "QP": CHANNELS, "VER": 32}[kind]
+        wire = self.wire_time(len(line) + reply_bytes) + max(0.0, self._wire_free_at - now)
+        self._question = (kind, now, now + self.link.ack_timeout_s + wire, self._moves)
+        if await self.write(line):
             self.stats.frames_out += 1
 
     def next_deadline(self, now: float) -> float:
-        deadlines = [now + self.link.status_poll_s]
+        deadlines = [now + self.link.status_poll_s, max(now, self._quiet_until)]
         if self._question is not None:
             deadlines.append(self._question[2])
+        if self.link._setpoint is not None:  # held back while the wire is busy: wake when it frees
+            deadlines.append(self._wire_free_at - self.link.stream_period_s)
         return min(deadlines)
 
     async def step(self, now: float) -> None:
         link = self.link
         if self._question is not None and now > self._question[2]:
             self.stats.timeouts += 1
-            self.parser.timeout()
+            self.parser.reset()
             link._fault("timeout", f"no answer to {self._question[0]}")
             self._question = None
+            # Ask nothing for a poll period: a late answer then arrives while no question is pending and
+            # is counted as noise, instead of being read as the answer to the next question.
+            self._quiet_until = now + link.status_poll_s
         while link._urgent:
             kind = link._urgent.popleft()
             line = ssc32.stop(self.channels) if kind == "stop" else ssc32.limp(self.channels)
@@ -951,13 +967,14 @@ class _Ssc32Session(_Session):
             self.stats.frames_out += 1
             link.wire_pulses = list(pulses)
             self._confirming = True
-        if self._question is None:
+            self._moves += 1
+        if self._question is None and time.monotonic() >= self._quiet_until:
             now = time.monotonic()
             if self._want_pulses:
                 self._want_pulses = False
-                self._ask("QP", ssc32.query_pulses(self.channels))
+                await self._ask("QP", ssc32.query_pulses(self.channels))
             elif self.want_status or now - self._last_poll >= link.status_poll_s:
                 self._status_asked = self._status_asked or self.want_status
                 self.want_status = False
                 self._last_poll = now
-                self._ask("Q", ssc32.query_moving())
+                await self._ask("Q", ssc32.query_moving())
