@@ -20,8 +20,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -69,6 +72,55 @@ def room_noise_wav(path: Path, seconds: float, level_dbfs: float = -50.0, seed: 
         wav.setframerate(16000)
         wav.writeframes(np.clip(noise, -32768, 32767).astype(np.int16).tobytes())
     return path
+
+
+@contextlib.contextmanager
+def pulse_microphone(folder: Path, noise: Path):
+    """A real microphone path without a sound card: a private PulseAudio daemon with a null sink that
+    plays room noise, captured through its monitor by sounddevice's InputStream (ALSA's pulse plugin).
+
+    Yields True when it runs, False when pulseaudio/paplay are missing (then live-paced WAV input is used).
+    """
+    if not (shutil.which("pulseaudio") and shutil.which("paplay")):
+        yield False
+        return
+    runtime = folder / "pulse"
+    (runtime / "alsa").mkdir(parents=True)
+    socket = runtime / "native"
+    env = dict(os.environ, HOME=str(runtime), XDG_RUNTIME_DIR=str(runtime), PULSE_SERVER=f"unix:{socket}")
+    daemon = subprocess.Popen(
+        ["pulseaudio", "-n", "--daemonize=no", "--exit-idle-time=-1", "--use-pid-file=no",
+         "--load=module-null-sink sink_name=bench",
+         f"--load=module-native-protocol-unix socket={socket} auth-anonymous=1"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    player = None
+    saved = {k: os.environ.get(k) for k in ("PULSE_SERVER", "XDG_CONFIG_HOME")}
+    try:
+        for _ in range(100):
+            if socket.exists():
+                break
+            time.sleep(0.05)
+        player = subprocess.Popen(["paplay", "--device=bench", str(noise)], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        (runtime / "alsa" / "asoundrc").write_text(
+            'pcm.!default { type pulse; device "bench.monitor" }\nctl.!default { type pulse }\n')
+        os.environ["PULSE_SERVER"] = env["PULSE_SERVER"]
+        os.environ["XDG_CONFIG_HOME"] = str(runtime)
+        yield True
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        for proc in (player, daemon):
+            if proc is not None and proc.poll() is None:
+                proc.terminate()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(3)
+                if proc.poll() is None:
+                    proc.kill()
 
 
 class FrameClock:
@@ -176,9 +228,18 @@ async def main(seconds: float) -> None:
             # Idle: nothing but the link's heartbeats and status polls.
             idle_console, idle_sim = await measure_cpu(engine, seconds)
 
-            # Idle-listening: live-paced room noise through the recognizer thread, as from a microphone.
+            # Idle-listening through the real microphone path (PulseAudio null sink -> sounddevice), when
+            # the machine has PulseAudio; and through live-paced WAV input, which needs nothing.
+            mic_console = mic_sim = None
+            with pulse_microphone(Path(tmp), noise) as have_pulse:
+                if have_pulse:
+                    await engine.set_listening("on")
+                    await asyncio.sleep(1.5)  # recognizer loaded, stream running
+                    if engine.state.voice_available and engine.state.listening == "on":
+                        mic_console, mic_sim = await measure_cpu(engine, seconds)
+                    await engine.set_listening("off")
             listening = asyncio.create_task(engine.play_wav(noise, realtime=True))
-            await asyncio.sleep(1.0)  # recognizer loaded and running
+            await asyncio.sleep(1.0)  # recognizer running
             listen_console, listen_sim = await measure_cpu(engine, seconds)
 
             # Setpoint streams while the recognizer keeps decoding, then again with voice quiet.
@@ -199,12 +260,17 @@ async def main(seconds: float) -> None:
                 print(f"  link asked -> written latency (last {len(latency)}): p50 {percentile(latency, 0.5):5.2f} ms  "
                       f"p99 {percentile(latency, 0.99):5.2f} ms")
             print("CPU, % of one core (console process, all threads | armsim):")
-            print(f"  idle, link heartbeats only         {idle_console:5.1f} %  | {idle_sim:5.1f} %")
-            print(f"  idle-listening (live room noise)   {listen_console:5.1f} %  | {listen_sim:5.1f} %")
+            print(f"  idle, link heartbeats only                           {idle_console:5.1f} %  | {idle_sim:5.1f} %")
+            if mic_console is not None:
+                print(f"  idle-listening, microphone (PulseAudio -> sounddevice) {mic_console:5.1f} %  | {mic_sim:5.1f} %")
+            else:
+                print("  idle-listening, microphone: skipped (no pulseaudio/paplay here)")
+            print(f"  idle-listening, live-paced WAV room noise            {listen_console:5.1f} %  | {listen_sim:5.1f} %")
+            worst = max(listen_console, mic_console or 0.0)
             jitter = [j for clock in (*busy, *quiet) for j in clock.jitter_ms()]
             p99 = percentile(jitter, 0.99)
             print(f"goals: jitter p99 {p99:.2f} ms (<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
-                  f"idle-listening CPU {listen_console:.1f} % (<= 15 %: {'met' if listen_console <= 15 else 'NOT met'})")
+                  f"idle-listening CPU {worst:.1f} % (<= 15 %: {'met' if worst <= 15 else 'NOT met'})")
             if statistics.mean(jitter) > 5:
                 print("note: the machine is loaded (2 cores shared); rerun on a quiet machine for clean figures")
         finally:
