@@ -46,6 +46,12 @@ DEFAULT_MAX_DISAGREEMENT = 0.5
 rate (or mean the same intent). Exact agreement rejected a third of correct commands from espeak voices;
 half the words still separates commands from other speech."""
 
+NGRAM_DISCOUNT = 0.5
+"""Probability mass the n-gram LM keeps for unseen word sequences (ArpaBoLM's default)."""
+
+NGRAM_LANGUAGE_WEIGHT = 6.5
+"""pocketsphinx's default language weight for the n-gram decoder."""
+
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
 
@@ -116,7 +122,7 @@ def build_ngram_arpa(sentences: list[str]) -> str:
     """A trigram ARPA LM of the command sentences; ``add_start`` gives it the <s> </s> context it needs."""
     from pocketsphinx.lm import ArpaBoLM
 
-    lm = ArpaBoLM(text="\n".join(sentences) + "\n", add_start=True)
+    lm = ArpaBoLM(text="\n".join(sentences) + "\n", add_start=True, discount_mass=NGRAM_DISCOUNT)
     lm.compute()
     out = io.StringIO()
     lm.write(out)
@@ -172,7 +178,8 @@ class PocketsphinxRecognizer:
         self.decoders[GRAMMAR] = grammar_decoder
 
         if self.require_agreement:
-            ngram_decoder = _decoder(model_path, dict=dictionary, **self.decoder_options)
+            ngram_decoder = _decoder(model_path, dict=dictionary, **{"lw": NGRAM_LANGUAGE_WEIGHT,
+                                                                     **self.decoder_options})
             arpa = os.path.join(tmp, "commands.arpa")
             with open(arpa, "w", encoding="utf-8") as out:
                 out.write(build_ngram_arpa(sentences))

@@ -1,0 +1,195 @@
+"""pocketsphinx on real synthesized speech: the grammar's commands come out as the right intents, other
+speech and noise are rejected, stop acts from a partial, and the endpointer closes utterances.
+
+Clips come from flite (recognized well) and espeak-ng (recognized worse: DESIGN.md section 6), through the
+real decoders; nothing is mocked. Kept small: the whole module runs in well under a minute.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from console.errors import UserError
+from console.voice import grammar as grammar_module
+from console.voice import intents, recognizers
+from console.voice.audio import read_wav
+from console.voice.listening import decode_samples
+from console.voice.recognizers.pocketsphinx_backend import word_error_rate
+from tests.fixtures.audio import add_noise, pink_noise, read_clip
+from tests.helpers import require_tool
+
+CLEAR = [  # (sentence, intent name, slots) on the clearest voice: exact matches expected
+    ("move the elbow up ten degrees", "jog", {"joint": "elbow", "direction": "up", "degrees": 10}),
+    ("open the gripper", "gripper", {"action": "open"}),
+    ("go to pose three", "goto_pose", {"pose": "3"}),
+    ("slow down", "speed", {"change": "slower"}),
+    ("wave", "action", {"name": "wave"}),
+]
+
+OUT_OF_GRAMMAR = [
+    "what is the weather like today", "please call my mother", "the quick brown fox jumps over the lazy dog",
+    "remind me tomorrow morning", "how much does it cost", "turn on the kitchen lights",
+]
+
+
+@pytest.fixture(scope="module")
+def grammar():
+    return grammar_module.load_grammar()
+
+
+@pytest.fixture(scope="module")
+def recognizer(grammar):
+    return recognizers.create("pocketsphinx", grammar)
+
+
+def decode(recognizer, grammar, path):
+    recognizer.reset()
+    return decode_samples(recognizer, read_wav(path), grammar=grammar)
+
+
+def intents_of(events):
+    """What the arm would be told: stop intents from partials count, as they act at once."""
+    return [(e.name, e.slots) for e in events if e.type == "intent"]
+
+
+@pytest.mark.parametrize("sentence,name,slots", CLEAR)
+def test_clear_commands_become_exactly_their_intents(clips, recognizer, grammar, sentence, name, slots):
+    events = decode(recognizer, grammar, clips.clip(sentence, "flite:slt"))
+    assert intents_of(events) == [(name, slots)], [e.to_json() for e in events if e.type != "partial"]
+    final = next(e for e in events if e.type == "final")
+    assert 0.5 < final.confidence <= 1.0
+
+
+def test_most_commands_of_a_sample_are_understood_across_voices_and_speeds(clips, recognizer, grammar):
+    sample = grammar.sentences_for_corpus(12, seed=3)
+    conditions = [("flite:slt", 1.0, None), ("flite:rms", 1.15, None), ("flite:awb", 0.9, None),
+                  ("flite:kal16", 1.0, 20.0)]
+    right = wrong = total = 0
+    for i, (sentence, expected) in enumerate(sample):
+        voice, speed, snr = conditions[i % len(conditions)]
+        got = intents_of(decode(recognizer, grammar, clips.clip(sentence, voice, speed, snr, seed=i)))
+        total += 1
+        right += got == [(expected.name, expected.slots)]
+        wrong += bool(got) and got != [(expected.name, expected.slots)]
+    assert right / total >= 0.8, f"{right}/{total} right"
+    assert wrong <= 1, f"{wrong} wrong intents"
+
+
+def test_espeak_voices_are_decoded_too(clips, recognizer, grammar):
+    """espeak is far from natural speech and recognized much worse than flite (docs/voice.md has the
+    figures per voice); this only checks that the path works for a second synthesizer."""
+    require_tool("espeak-ng")
+    hits = sum(intents_of(decode(recognizer, grammar, clips.clip(s, "espeak:en-us"))) == [(n, sl)]
+               for s, n, sl in CLEAR)
+    assert hits >= 2
+
+
+def test_out_of_grammar_speech_is_rejected_not_forced_onto_a_command(clips, recognizer, grammar):
+    accepted = []
+    for i, sentence in enumerate(OUT_OF_GRAMMAR):
+        voice = ("flite:slt", "flite:rms", "flite:awb")[i % 3]
+        events = decode(recognizer, grammar, clips.clip(sentence, voice))
+        accepted += [(sentence, e.name) for e in events if e.type == "intent" and not e.from_partial]
+        assert any(e.type == "rejected" for e in events) or not any(e.type == "final" for e in events)
+    assert len(accepted) <= 1, accepted
+
+
+def test_noise_and_silence_produce_no_intent(clips, recognizer, grammar):
+    for path in (clips.noise_only(2.5, -30, seed=1), clips.noise_only(2.5, -20, seed=2), clips.silence(2.0)):
+        events = decode(recognizer, grammar, path)
+        assert not [e for e in events if e.type == "intent"], [e.to_json() for e in events]
+
+
+def test_stop_is_acted_on_from_a_partial_before_the_final(clips, recognizer, grammar):
+    path = clips.clip("stop", "flite:slt")
+    events = decode(recognizer, grammar, path)
+    stop = next(e for e in events if e.type == "intent")
+    final = next(e for e in events if e.type == "final")
+    assert stop.name == "stop" and stop.from_partial
+    assert stop.audio_time < final.audio_time
+    samples = read_clip(path)
+    loud = np.nonzero(np.abs(samples) > 300)[0]
+    word_end = loud[-1] / 16000
+    assert stop.audio_time - word_end < 0.4  # measured in docs/voice.md; the benchmark checks the 250 ms goal
+
+
+def test_emergency_stop_from_a_partial(clips, recognizer, grammar):
+    events = decode(recognizer, grammar, clips.clip("emergency stop", "flite:rms"))
+    first = next(e for e in events if e.type == "intent")
+    assert first.name == "emergency_stop" and first.from_partial
+
+
+def test_partials_grow_while_speaking_and_the_final_comes_at_the_end_of_speech(clips, recognizer, grammar):
+    path = clips.clip("move the elbow up ten degrees", "flite:slt")
+    recognizer.reset()
+    results = []
+    samples = read_wav(path)
+    for start in range(0, samples.size, 480):
+        results.extend(recognizer.accept(samples[start:start + 480]))
+    partials = [r for r in results if r.kind == "partial"]
+    finals = [r for r in results if r.kind == "final"]
+    assert len(partials) >= 3
+    assert [p.audio_time for p in partials] == sorted(p.audio_time for p in partials)
+    assert len(finals) == 1, "the trailing silence of the clip must close the utterance without a flush"
+    final = finals[0]
+    assert final.speech_end is not None and final.speech_end < final.audio_time
+    assert final.audio_time - final.speech_end < 0.5
+    assert partials[-1].audio_time <= final.audio_time
+
+
+def test_two_commands_in_one_stream_are_two_utterances(clips, recognizer, grammar):
+    a = read_wav(clips.clip("open the gripper", "flite:slt"))
+    b = read_wav(clips.clip("close the gripper", "flite:slt"))
+    recognizer.reset()
+    events = decode_samples(recognizer, np.concatenate([a, b]), grammar=grammar)
+    assert intents_of(events) == [("gripper", {"action": "open"}), ("gripper", {"action": "close"})]
+
+
+def test_a_missing_dictionary_word_is_a_clear_error():
+    class Tiny:
+        def to_jsgf(self):
+            return "#JSGF V1.0;\ngrammar t;\npublic <c> = frobnicatex now;\n"
+
+        def vocabulary(self):
+            return {"frobnicatex", "now"}
+
+        def examples(self, n=None, seed=0):
+            return [("frobnicatex now", None)]
+
+    with pytest.raises(UserError, match="frobnicatex"):
+        recognizers.create("pocketsphinx", Tiny())
+
+
+def test_unknown_backend_and_missing_vosk_model_say_what_to_do(grammar, monkeypatch):
+    with pytest.raises(UserError, match="pocketsphinx"):
+        recognizers.create("whisper", grammar)
+    monkeypatch.delenv("VOSK_MODEL_PATH", raising=False)
+    with pytest.raises(recognizers.ModelUnavailable, match="--model"):
+        recognizers.create("vosk", grammar)
+
+
+def test_word_error_rate():
+    assert word_error_rate("open the gripper", "open the gripper") == 0
+    assert word_error_rate("open the gripper", "open gripper") == pytest.approx(1 / 3)
+    assert word_error_rate("pose three", "go three") == 0.5
+    assert word_error_rate("stop", "") == 1
+
+
+def test_zero_padded_and_noisy_files_decode_alike(clips, recognizer, grammar):
+    """Exact digital zeros around speech hurt pocketsphinx (DESIGN.md 6): the detector adds a floor."""
+    clean = read_clip(clips.clip("close the gripper", "flite:slt"))
+    padded = np.concatenate([np.zeros(16000, np.int16), clean, np.zeros(16000, np.int16)])
+    floor = (pink_noise(padded.size, 5) * 30).astype(np.int16) + padded
+    for signal in (padded, floor, add_noise(padded, 25.0, seed=4)):
+        recognizer.reset()
+        events = decode_samples(recognizer, signal, grammar=grammar)
+        assert [e.text for e in events if e.type == "final"] == ["close the gripper"]
+        assert intents_of(events) in ([], [("gripper", {"action": "close"})])  # rejected at worst, never wrong
+
+
+def test_every_stop_word_of_the_grammar_is_in_the_dictionary(grammar):
+    # a stop word pocketsphinx cannot say could never stop the arm by voice
+    for text in ("stop", "emergency stop", "halt", "freeze", "abort"):
+        assert intents.stop_word(text) is not None
+        assert text.split()[-1] in grammar.vocabulary()
