@@ -158,3 +158,18 @@ def test_plan_summary_is_json_friendly():
 
     summary = actions.wave(MODEL, motion.MotionLimits(), HOME).summary()
     assert json.loads(json.dumps(summary))["steps"][0]["label"] == "raise the hand"
+
+
+def test_a_move_that_would_sweep_through_the_table_goes_by_way_of_home():
+    limits = motion.MotionLimits()
+    # Two poses low over the table: far out, reaching; close in, pointing down.
+    start = np.concatenate((kinematics.inverse(MODEL, 250, 0, 15, -30), [30.0]))
+    goal = np.concatenate((kinematics.inverse(MODEL, 110, 0, 15, -90), [30.0]))
+    with pytest.raises(Rejected) as info:  # the straight joint-space line dips into the table
+        motion.joint_move(MODEL, limits, start, goal)
+    assert info.value.code == "below_table"
+    plan = actions.go_to(MODEL, limits, start, goal, "moving to tray")
+    assert [s.label for s in plan.steps] == ["moving to tray: lift clear", "moving to tray"]
+    np.testing.assert_allclose(plan.steps[0].trajectory.goal, HOME)
+    np.testing.assert_allclose(plan.goal, goal)
+    assert_sound(plan, start, limits)

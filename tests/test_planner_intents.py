@@ -139,8 +139,10 @@ def test_large_fast_moves_ask_first_and_small_or_slow_ones_do_not(ctx):
 
 def test_every_action_word_of_the_grammar_plans(ctx):
     for text in ("pick it up", "put it down", "grab it", "hold it", "let go", "dance", "wave", "go home",
-                 "park", "nod"):
+                 "park", "nod yes"):
         assert_plan(say(text, ctx), ctx)
+    for name in ("nod", "turn", "pick", "place", "grip", "hold", "release", "dance", "wave", "home", "park"):
+        assert_plan(planner.plan(Intent("action", {"name": name}), ctx), ctx)
 
 
 def test_pick_uses_a_saved_pick_pose_before_the_default_spot(ctx):

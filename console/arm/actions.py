@@ -108,6 +108,29 @@ class PlanBuilder:
     def move_joints(self, label: str, goal: Sequence[float]) -> PlanBuilder:
         return self._add(label, motion.joint_move(self.model, self.limits, self.joints, goal))
 
+    def move_joints_clear(self, label: str, goal: Sequence[float]) -> PlanBuilder:
+        """Joint move to ``goal``; if the straight joint-space path would sweep through the table, go by way
+        of the home pose (high and central) instead, keeping the gripper as it is.
+
+        Why: two poses low over the table are often both safe while the line between them in joint space is
+        not (the fingertip dips as the shoulder and elbow trade places). Refusing those moves would make
+        "go to pose tray" fail for no reason the operator can see.
+        """
+        try:
+            return self.move_joints(label, goal)
+        except Rejected as direct:
+            if direct.code != "below_table":
+                raise
+            via = np.array(self.model.home, dtype=float)
+            via[GRIPPER] = self.joints[GRIPPER]
+            try:
+                first = motion.joint_move(self.model, self.limits, self.joints, via)
+                second = motion.joint_move(self.model, self.limits, via, goal)
+            except Rejected:
+                raise direct from None
+            self._add(f"{label}: lift clear", first)
+            return self._add(label, second)
+
     def nudge(self, label: str, **deltas: float) -> PlanBuilder:
         """Joint move by relative degrees, by joint name: ``nudge("look left", base=30)``."""
         goal = self.joints.copy()
@@ -145,7 +168,7 @@ def go_to(model: ArmModel, limits: MotionLimits, start: Sequence[float], goal: S
           holding: bool = False) -> Plan:
     """One joint move to a pose (home, park, a saved pose), keeping the gripper closed while holding."""
     b = PlanBuilder(model, limits, start)
-    b.move_joints(label, _keep_gripper(goal, start, holding))
+    b.move_joints_clear(label, _keep_gripper(goal, start, holding))
     return b.plan(label)
 
 
@@ -216,7 +239,7 @@ def _approach(model: ArmModel, limits: MotionLimits, spot: Spot, start: np.ndarr
             kinematics.inverse(model, x, y, z, pitch, start[4], previous_base=start[0])
             b = PlanBuilder(model, limits, start)
             goal = np.concatenate((above, [gripper_deg]))
-            b.move_joints(f"approach above {spot.describe()}", goal)
+            b.move_joints_clear(f"approach above {spot.describe()}", goal)
             # The vertical part must be a clean line too; check it here so a failure tries the next pitch.
             motion.cartesian_line(model, limits, b.joints, (x, y, z))
             return b, pitch
@@ -379,6 +402,6 @@ def play_sequence(model: ArmModel, limits: MotionLimits, start: Sequence[float],
 def _visit(b: PlanBuilder, waypoints: Sequence[Waypoint], n: int, total: int | None) -> None:
     for i, wp in enumerate(waypoints, 1):
         prefix = f"pass {n}/{total}: " if total and total > 1 else ""
-        b.move_joints(f"{prefix}step {i}/{len(waypoints)}: {wp.label}", wp.joints)
+        b.move_joints_clear(f"{prefix}step {i}/{len(waypoints)}: {wp.label}", wp.joints)
         if wp.pause_s > 0:
             b.pause(f"{prefix}pause at {wp.label}", wp.pause_s)

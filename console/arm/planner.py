@@ -216,7 +216,7 @@ def _plan_move_to(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     except Rejected as err:
         raise _Refusal(f"I can't reach that: {err.message}") from err
     b = actions.PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
-    b.move_joints("move to x {:.0f} y {:.0f} z {:.0f}".format(*xyz), goal)
+    b.move_joints_clear("move to x {:.0f} y {:.0f} z {:.0f}".format(*xyz), goal)
     return b.plan("moving to x {:.0f}, y {:.0f}, z {:.0f}".format(*xyz))
 
 
