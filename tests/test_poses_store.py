@@ -70,6 +70,17 @@ def test_any_names_and_angles_survive_the_file(tmp_path_factory, entries):
         np.testing.assert_allclose(again.get(name), joints, atol=0.0005 + 1e-9)
 
 
+def test_numbers_match_as_digits_or_words(path):
+    store = PoseStore(path, MODEL)
+    store.save("pose two", REACH)   # typed in the pose editor
+    store.save("3", HOME)           # saved by voice: the grammar hears "pose three" as "3"
+    np.testing.assert_allclose(store.get("2"), REACH)  # "go to pose two" -> pose "2"
+    np.testing.assert_allclose(store.get("pose 2"), REACH)
+    np.testing.assert_allclose(store.get("pose three"), HOME)
+    np.testing.assert_allclose(store.get("three"), HOME)
+    assert store.find("twenty two") is None and store.find("12") is None
+
+
 def test_unsafe_or_malformed_poses_are_refused_and_nothing_is_written(path):
     store = PoseStore(path, MODEL)
     store.save("home", HOME)

@@ -223,12 +223,15 @@ class PoseStore:
 
     @staticmethod
     def _resolve(table: dict[str, Any], name: str, prefix: str = "pose") -> str | None:
+        """The stored key ``name`` means: exact, with or without the word "pose", numbers as digits or words
+        (the grammar hears "go to pose two" as pose "2"; a pose typed as "pose two" must still be found)."""
         clean = normalise_name(name)
         candidates = [clean]
         if clean.startswith(prefix + " "):
             candidates.append(clean[len(prefix) + 1:])
         else:
             candidates.append(f"{prefix} {clean}")
+        candidates += [variant for c in list(candidates) for variant in _number_variants(c)]
         for candidate in candidates:
             if candidate in table:
                 return candidate
@@ -537,6 +540,24 @@ class SequenceRecorder:
                 return True
         self.add(q)
         return True
+
+
+def _number_variants(name: str) -> list[str]:
+    """``name`` with a trailing number written the other way: "pose two" -> "pose 2", "2" -> "two"."""
+    from console.voice import numbers  # pure, standard library only
+
+    words = name.split()
+    out = []
+    if words and words[-1].isdigit():
+        out.append(" ".join(words[:-1] + [numbers.int_to_words(int(words[-1]))]))
+    for start in range(len(words)):
+        try:
+            value = numbers.words_to_int(" ".join(words[start:]))
+        except ValueError:
+            continue
+        out.append(" ".join(words[:start] + [str(value)]))
+        break
+    return [v for v in out if v != name]
 
 
 def _same_direction(a: np.ndarray, b: np.ndarray) -> bool:
