@@ -77,7 +77,8 @@ def model_for_language(lang: str = "en-us"):
 
 
 def offline_message(what: str, err: BaseException) -> str:
-    return (f"cannot download the vosk model {what!r}: {type(err).__name__}: {err}. This machine cannot "
+    cause = "no network" if "NameResolution" in str(err) or "Connection" in type(err).__name__ else str(err)
+    return (f"cannot download the vosk model {what!r} ({type(err).__name__}: {cause[:120]}). This machine cannot "
             "reach https://alphacephei.com/vosk/models: download the model's zip on a machine with internet, "
             "unpack it, and pass --model DIR (or set [voice] model or VOSK_MODEL_PATH); "
             "pocketsphinx needs no download and stays available")
