@@ -288,3 +288,18 @@ def test_a_grammar_without_sentences_is_refused(tmp_path) -> None:
         load_grammar([_write(tmp_path, "[fillers]\nprefix = [\"please\"]\n")], builtin=False)
     with pytest.raises(UserError, match="'Open' in 'Open it' is not a lower-case word"):
         load_grammar([_write(tmp_path, "[[intents.status]]\nsentences = [\"Open it\"]\n")])
+
+
+def test_names_known_only_at_run_time_join_a_list() -> None:
+    """Saved pose names become speakable: the matcher, the JSGF and the vocabulary all learn them."""
+    assert grammar_module.name_values(["tray_2", "Pick-Spot", "7", "kitchen", "#!"]) == {
+        "tray two": "tray_2", "pick spot": "Pick-Spot", "kitchen": "kitchen"}
+    named = load_grammar(names={"pose_name": ["tray_2", "kitchen", "7"]})
+    assert intents.parse("go to tray two", named).slots == {"pose": "tray_2"}
+    assert intents.parse("save this as pose kitchen", named).slots == {"pose": "kitchen"}
+    assert intents.parse("go to pose seven", named).slots == {"pose": "7"}
+    assert {"kitchen", "tray", "two"} <= named.vocabulary()
+    assert "kitchen" in named.to_jsgf()
+    assert isinstance(intents.parse("go to kitchen"), intents.Rejection)  # the default grammar is untouched
+    with pytest.raises(UserError, match="no value list named 'degrees'"):
+        load_grammar(names={"degrees": ["x"]})

@@ -301,15 +301,7 @@ class Grammar:
 
     def normalize(self, text: str) -> str:
         """Typed or recognized text -> the lower-case, space-separated words the grammar is written in."""
-        text = text.lower().replace("_", " ").replace("%", " percent ")
-        text = re.sub(r"(?<=[0-9])(?=[^\W\d_])|(?<=[^\W\d_])(?=[0-9])", " ", text)  # "20mm"
-        text = re.sub(r"(?<!\w)-(?=[0-9])", " -", text)   # keep "-50" a negative number ...
-        text = re.sub(r"-(?![0-9])|(?<=\w)-", " ", text)  # ... every other hyphen separates words
-        text = re.sub(r"[^\w\s'-]|_|(?<!\w)'|'(?!\w)", " ", text)
-        words = " ".join(text.split())
-        for old, new in self.normalize_map.items():
-            words = re.sub(rf"(?<![\w']){re.escape(old)}(?![\w'])", new, words)
-        return " ".join(words.split())
+        return normalize_text(text, self.normalize_map)
 
     def match(self, words: str) -> tuple[str, dict[str, Any]] | str:
         """Normalized words -> (intent name, slots) of the first rule that fits, or why none does."""
@@ -603,6 +595,19 @@ class Grammar:
         return self._random(self.expansions[node.name], rng)
 
 
+def normalize_text(text: str, replacements: Mapping[str, str]) -> str:
+    """Lower case, punctuation and hyphens out, "20mm" split, then the [normalize] word replacements."""
+    text = text.lower().replace("_", " ").replace("%", " percent ")
+    text = re.sub(r"(?<=[0-9])(?=[^\W\d_])|(?<=[^\W\d_])(?=[0-9])", " ", text)  # "20mm"
+    text = re.sub(r"(?<!\w)-(?=[0-9])", " -", text)   # keep "-50" a negative number ...
+    text = re.sub(r"-(?![0-9])|(?<=\w)-", " ", text)  # ... every other hyphen separates words
+    text = re.sub(r"[^\w\s'-]|_|(?<!\w)'|'(?!\w)", " ", text)
+    words = " ".join(text.split())
+    for old, new in replacements.items():
+        words = re.sub(rf"(?<![\w']){re.escape(old)}(?![\w'])", new, words)
+    return " ".join(words.split())
+
+
 def _ordered(slots: Mapping[str, Any]) -> dict[str, Any]:
     """Slots in SLOT_ORDER, so output reads the same whichever template matched."""
     rank = {name: index for index, name in enumerate(SLOT_ORDER)}
@@ -690,12 +695,16 @@ def default_grammar() -> Grammar:
     return load_grammar()
 
 
-def load_grammar(extra: Iterable[Path | str] = (), builtin: bool = True) -> Grammar:
+def load_grammar(extra: Iterable[Path | str] = (), builtin: bool = True,
+                 names: Mapping[str, Iterable[str]] | None = None) -> Grammar:
     """The built-in ``commands.toml`` extended by ``extra`` files; user sentences are tried first.
 
     ``builtin=False`` loads only ``extra``: a grammar in another language for
-    a non-English vosk model, say. Raises ``UserError`` naming the file, the
-    line (where it can be found) and the key for anything wrong in a file.
+    a non-English vosk model, say. ``names`` adds values only known at run
+    time to value lists, e.g. ``{"pose_name": pose_store.names()}`` so a pose
+    saved from the keyboard as "tray_2" can be called by voice as "tray two"
+    (see ``name_values``). Raises ``UserError`` naming the file, the line
+    (where it can be found) and the key for anything wrong in a file.
     """
     builder = _Builder()
     if builtin:
@@ -708,7 +717,26 @@ def load_grammar(extra: Iterable[Path | str] = (), builtin: bool = True) -> Gram
         except OSError as err:
             raise UserError(f"cannot read grammar file {path}: {err.strerror or err}") from err
         builder.add(text, str(path), user=True)
+    for list_name, values in (names or {}).items():
+        builder.add_names(list_name, values)
     return builder.build()
+
+
+def name_values(names: Iterable[str], replacements: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Names (of saved poses, say) -> {spoken form: name} for those that can be spoken as words.
+
+    "tray_2" is spoken "tray two", "Pick-Spot" "pick spot"; names that are
+    only digits are left out (``pose_number`` says them), and so are names
+    with characters no one can say.
+    """
+    spoken: dict[str, str] = {}
+    for name in names:
+        words = normalize_text(name, replacements or {}).split()
+        words = [numbers.int_to_words(int(w)) if w.isdigit() and int(w) <= NUMBER_LIMIT else w for w in words]
+        phrase = " ".join(words)
+        if words and not name.strip().isdigit() and all(_is_word(w) for w in phrase.split()):
+            spoken.setdefault(phrase, name)
+    return spoken
 
 
 _TOP_KEYS = {"version", "normalize", "fillers", "stop_words", "expansions", "lists", "intents"}
@@ -885,6 +913,14 @@ class _Builder:
             return parse_template(template)
         except TemplateError as err:
             raise self.fail(source, where, str(err), template) from err
+
+    def add_names(self, list_name: str, names: Iterable[str]) -> None:
+        """Run-time values for a value list; unspeakable names are skipped, never an error."""
+        slot_list = self.lists.get(list_name)
+        if slot_list is None or slot_list.values is None:
+            raise UserError(f"grammar: no value list named {list_name!r} to add names to")
+        for phrase, name in name_values(names, self.normalize_map).items():
+            slot_list.values.setdefault(phrase, name)
 
     def build(self) -> Grammar:
         if not self.groups:
