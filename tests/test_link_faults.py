@@ -135,6 +135,8 @@ STATUS = lambda f: isinstance(f.message, protocol.Status)  # noqa: E731
         (TO_HOST, "corrupt", ACK),
         (TO_HOST, "duplicate", ACK),
         (TO_HOST, "delay", ACK),
+        (TO_BOARD, "grow", TARGETS),
+        (TO_HOST, "grow", ACK),
     ],
 )
 async def test_a_single_fault_on_a_timed_move_is_counted_and_never_applies_it_twice(proxied, direction, kind, match):
@@ -175,6 +177,12 @@ async def test_a_single_fault_on_a_timed_move_is_counted_and_never_applies_it_tw
     if kind == "corrupt" and direction == TO_BOARD:
         assert board_delta >= 1, "the firmware counted the corrupt frame"
         assert delta["naks"] + delta["timeouts"] >= 1 and delta["retries"] >= 1
+    if kind == "grow" and direction == TO_BOARD:
+        assert board_delta >= 1, "the firmware gave up on the frame and counted it"
+        assert delta["retries"] >= 1
+    if kind == "grow" and direction == TO_HOST:
+        assert delta["decode_errors"] + delta["crc_errors"] >= 1, "the console gave up on the frame and counted it"
+        assert delta["retries"] >= 1
     if kind == "corrupt" and direction == TO_HOST:
         assert delta["crc_errors"] + delta["decode_errors"] + delta["timeouts"] >= 1
         assert delta["retries"] >= 1

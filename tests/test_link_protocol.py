@@ -148,6 +148,17 @@ def test_a_corrupted_length_does_not_swallow_the_next_frame():
     assert decoder.stats.crc_errors == 1
 
 
+def test_expire_gives_up_a_truncated_frame_and_finds_the_one_it_hid():
+    good = p.encode(p.Ack(), 5)
+    grown = bytearray(p.encode(p.Heartbeat(), 4))
+    grown[1] = 30  # waits for 30 payload bytes; the ACK behind it is swallowed into the wait
+    decoder = p.FrameDecoder()
+    assert decoder.feed(bytes(grown) + good) == []
+    assert decoder.partial
+    assert decoder.expire() == [p.Frame(5, p.Ack())]
+    assert decoder.stats.truncated == 1 and not decoder.partial
+
+
 def test_an_oversized_length_is_a_length_error():
     decoder = p.FrameDecoder()
     assert decoder.feed(bytes([p.SYNC, p.MAX_PAYLOAD + 1, 0, 0]) + p.encode(p.Heartbeat(), 9)) == [
@@ -177,3 +188,23 @@ def test_random_line_noise_between_frames_is_survived():
         stream += p.encode(f.message, f.seq)
     decoder = p.FrameDecoder()
     assert feed_in_chunks(decoder, bytes(stream), [rng.randrange(0, len(stream)) for _ in range(50)]) == items
+
+
+@settings(max_examples=300)
+@given(st.lists(frames, min_size=2, max_size=6), st.data())
+def test_a_corrupted_frame_glued_to_its_neighbours_costs_only_itself(items, data):
+    # No padding this time: a corrupted length makes the decoder read into the next frame, and the rescan
+    # from the byte after the bad sync must still find every other frame.
+    victim = data.draw(st.integers(0, len(items) - 1))
+    encoded = [bytearray(p.encode(f.message, f.seq)) for f in items]
+    position = data.draw(st.integers(1, len(encoded[victim]) - 1))
+    encoded[victim][position] ^= data.draw(st.integers(1, 255))
+    stream = b"".join(bytes(e) for e in encoded)
+    decoder = p.FrameDecoder()
+    cuts = data.draw(st.lists(st.integers(0, len(stream)), max_size=10))
+    out = feed_in_chunks(decoder, stream, cuts)
+    # A length corrupted upward may wait for bytes that never come: the line going quiet ends that wait.
+    while decoder.partial:
+        out += decoder.expire()
+    assert out == items[:victim] + items[victim + 1 :]
+    assert decoder.stats.dropped >= 1

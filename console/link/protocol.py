@@ -358,11 +358,12 @@ class DecoderStats:
     length_errors: int = 0
     type_errors: int = 0
     payload_errors: int = 0
+    truncated: int = 0  # partial frames given up by expire(): the rest never came
     noise_bytes: int = 0
 
     @property
     def dropped(self) -> int:
-        return self.crc_errors + self.length_errors + self.type_errors + self.payload_errors
+        return self.crc_errors + self.length_errors + self.type_errors + self.payload_errors + self.truncated
 
 
 @dataclass
@@ -392,7 +393,7 @@ class FrameDecoder:
                 pos = end
                 continue
             if len(buf) - pos < 2:
-                break  # need the length byte
+                break  # need the length byte (expire() gives up on it when the line goes quiet)
             length = buf[pos + 1]
             if length > MAX_PAYLOAD:
                 self._count_bad(pos, pos + 2, "length")
@@ -419,6 +420,27 @@ class FrameDecoder:
         del buf[:pos]
         self._bad_until = max(0, self._bad_until - pos)
         return frames
+
+    @property
+    def partial(self) -> bool:
+        """A frame has started and is not complete yet."""
+        return bool(self._buffer)
+
+    def expire(self) -> list[Frame]:
+        """Give up on the partial frame (the line went quiet) and rescan what follows its sync byte.
+
+        A frame whose length byte was corrupted upward waits for bytes that may never come, and meanwhile
+        hides any good frame behind it. The firmware drops such a frame after ~50 ms idle; the transport
+        calls this after a similar silence. Returns the frames the rescan found.
+        """
+        if not self._buffer:
+            return []
+        if self._bad_until == 0:
+            self.stats.truncated += 1
+        self.stats.noise_bytes += 1
+        del self._buffer[:1]
+        self._bad_until = max(0, self._bad_until - 1)
+        return self.feed(b"")
 
     def reset(self) -> None:
         """Forget a partial frame, e.g. after the port was reopened."""

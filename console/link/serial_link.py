@@ -621,6 +621,7 @@ class _BinarySession(_Session):
         now = time.monotonic()
         self._last_write = now
         self._last_poll = now
+        self._last_rx = now
 
     async def on_connect(self) -> None:
         link = self.link
@@ -632,17 +633,27 @@ class _BinarySession(_Session):
     # receiving
 
     def on_bytes(self, data: bytes) -> None:
-        for frame in self.decoder.feed(data):
+        self._last_rx = time.monotonic()
+        self._deliver(self.decoder.feed(data))
+
+    def _deliver(self, frames: list[protocol.Frame]) -> None:
+        for frame in frames:
             self.stats.frames_in += 1
             self._on_frame(frame)
         self._count_decoder()
 
+    def _idle_limit(self) -> float:
+        """Silence after which a partial frame from the board is given up (the firmware uses ~50 ms)."""
+        return 0.02 + self.wire_time(10)
+
+    def _expire_partial(self, now: float) -> None:
+        if self.decoder.partial and now - self._last_rx >= self._idle_limit():
+            self._deliver(self.decoder.expire())
+
     def _count_decoder(self) -> None:
         now, seen = self.decoder.stats, self._seen
         crc = now.crc_errors - seen.crc_errors
-        other = (now.length_errors + now.type_errors + now.payload_errors) - (
-            seen.length_errors + seen.type_errors + seen.payload_errors
-        )
+        other = (now.dropped - now.crc_errors) - (seen.dropped - seen.crc_errors)  # length, type, size, truncated
         self.stats.noise_bytes += now.noise_bytes - seen.noise_bytes
         self._seen = protocol.DecoderStats(**vars(now))
         if crc:
@@ -692,6 +703,8 @@ class _BinarySession(_Session):
 
     def next_deadline(self, now: float) -> float:
         deadlines = [p.deadline for p in self.outstanding.values()]
+        if self.decoder.partial:
+            deadlines.append(self._last_rx + self._idle_limit())
         if not self.link.heartbeats_paused:
             deadlines.append(self._last_write + self.link.heartbeat_s)
             deadlines.append(self._last_poll + self.link.status_poll_s)
@@ -701,6 +714,7 @@ class _BinarySession(_Session):
         # Let bytes the reader already handed over be decoded first: on a busy machine an ACK can sit in
         # the loop's queue at the moment its deadline passes, and that is not a lost frame.
         await asyncio.sleep(0)
+        self._expire_partial(time.monotonic())
         await self._expire(time.monotonic())
         while self.lost is None:
             message = self._next_message(time.monotonic())
