@@ -273,15 +273,30 @@ class Engine:
         return limits.with_scale(scale)
 
     def _start_speaker(self) -> None:
-        import os
-
-        enabled = str(_cfg(self.config, "speech.enabled", "off"))
-        if enabled == "off" or (enabled == "auto" and (os.environ.get("SSH_CONNECTION") or not self._interactive)):
+        """Spoken replies (console.voice.speech_out): never in headless runs; the Speaker decides the rest
+        ([speech] enabled: auto is off over SSH; a missing synthesizer turns it off with a reason)."""
+        if not self._interactive:
             return
-        with contextlib.suppress(Exception):
+        try:
             from console.voice.speech_out import Speaker
+        except ImportError:
+            return
+        speaker = Speaker(self.config, on_change=self._on_speaking_threadsafe)
+        if speaker.enabled:
+            self._speaker = speaker
+        else:
+            log.info("no spoken replies: %s", speaker.reason)
 
-            self._speaker = Speaker(self.config)
+    def _on_speaking_threadsafe(self, speaking: bool) -> None:
+        """The speaker's worker thread says it started/stopped talking: mute the microphone meanwhile,
+        so the console never hears (and obeys) itself."""
+        if self._loop is not None and not self._loop.is_closed():
+            with contextlib.suppress(RuntimeError):
+                self._loop.call_soon_threadsafe(self._set_muted, speaking)
+
+    def _set_muted(self, muted: bool) -> None:
+        if self._voice is not None:
+            self._voice.set_muted(muted)
 
     # ------------------------------------------------------------------ link
 
@@ -579,6 +594,9 @@ class Engine:
     def emergency_stop(self, source: str = "keyboard") -> None:
         """Stop now, from any source, bypassing every queue; motion stays refused until resume()."""
         self._hard_stop()
+        if self._speaker is not None:
+            with contextlib.suppress(Exception):
+                self._speaker.interrupt()
         first = not self._state.estopped
         self._state.estopped = True
         self._drop_queued("emergency stop")
@@ -956,6 +974,7 @@ class Engine:
         steps = [getattr(s, "label", str(s)) for s in every]
         self._state.last_plan = {"description": plan.description, "steps": steps}
         self.emit("plan", description=plan.description, steps=steps)
+        self._say(plan.description)
 
     async def _ask(self, reason: str) -> bool:
         timeout_s = self.confirm_timeout_s
@@ -1080,21 +1099,35 @@ class Engine:
     # ------------------------------------------------------------------ voice
 
     async def set_listening(self, mode: str) -> bool:
-        """"on" (the microphone), "off", or "push_to_talk" (the key toggles listening)."""
+        """"on" (the microphone feeds the recognizer), "off" (microphone closed), or "push_to_talk" (the
+        microphone is open but feeds the recognizer only while ``push_to_talk(True)``).
+
+        A microphone that cannot be opened leaves listening "off" with the reason in ``voice_reason`` (and
+        an `error` event); the keyboard, typed commands and WAV files still work. Returns False then.
+        """
         if mode not in LISTEN_MODES:
             self._fail(f"listening mode must be one of {', '.join(LISTEN_MODES)}, not {mode!r}")
             return False
-        self._state.listening = mode
-        if mode == "on":
+        ok = True
+        if mode == "off":
+            if self._voice is not None:
+                self._voice.close_microphone()
+        else:
             voice = await self._ensure_voice()
+            ok = voice is not None
             if voice is not None:
-                await voice.open_microphone()
-        elif self._voice is not None:
-            self._voice.close_microphone()
+                try:
+                    await voice.open_microphone()
+                except Exception as err:  # noqa: BLE001 - AudioUnavailable: no device, no PortAudio
+                    self._state.voice_reason = f"microphone: {err}"
+                    self._fail(self._state.voice_reason)
+                    ok = False
+        self._state.listening = mode if ok else "off"
         self.emit(
-            "listening", mode=self._state.listening, available=self._state.voice_available, reason=self._state.voice_reason
+            "listening", mode=self._state.listening, available=self._state.voice_available,
+            reason=self._state.voice_reason,
         )
-        return True
+        return ok
 
     async def play_wav(self, path: str | Path, realtime: bool = True) -> bool:
         """Feed a WAV file through the real recognizer into the same pipeline as the microphone (demo, tests).
@@ -1154,6 +1187,10 @@ class Engine:
         if rejected is not None:
             self._reject(text, f"not recognized as a command ({rejected})", "voice")
             return
+        floor = float(_cfg(self.config, "voice.min_confidence", 0.0))
+        if text.strip() and confidence < floor:
+            self._reject(text, f"heard with confidence {confidence:.2f}, below [voice] min_confidence {floor:.2f}", "voice")
+            return
         # Even when its stop word already acted on a partial, the final is parsed: "stop listening" must
         # still turn listening off, and stopping twice is harmless.
         if text.strip():
@@ -1170,9 +1207,14 @@ class Engine:
         self.emit("level", dbfs=round(dbfs, 1))
 
     def on_voice_error(self, message: str) -> None:
-        self._state.voice_available = False
+        """The recognizer failed, or the microphone went away: voice is off, everything else goes on."""
         self._state.voice_reason = message
         self._fail(message)
+        if self._state.listening != "off":
+            self._state.listening = "off"
+            if self._voice is not None:
+                self._voice.close_microphone()
+            self.emit("listening", mode="off", available=self._state.voice_available, reason=message)
 
     # ------------------------------------------------------------------ helpers
 

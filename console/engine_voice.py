@@ -28,6 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 AUDIO_QUEUE_BLOCKS = 64  # ~2 s of 30 ms blocks
 LEVEL_EVENT_PERIOD_S = 1 / 15  # the level meter needs no more than 15 updates a second
+MIC_OPEN_TIMEOUT_S = 3.0  # a device that delivers nothing for this long is not a usable microphone
 
 
 class _Flush:
@@ -62,6 +63,7 @@ class VoicePipeline:
         self._mic_task: asyncio.Task[None] | None = None
         self._playing = 0  # files being played: the microphone is muted meanwhile
         self._talking = False  # push-to-talk pressed
+        self._muted = False  # the console is speaking a reply
         self._partial: str | None = None  # latest partial not yet handed over
         self._acted_stop: str | None = None  # stop word already acted on in this utterance
         self._last_level_t = 0.0
@@ -98,15 +100,23 @@ class VoicePipeline:
     # ------------------------------------------------------------------ inputs
 
     async def open_microphone(self) -> None:
-        """Start feeding the configured microphone; an unavailable device turns voice off with its reason."""
+        """Open the configured microphone and start feeding it. Raises AudioUnavailable at once when there
+        is no usable device (the first block is awaited here, not in the background, so the caller knows)."""
         if self._mic_task is not None and not self._mic_task.done():
             return
         from console.engine import _cfg
         from console.voice.audio import MicrophoneSource
 
         device = _cfg(self.engine.config, "voice.device", None)
-        self._mic = MicrophoneSource(device if device not in ("", "default") else None)
-        self._mic_task = asyncio.create_task(self._feed_microphone(), name="engine-microphone")
+        mic = MicrophoneSource(device if device not in ("", "default", None) else None)
+        blocks = mic.blocks().__aiter__()
+        try:
+            first = await asyncio.wait_for(blocks.__anext__(), MIC_OPEN_TIMEOUT_S)
+        except BaseException:
+            mic.close()
+            raise
+        self._mic = mic
+        self._mic_task = asyncio.create_task(self._feed_microphone(blocks, first), name="engine-microphone")
 
     def close_microphone(self) -> None:
         if self._mic is not None:
@@ -119,13 +129,20 @@ class VoicePipeline:
     def set_talking(self, active: bool) -> None:
         self._talking = active
 
-    async def _feed_microphone(self) -> None:
+    def set_muted(self, muted: bool) -> None:
+        """While the console speaks its reply the microphone is not fed (it must not hear itself)."""
+        self._muted = muted
+
+    async def _feed_microphone(self, blocks: Any, first: Any) -> None:
         try:
-            async for block in self._mic:
+            block = first
+            while True:
                 self._level(block.level_dbfs)
-                if self._playing or not self._wants_audio():
-                    continue
-                self._put_live(block.samples)
+                if not (self._playing or self._muted or not self._wants_audio()):
+                    self._put_live(block.samples)
+                block = await blocks.__anext__()
+        except StopAsyncIteration:
+            return
         except asyncio.CancelledError:
             raise
         except Exception as err:  # noqa: BLE001 - AudioUnavailable and device failures: voice off, keys work
