@@ -256,7 +256,6 @@ class ArmLink:
         self._close_event: asyncio.Event | None = None
         self._closed = False
         self._run_task: asyncio.Task | None = None
-        self._port: serial.SerialBase | None = None
         self._listeners: list[Callable[[LinkEvent], None]] = []
         self._last_fault = -1e9
         self._status_waiters: list[asyncio.Future] = []
@@ -420,13 +419,11 @@ class ArmLink:
         session_cls = _BinarySession if self.board == "binary" else _Ssc32Session
         session = session_cls(self, port)
         self._session = session
-        self._port = port
         self._set_state(LinkState.CONNECTING, f"opened {self.url}")
         try:
             return await session.run()
         finally:
             self._session = None
-            self._port = None
             await session.shutdown()
 
     async def _sleep(self, seconds: float) -> None:
@@ -572,7 +569,7 @@ class _Session:
         with contextlib.suppress(Exception):
             self.port.cancel_read()
         await self.loop.run_in_executor(None, self._reader.join, 1.0)
-        self._writer.shutdown(wait=True)
+        self._writer.shutdown(wait=False)  # a write stuck on a dead port fails once the port is closed
         with contextlib.suppress(Exception):
             self.port.close()
 
