@@ -75,20 +75,24 @@ async def settled(link: ArmLink, timeout: float = 10.0):
         await asyncio.sleep(0.05)
 
 
-async def power_up_at_home(link: ArmLink) -> None:
-    """armsim starts with its outputs off (0 us); like the engine, command the home pose once."""
+async def power_up_at_home(link: ArmLink) -> int:
+    """armsim starts with its outputs off (0 us); like the engine, command the home pose once.
+
+    Returns the board's frame counter once it is there: trace lines after it belong to the test.
+    """
     link.send_targets(servo.joints_to_pulses(MODEL, MODEL.home), 0)
     await link.wait_idle()
     status = await settled(link)
     assert list(status.pulses) == servo.joints_to_pulses(MODEL, MODEL.home)
+    return status.frame_count
 
 
-def trace(arm, skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(frame numbers (N,), pulses (N, 6) by channel) from armsim's debug lines, after the first ``skip``."""
+def trace(arm, after_frame: int = -1) -> tuple[np.ndarray, np.ndarray]:
+    """(frame numbers (N,), pulses (N, 6) by channel) from armsim's debug lines after ``after_frame``."""
     frames, pulses = [], []
-    for line in arm.debug_lines()[skip:]:
+    for line in arm.debug_lines():
         m = re.match(r"frame=(\d+) pulses=([\d,]+)", line)
-        if m:
+        if m and int(m.group(1)) > after_frame:
             frames.append(int(m.group(1)))
             pulses.append([int(v) for v in m.group(2).split(",")])
     return np.array(frames), np.array(pulses, dtype=float).reshape(-1, 6)
@@ -125,8 +129,7 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
     async with connected(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
-        await power_up_at_home(link)
-        skip = len(arm.debug_lines())
+        skip = await power_up_at_home(link)
         joints = np.array(MODEL.home)
         spot = actions.Spot(actions.DEFAULT_PICK_XYZ)
         place = actions.Spot(actions.DEFAULT_PLACE_XYZ)
@@ -163,8 +166,7 @@ async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     async with connected(arm.path) as link:
         ex = Executor(Tap(link), MODEL)
-        await power_up_at_home(link)
-        skip = len(arm.debug_lines())
+        skip = await power_up_at_home(link)
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
         assert await ex.run(plan)
         await link.wait_idle()
@@ -212,8 +214,7 @@ async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(s
     async with connected(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
-        await power_up_at_home(link)
-        skip = len(arm.debug_lines())
+        skip = await power_up_at_home(link)
         before = await settled(link)
         home = np.array(MODEL.home)
         # Through the planner: refused with a reason, no plan exists to run.
