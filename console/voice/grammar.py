@@ -23,9 +23,11 @@ to convert units, e.g. centimetres -> millimetres, and ``text = true`` for
 slots whose value is the digits as a string, e.g. pose "2").
 
 The matcher accepts any spoken number where a range list stands, then checks
-the range, so "turn the base five hundred degrees" is rejected with a reason
-instead of "no command matches". The recognizer grammars hold only the
-numbers inside each range.
+the range, so "turn the base left five hundred degrees" is rejected with a
+reason instead of "no command matches". The recognizer grammars hold only the
+numbers inside each range. The first template that matches wins; the user's
+files are tried before the built-in one, and tests check that no built-in
+sentence has two readings.
 
 PURE: standard library and ``numbers`` only.
 """
