@@ -276,7 +276,8 @@ def test_a_grammar_in_another_language_for_a_non_english_model(tmp_path) -> None
         please_ko = "제발"
     """)], builtin=False)
     assert intents.parse("제발 집게 열어!", korean).slots == {"action": "open"}
-    assert intents.parse("집게 조금 닫아", korean).slots == {"joint": "gripper", "direction": "close", "degrees": 10}
+    assert intents.parse("집게 조금 닫아", korean).slots == {
+        "joint": "gripper", "direction": "close", "degrees": 10}
     assert isinstance(intents.parse("open the gripper", korean), intents.Rejection)
     assert intents.stop_word("지금 멈춰", korean) == "stop"
     assert korean.vosk_phrases() == sorted(["집게 열어", "제발 집게 열어", "집게 조금 닫아", "멈춰"])
