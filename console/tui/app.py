@@ -39,6 +39,7 @@ from console.tui.screens.ports import PortChooser
 from console.tui.themes import DEFAULT_THEME, STYLESHEET, VARIABLE_DEFAULTS, discover_themes
 
 DEMO_DIR = Path(__file__).resolve().parent / "demo"
+DEMO_DECISION_DELAY_S = 1.5
 LOG_BACKLOG = 200  # log-worthy events kept between two repaints (older ones are dropped, never queued)
 
 
@@ -145,6 +146,10 @@ class ArmConsoleApp(App):
         self.engine_started = True
         self._dirty = True
         self.refresh_bindings()
+        # A microphone that fails reports it a moment after start(): decide about the demo a little later.
+        self.set_timer(DEMO_DECISION_DELAY_S, self._maybe_autoplay_demo)
+
+    def _maybe_autoplay_demo(self) -> None:
         if self._should_autoplay_demo():
             self.notify("no microphone listening: playing the bundled sample commands (press n for more)")
             self.run_worker(self._play_demo(self.demo_clips), group="demo", exclusive=True)
@@ -155,7 +160,8 @@ class ArmConsoleApp(App):
         if self.demo is True:
             return True
         state = self.engine.state
-        return state.link.simulated and state.listening != "on"
+        microphone_live = state.listening == "on" and state.voice_available
+        return state.link.simulated and not microphone_live
 
     def _install_hangup_handler(self) -> None:
         """SIGHUP (terminal closed, SSH dropped) and SIGTERM end the app, which stops the engine safely."""

@@ -34,6 +34,21 @@ def describe(event: Any) -> str | None:
         return f"[$arm-rejected]error[/] {escape(str(d.get('message', '')))}"
     if kind == "link":
         return f"link {escape(str(d.get('state', '')))} {escape(str(d.get('port') or ''))}"
+    if kind == "link_fault":
+        return f"[$arm-limit]link fault[/] {escape(str(d.get('kind', '')))}: {escape(str(d.get('detail', '')))}"
+    if kind == "listening":
+        reason = f" ({d.get('reason')})" if d.get("reason") and not d.get("available") else ""
+        return f"listening {escape(str(d.get('mode')))}{escape(reason)}"
+    if kind in ("stopped", "resume"):
+        return f"{'stopped' if kind == 'stopped' else 'resumed'} by {escape(str(d.get('source', '?')))}"
+    if kind == "confirm":
+        return f"[$arm-limit]confirm?[/] {escape(str(d.get('reason', '')))}"
+    if kind == "speed":
+        return f"speed {d.get('percent')}%"
+    if kind == "pose":
+        return f"pose {escape(str(d.get('name')))} {escape(str(d.get('action', '')))}"
+    if kind == "talk":
+        return "talking…" if d.get("active") else "push-to-talk released"
     fields = " ".join(f"{k}={v}" for k, v in d.items() if k not in ("pulses_us", "stats"))
     return f"{escape(kind)} {escape(fields)}"
 
