@@ -1,0 +1,61 @@
+"""Listening through the real microphone code path: PulseAudio null sink -> sounddevice InputStream ->
+the engine's recognizer thread -> intents -> the simulated arm. No sound card is needed, and nothing is
+mocked: PortAudio calls back from its own thread exactly as with a real microphone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from tests.fixtures.engine import make_engine, pulse_microphone  # noqa: F401 - fixtures
+
+pytestmark = pytest.mark.timeout(120)
+
+
+async def wait_player(player) -> None:
+    while player.poll() is None:
+        await asyncio.sleep(0.05)
+
+
+async def test_a_command_spoken_into_the_microphone_moves_the_arm(pulse_microphone, make_engine, clips) -> None:
+    clip = clips.clip("open the gripper")
+    engine, rec = await make_engine(listen="on")
+    assert engine.state.listening == "on", engine.state.voice_reason
+    levels_before = len(rec.of("level"))
+    await wait_player(pulse_microphone.play(clip))
+    intent = await rec.wait_for(lambda e: e.type == "intent", timeout=20)
+    assert intent.data["name"] == "gripper" and intent.data["source"] == "voice"
+    await engine.wait_idle()
+    assert engine.state.joints[5] == pytest.approx(engine.model.gripper_open_deg)
+    assert len(rec.of("level")) > levels_before  # the level meter was fed from the device
+    assert any(e.data["kind"] == "partial" for e in rec.of("transcript"))
+
+
+async def test_push_to_talk_feeds_the_recognizer_only_while_talking(pulse_microphone, make_engine, clips) -> None:
+    clip = clips.clip("close the gripper")
+    engine, rec = await make_engine(listen="push_to_talk")
+    assert engine.state.listening == "push_to_talk", engine.state.voice_reason
+    await wait_player(pulse_microphone.play(clip))
+    await asyncio.sleep(1.0)
+    assert rec.of("transcript") == [] and rec.of("intent") == []
+    assert rec.of("level"), "the microphone is open (level meter) even while not talking"
+
+    engine.push_to_talk(True)
+    await wait_player(pulse_microphone.play(clip))
+    # Whether the recognizer then accepts the command is its business (tests/test_voice_*); here the
+    # point is that the audio reached it only while talking.
+    heard = await rec.wait_for(lambda e: e.type == "transcript" and e.data["kind"] == "final", timeout=20)
+    assert "gripper" in heard.data["text"]
+    engine.push_to_talk(False)
+
+
+async def test_listening_off_closes_the_microphone(pulse_microphone, make_engine, clips) -> None:
+    engine, rec = await make_engine(listen="on")
+    assert await engine.set_listening("off")
+    await asyncio.sleep(0.2)
+    rec.clear()
+    await wait_player(pulse_microphone.play(clips.clip("open the gripper")))
+    await asyncio.sleep(1.0)
+    assert rec.of("level") == [] and rec.of("transcript") == []
