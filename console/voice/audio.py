@@ -243,10 +243,13 @@ class MicrophoneSource(AudioSource):
 
     QUEUE_BLOCKS = 64  # about 2 s of 30 ms blocks
     STALL_S = 2.0  # no callback for this long: the device is gone
+    FIRST_BLOCK_S = 6.0  # opening can be slow (PulseAudio, Bluetooth): more patience for the first block
 
-    def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS) -> None:
+    def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS,
+                 rate: int | None = None) -> None:
         self.device = device
         self.block_ms = block_ms
+        self.forced_rate = rate  # open the device at this rate (and resample) instead of asking for 16 kHz
         self.dropped = 0
         self.status_flags = 0
         self.rate: int | None = None
@@ -274,9 +277,9 @@ class MicrophoneSource(AudioSource):
                 f"no input device {self.device!r} ({err}); list them with "
                 "`python -m sounddevice` and set [voice] device in the config; voice input stays off") from None
         device = info["index"] if isinstance(info, dict) and "index" in info else self.device
-        rate = RATE
+        rate = self.forced_rate or RATE
         try:
-            sd.check_input_settings(device=device, channels=1, dtype="int16", samplerate=RATE)
+            sd.check_input_settings(device=device, channels=1, dtype="int16", samplerate=rate)
         except Exception:  # noqa: BLE001 - PortAudio reports unsupported rates in several ways
             rate = int(info["default_samplerate"])
         self.rate = rate
@@ -330,13 +333,15 @@ class MicrophoneSource(AudioSource):
         if self._stream is None:
             self._open(loop)
         assert self._queue is not None
+        patience = self.FIRST_BLOCK_S
         try:
             while not self._closed:
                 try:
-                    raw = await asyncio.wait_for(self._queue.get(), timeout=self.STALL_S)
+                    raw = await asyncio.wait_for(self._queue.get(), timeout=patience)
                 except asyncio.TimeoutError:
                     raw = None
-                    self._failure = self._failure or f"no audio from the input device for {self.STALL_S:.0f} s"
+                    self._failure = self._failure or f"no audio from the input device for {patience:.0f} s"
+                patience = self.STALL_S
                 if raw is None:
                     if self._closed:
                         return
