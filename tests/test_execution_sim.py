@@ -75,24 +75,37 @@ async def settled(link: ArmLink, timeout: float = 10.0):
         await asyncio.sleep(0.05)
 
 
-async def power_up_at_home(link: ArmLink) -> int:
+async def power_up_at_home(link: ArmLink, arm) -> int:
     """armsim starts with its outputs off (0 us); like the engine, command the home pose once.
 
-    Returns the board's frame counter once it is there: trace lines after it belong to the test.
+    Returns the number of trace lines once the trace shows it: the lines after it belong to the test.
     """
-    link.send_targets(servo.joints_to_pulses(MODEL, MODEL.home), 0)
+    home = servo.joints_to_pulses(MODEL, MODEL.home)
+    link.send_targets(home, 0)
     await link.wait_idle()
     status = await settled(link)
-    assert list(status.pulses) == servo.joints_to_pulses(MODEL, MODEL.home)
-    return status.frame_count
+    assert list(status.pulses) == home
+    return len(await flushed(arm, home))
 
 
-def trace(arm, after_frame: int = -1) -> tuple[np.ndarray, np.ndarray]:
-    """(frame numbers (N,), pulses (N, 6) by channel) from armsim's debug lines after ``after_frame``."""
+async def flushed(arm, last_pulses, timeout: float = 3.0) -> list[str]:
+    """armsim's trace once its last line shows ``last_pulses`` (its stderr reaches the file a bit late)."""
+    deadline = asyncio.get_running_loop().time() + timeout
+    while True:
+        lines = arm.debug_lines()
+        if lines and lines[-1].endswith("pulses=" + ",".join(str(int(p)) for p in last_pulses)):
+            return lines
+        if asyncio.get_running_loop().time() > deadline:
+            return lines
+        await asyncio.sleep(0.02)
+
+
+def trace(lines: list[str], skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(frame numbers (N,), pulses (N, 6) by channel) from armsim's debug lines, after the first ``skip``."""
     frames, pulses = [], []
-    for line in arm.debug_lines():
+    for line in lines[skip:]:
         m = re.match(r"frame=(\d+) pulses=([\d,]+)", line)
-        if m and int(m.group(1)) > after_frame:
+        if m:
             frames.append(int(m.group(1)))
             pulses.append([int(v) for v in m.group(2).split(",")])
     return np.array(frames), np.array(pulses, dtype=float).reshape(-1, 6)
@@ -129,7 +142,7 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
     async with connected(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
-        skip = await power_up_at_home(link)
+        skip = await power_up_at_home(link, arm)
         joints = np.array(MODEL.home)
         spot = actions.Spot(actions.DEFAULT_PICK_XYZ)
         place = actions.Spot(actions.DEFAULT_PLACE_XYZ)
@@ -156,7 +169,7 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
             assert tap.sent[-1] == goal
             assert len(tap.sent) - before >= plan.duration / 0.02 - len(plan.steps), name  # streamed, not jumped
             joints = np.array(plan.goal)
-        frames, pulses = trace(arm, skip)
+        frames, pulses = trace(await flushed(arm, status.pulses), skip)
     assert len(frames) > 500
     assert_setpoints_within_limits(tap.sent)
     assert_trace_within_limits(frames, pulses)
@@ -166,12 +179,12 @@ async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     async with connected(arm.path) as link:
         ex = Executor(Tap(link), MODEL)
-        skip = await power_up_at_home(link)
+        skip = await power_up_at_home(link, arm)
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
         assert await ex.run(plan)
         await link.wait_idle()
-        await settled(link)
-        frames, pulses = trace(arm, skip)
+        status = await settled(link)
+        frames, pulses = trace(await flushed(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
     assert len(base) > 20
     assert np.all(np.diff(base) * np.sign(base[-1] - base[0]) >= 0)  # never backwards
@@ -186,7 +199,7 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
     async with connected(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
-        await power_up_at_home(link)
+        await power_up_at_home(link, arm)
         plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
         task = asyncio.create_task(ex.run(plan))
         await asyncio.sleep(1.5)
@@ -199,11 +212,15 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
         later = await link.request_status()
         assert len(tap.sent) == sent_at_stop  # nothing after stop()
         assert not later.moving and later.pulses == held.pulses  # the arm holds still
-        # It stopped where the last setpoint put it, give or take the one frame in flight.
+        # It stopped where it was: behind the last setpoint by at most the interpolation lead.
         last = np.array(tap.sent[-1], dtype=float)
-        assert np.all(np.abs(np.array(held.pulses) - last) <= MAX_STEP_US[[j.channel for j in MODEL.joints]])
-        frames, pulses = trace(arm)
-    assert frames[-1] <= held.frame_count  # no pulse changed after the board had the stop
+        lag = (LEAD_FRAMES + 1) * MAX_STEP_US[[j.channel for j in MODEL.joints]]
+        assert np.all(np.abs(np.array(held.pulses) - last) <= lag)
+        lines_at_hold = await flushed(arm, held.pulses)
+        await asyncio.sleep(0.3)
+        lines_later = arm.debug_lines()
+    assert lines_later == lines_at_hold  # not one pulse changed while holding
+    frames, pulses = trace(lines_later)
     np.testing.assert_array_equal(pulses[-1], held.pulses)
     # ... and the dance was well under way: this was a stop in mid-motion, not after the end.
     assert plan.duration > 5.0 and sent_at_stop < plan.duration / 0.02 / 2
@@ -214,7 +231,7 @@ async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(s
     async with connected(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
-        skip = await power_up_at_home(link)
+        skip = await power_up_at_home(link, arm)
         before = await settled(link)
         home = np.array(MODEL.home)
         # Through the planner: refused with a reason, no plan exists to run.
@@ -232,7 +249,7 @@ async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(s
             await ex.run(bad)
         await asyncio.sleep(0.2)
         after = await link.request_status()
-        frames, _ = trace(arm, skip)
+        frames, _ = trace(arm.debug_lines(), skip)
     assert tap.sent == []
     assert after.pulses == before.pulses
     assert len(frames) == 0  # not one pulse changed
