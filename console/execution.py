@@ -31,7 +31,6 @@ and the table (vectorized: microseconds). A plan that fails is refused with ``Un
 from __future__ import annotations
 
 import asyncio
-import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -44,7 +43,6 @@ from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.errors import UserError
 
-log = logging.getLogger(__name__)
 
 #: Below this baud rate the link cannot carry one setpoint per 20 ms frame: send timed segments.
 STREAMING_MIN_BAUD = 38400
