@@ -5,7 +5,7 @@ and every step publishes an Event. The TUI, the headless printer and the tests a
 the engine imports no UI.
 
 Threads and the loop. Everything that decides runs on one asyncio loop. Blocking work runs in threads:
-the recognizer (``_VoicePipeline``: a bounded queue of audio in, ``call_soon_threadsafe`` out, partial
+the recognizer (``engine_voice.VoicePipeline``: a bounded queue of audio in, ``call_soon_threadsafe`` out, partial
 results coalesced to the latest), the serial I/O (inside ArmLink) and the simulated arm's start-up
 (``asyncio.to_thread``). Nothing here blocks the loop.
 
@@ -28,16 +28,26 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from console.arm import kinematics, motion, safety, servo
+from console.arm.model import ArmModel
+from console.arm.planner import Plan, PlanContext, apply_speed
+from console.arm.planner import plan as plan_intent
+from console.arm.poses import PoseStore, default_path
+from console.engine_jog import JogTracker, TipTracker
 from console.errors import UserError
 from console.events import Event, EventBus
+from console.execution import Executor
+from console.link.serial_link import ArmLink
+from console.link.virtual import start_sim
 from console.state import JOINTS, ArmState, TipState
+from console.voice import intents
+from console.voice.grammar import load_grammar
 
 log = logging.getLogger(__name__)
 
@@ -130,7 +140,7 @@ class Engine:
         self._started = False
         self._stopping = False
 
-        # Parts, created in start() (their modules import lazily so a missing layer degrades, not crashes).
+        # Parts, created in start().
         self.model: Any = None
         self.limits: Any = None
         self.grammar: Any = None
@@ -145,7 +155,7 @@ class Engine:
         self._queue: asyncio.Queue[_Command] | None = None
         self._tasks: list[asyncio.Task[Any]] = []
         self._motion: asyncio.Task[bool] | None = None
-        self._motion_source: str | None = None  # "voice" | "script" | "keyboard" | "jog"
+        self._motion_source: str | None = None  # "voice" | "script" | "keyboard" | "jog" | "jog_tip"
         self._jog_tracker: Any = None
         self._jog_waiters: list[asyncio.Future[bool]] = []
         self._tapped: _TappedLink | None = None
@@ -232,13 +242,9 @@ class Engine:
         self._started = False
 
     def _build_core(self) -> None:
-        """The pure parts: arm model, limits, grammar, pose store, planner. Missing layers degrade."""
-        from console.arm.model import ArmModel
-
-        try:
-            self.model = ArmModel.from_config(self.config)
-        except Exception:  # noqa: BLE001 - an old/partial config object: the nominal arm is the safe default
-            self.model = ArmModel.lynx6()
+        """The pure parts: arm model, limits, grammar, pose store. A broken grammar or pose file is reported
+        and the engine goes on (keys still work)."""
+        self.model = ArmModel.from_config(self.config) if self.config is not None else ArmModel.lynx6()
         home = tuple(float(v) for v in self.model.home)
         self._state.joints = home
         self._state.targets = home
@@ -246,27 +252,18 @@ class Engine:
         self._update_tip()
         self.limits = self._make_limits()
         try:
-            from console.voice.grammar import load_grammar
-
             extra = [Path(p) for p in _cfg(self.config, "voice.grammar_files", ()) or ()]
             self.grammar = load_grammar(extra)
         except Exception as err:  # noqa: BLE001 - a bad grammar file: keys still work, commands are refused
             self.grammar = None
             self._fail(f"the command grammar is unavailable: {err}")
+        self._poses = PoseStore(default_path(_cfg(self.config, "poses.file", "") or None), self.model)
         try:
-            from console.arm.poses import PoseStore, default_path
-        except ImportError:
-            self._poses = None
-        else:
-            self._poses = PoseStore(default_path(_cfg(self.config, "poses.file", "") or None), self.model)
-            try:
-                self._poses.load()
-            except Exception as err:  # noqa: BLE001 - PoseFileError: the file is moved aside, say so
-                self._fail(str(err))
+            self._poses.load()
+        except UserError as err:  # PoseFileError: the broken file was moved aside; say so
+            self._fail(str(err))
 
-    def _make_limits(self) -> Any:
-        from console.arm import motion
-
+    def _make_limits(self) -> motion.MotionLimits:
         scale = max(0.01, min(1.0, self._state.speed_percent / 100.0))
         section = _cfg(self.config, "motion", None)
         limits = motion.MotionLimits.from_config(section) if section is not None else motion.MotionLimits()
@@ -307,11 +304,6 @@ class Engine:
         """
         if self._link is not None:
             await self._close_link(limp=False)
-        try:
-            from console.link.serial_link import ArmLink
-        except ImportError as err:
-            self._fail(f"the serial link layer is not available ({err}); motion is disabled")
-            return False
         url = port or self.port
         simulated = False
         if url is None:
@@ -319,8 +311,6 @@ class Engine:
                 self._fail("no serial port configured: pass --port PORT or use the simulated arm (--sim)")
                 return False
             try:
-                from console.link.virtual import start_sim
-
                 baud = _cfg(self.config, "link.baud", None)
                 self._sim_arm = await asyncio.to_thread(start_sim, None, baud, **self._sim_options)
             except Exception as err:  # noqa: BLE001 - UserError or a missing build: tell the operator
@@ -329,7 +319,7 @@ class Engine:
             url = str(self._sim_arm.path)
             simulated = True
         try:
-            self._link = _make_link(ArmLink, url, self.config, self._on_link_event)
+            self._link = _make_link(url, self.config, self._on_link_event)
         except Exception as err:  # noqa: BLE001
             self._fail(f"cannot open the link to {url}: {err}")
             await self._close_sim()
@@ -367,8 +357,6 @@ class Engine:
         pulses = list(getattr(status, "pulses", ()) or ())
         if len(pulses) != len(JOINTS) or not all(pulses):
             return
-        from console.arm import servo
-
         joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
         if self._state.moving:
             return  # a new motion started meanwhile: it owns the picture now
@@ -431,13 +419,8 @@ class Engine:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(sim.stop)
 
-    def _make_executor(self) -> Any:
-        try:
-            from console.execution import Executor
-        except ImportError:
-            return None
-        frame_s = self._frame_s()
-        return Executor(self._tapped, self.model, frame_s=frame_s)
+    def _make_executor(self) -> Executor:
+        return Executor(self._tapped, self.model, frame_s=self._frame_s())
 
     def _link_state(self) -> str:
         if self._link is None:
@@ -549,14 +532,10 @@ class Engine:
     def _parse(self, text: str, confidence: float) -> Any:
         if self.grammar is None:
             return None  # reported at start-up: without a grammar no text is understood
-        from console.voice import intents
-
         return intents.parse(text, self.grammar, confidence)
 
     def _stop_word(self, text: str) -> str | None:
-        from console.voice.intents import stop_word
-
-        return stop_word(text, self.grammar)
+        return intents.stop_word(text, self.grammar)
 
     def _act_now(self, intent: Any, source: str, text: str) -> bool:
         name, slots = intent.name, dict(intent.slots)
@@ -687,32 +666,43 @@ class Engine:
             self._reject(label, str(err), "keyboard")
             done.set_result(False)
             return done
-        tracker = self._jog_tracker
-        if tracker is not None and self._motion_source == "jog" and self._motion is not None and not self._motion.done():
-            tracker.retarget(goal)
+        if self._joining("jog"):
+            self._jog_tracker.retarget(goal)
             self._jog_waiters.append(done)
             self._state.targets = tuple(goal)
             self._publish_state()
             return done
-        self._spawn(self._run_jog(goal, done, label))
+
+        def make() -> JogTracker:
+            return JogTracker(
+                self._state.joints, goal, self.limits.speed, self.limits.accel, self._frame_s(),
+                send=self._send_joints, check=self._joint_problems,
+            )
+
+        self._spawn(self._run_tracker(make, "jog", goal, done, label))
         return done
 
-    async def _run_jog(self, goal: list[float], done: asyncio.Future[bool], label: str) -> None:
-        from console.engine_jog import JogTracker
+    def _joining(self, kind: str) -> bool:
+        """Is a hold-to-jog of this kind ("jog" joints, "jog_tip" fingertip) running, so a press joins it?"""
+        return (
+            self._jog_tracker is not None and self._motion_source == kind
+            and self._motion is not None and not self._motion.done()
+        )
 
+    async def _run_tracker(
+        self, make: Callable[[], Any], kind: str, goal: Any, done: asyncio.Future[bool], label: str
+    ) -> None:
+        """Take over from whatever moves, then stream the tracker until it arrives or is halted."""
         await self._preempt()
         refusal = self._motion_refusal()
         if refusal:
             self._reject(label, refusal, "keyboard")
             done.set_result(False)
             return
-        tracker = JogTracker(
-            self._state.joints, goal, self.limits.speed, self.limits.accel, self._frame_s(),
-            send=self._send_joints, check=self._joint_problems,
-        )
+        tracker = make()
         self._jog_tracker, self._jog_waiters = tracker, [done]
         task = asyncio.create_task(tracker.run(), name=label)
-        self._begin_motion(task, "jog", goal)
+        self._begin_motion(task, kind, goal)
         try:
             ok = await asyncio.shield(task)
         except asyncio.CancelledError:
@@ -733,8 +723,6 @@ class Engine:
 
     def _send_joints(self, joints: Any) -> None:
         """One setpoint of a streamed jog, through the tapped link (so it is a `frame` like any other)."""
-        from console.arm import servo
-
         if self._tapped is None:
             raise asyncio.CancelledError  # the link went away under the jog
         pulses = servo.joints_to_pulses(self.model, list(joints))
@@ -743,22 +731,57 @@ class Engine:
         self._update_tip(pulses_known=True)
 
     def _joint_problems(self, joints: Any) -> list[str]:
-        from console.arm.safety import check_joints
-
-        return check_joints(self.model, list(joints))
+        return safety.check_joints(self.model, list(joints))
 
     def jog_cartesian(self, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> asyncio.Future[bool]:
-        """Move the fingertip in a straight line by (dx, dy, dz) mm, keeping its pitch."""
+        """Move the fingertip in a straight line by (dx, dy, dz) mm, keeping pitch and roll (hold-to-jog:
+        presses while it moves extend its target). A target the arm cannot reach is refused up front."""
         done = self._future()
         label = f"jog tip {dx:+g} {dy:+g} {dz:+g} mm"
+        refusal = self._motion_refusal()
+        if refusal:
+            self._reject(label, refusal, "keyboard")
+            done.set_result(False)
+            return done
+        joining = self._joining("jog_tip")
+        if joining:
+            start = self._jog_tracker.target
+        else:
+            tip = self._state.tip
+            start = (tip.x, tip.y, tip.z)
+        goal = [start[0] + dx, start[1] + dy, start[2] + dz]
         try:
-            plan = self._cartesian_plan(dx, dy, dz, label)
+            goal_joints = self._tip_goal_joints(goal)
         except Refused as err:
             self._reject(label, str(err), "keyboard")
             done.set_result(False)
             return done
-        self._spawn(self._preempt_then(_Command(label, "keyboard", plan, done)))
+        if joining:
+            self._jog_tracker.retarget(goal)
+            self._jog_waiters.append(done)
+            self._state.targets = tuple(goal_joints)
+            self._publish_state()
+            return done
+
+        def make() -> TipTracker:
+            return TipTracker(
+                self.model, self._state.joints, goal, self.limits.speed_scale, self.limits.speed,
+                self._frame_s(), send=self._send_joints, check=self._joint_problems,
+            )
+
+        self._spawn(self._run_tracker(make, "jog_tip", goal_joints, done, label))
         return done
+
+    def _tip_goal_joints(self, goal: list[float]) -> list[float]:
+        """The joints at a fingertip goal (pitch and roll held), or Refused with the IK's reason."""
+        tip = self._state.tip
+        try:
+            q5 = kinematics.inverse(self.model, *goal, tip.pitch, self._state.joints[4], previous_base=self._state.joints[0])
+        except kinematics.Rejected as err:
+            raise Refused(f"the fingertip cannot go there: {err.message}") from err
+        joints = [*map(float, q5), float(self._state.joints[5])]
+        self._check_safe(joints)
+        return joints
 
     def gripper(self, action: str) -> asyncio.Future[bool]:
         return self._key_intent(f"{action} the gripper", "gripper", {"action": action})
@@ -794,8 +817,6 @@ class Engine:
 
     def _speak_speed(self, intent: Any, source: str, text: str) -> bool:
         """A spoken speed change: the planner's ladder (faster/slower) and bounds, then set_speed."""
-        from console.arm.planner import apply_speed
-
         result = apply_speed(self.limits, intent)
         if _is_rejection(result):
             self._reject(text, result.reason, source)
@@ -823,7 +844,7 @@ class Engine:
         refusal = self._motion_refusal()
         if refusal:
             raise Refused(refusal)
-        tracker = self._jog_tracker if self._motion_source == "jog" else None
+        tracker = self._jog_tracker if self._joining("jog") else None
         goal = [float(v) for v in (tracker.target if tracker is not None else self._state.joints)]
         index = JOINTS.index(joint)
         goal[index] += float(delta_deg)
@@ -837,32 +858,6 @@ class Engine:
         problems = self._joint_problems(joints)
         if problems:
             raise Refused("; ".join(problems))
-
-    def _joint_plan(self, goal: list[float], label: str) -> Any:
-        try:
-            from console.arm import motion
-            from console.arm.planner import Plan, PlanStep
-        except ImportError as err:
-            raise Refused(f"motion planning is not available ({err})") from err
-        trajectory = motion.joint_move(self.model, self.limits, list(self._state.joints), goal, dt=self._frame_s())
-        return _make_plan(Plan, PlanStep, label, trajectory)
-
-    def _cartesian_plan(self, dx: float, dy: float, dz: float, label: str) -> Any:
-        refusal = self._motion_refusal()
-        if refusal:
-            raise Refused(refusal)
-        try:
-            from console.arm import kinematics, motion
-            from console.arm.planner import Plan, PlanStep
-        except ImportError as err:
-            raise Refused(f"motion planning is not available ({err})") from err
-        tip = self._state.tip
-        goal = _make_tip(kinematics, tip.x + dx, tip.y + dy, tip.z + dz, tip.pitch, tip.roll)
-        try:
-            trajectory = motion.cartesian_line(self.model, self.limits, list(self._state.joints), goal, dt=self._frame_s())
-        except Exception as err:  # noqa: BLE001 - kinematics.Rejected carries the reason
-            raise Refused(getattr(err, "message", None) or str(err)) from err
-        return _make_plan(Plan, PlanStep, label, trajectory)
 
     def _frame_s(self) -> float:
         return 1.0 / float(_cfg(self.config, "link.stream_hz", 50))
@@ -893,7 +888,7 @@ class Engine:
         A voice or script motion overridden this way also loses the commands queued behind it.
         """
         if self._motion is not None and not self._motion.done():
-            if self._motion_source not in ("keyboard", "jog"):
+            if self._motion_source not in ("keyboard", "jog", "jog_tip"):
                 self._drop_queued("overridden by the keyboard")
             await self._halt_motion(hold=False)
 
@@ -932,17 +927,9 @@ class Engine:
             if refusal:
                 self._reject(cmd.text, refusal, cmd.source)
                 return False
-        if self._executor is None:
-            self._reject(cmd.text, "motion execution (console.execution) is not available", cmd.source)
-            return False
         return await self._execute(plan, cmd)
 
-    def _plan(self, cmd: _Command) -> Any:
-        try:
-            from console.arm.planner import PlanContext, plan
-        except ImportError as err:
-            self._reject(cmd.text, f"the planner is not available ({err})", cmd.source)
-            return None
+    def _plan(self, cmd: _Command) -> Plan | None:
         if cmd.intent.name == "save_pose":
             return self._save_pose_plan(cmd)
         context = PlanContext(
@@ -952,7 +939,7 @@ class Engine:
             poses=self._poses,
             holding=self._state.holding,
         )
-        result = plan(cmd.intent, context)
+        result = plan_intent(cmd.intent, context)
         if _is_rejection(result):
             self._reject(cmd.text, result.reason, cmd.source)
             return None
@@ -965,9 +952,7 @@ class Engine:
             if not name:
                 self._reject(cmd.text, "a pose needs a name", cmd.source)
             return None
-        from console.arm.planner import Plan
-
-        return _make_plan_from(Plan, [], f"saved the current pose as {name!r}")
+        return Plan(steps=[], description=f"saved the current pose as {name!r}")
 
     def _record_plan(self, plan: Any) -> None:
         every = plan.all_steps() if hasattr(plan, "all_steps") else _plan_steps(plan)
@@ -1051,8 +1036,6 @@ class Engine:
                 await waiter(timeout=0.5)
         wire = getattr(link, "wire_pulses", None)
         if wire:
-            from console.arm import servo
-
             self._state.pulses_us = servo.pulses_by_joint(self.model, list(wire))
 
     async def _run_executor(self, plan: Any) -> bool:
@@ -1086,8 +1069,6 @@ class Engine:
 
     def _on_frame(self, pulses_by_channel: list[int]) -> None:
         """Every setpoint the executor sends, as sent: the `frame` event and the commanded joints."""
-        from console.arm import servo
-
         now = time.monotonic()
         by_joint = {name: int(v) for name, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
         self._state.pulses_us = by_joint
@@ -1245,18 +1226,12 @@ class Engine:
     def _update_tip(self, pulses_known: bool = False) -> None:
         if not pulses_known and not self._state.pulses_us:
             # Before the first frame: what the home pose would put on the wire (shown, not yet sent).
-            from console.arm import servo
-
             by_channel = servo.joints_to_pulses(self.model, list(self._state.joints))
             self._state.pulses_us = dict(servo.pulses_by_joint(self.model, by_channel))
-        from console.arm.kinematics import forward, points
-
         joints = list(self._state.joints)
-        tip = forward(self.model, joints)
-        self._state.points = tuple(points(self.model, joints).as_list())
-        self._state.tip = TipState(
-            float(tip.x), float(tip.y), float(tip.z), float(tip.pitch), float(getattr(tip, "roll", 0.0))
-        )
+        tip = kinematics.forward(self.model, joints)
+        self._state.points = tuple(kinematics.points(self.model, joints).as_list())
+        self._state.tip = TipState(float(tip.x), float(tip.y), float(tip.z), float(tip.pitch), float(tip.roll))
 
     def _publish_state(self, now: bool = False) -> None:
         """Emit a `state` event, coalesced to STATE_EVENT_PERIOD_S unless ``now``."""
@@ -1307,21 +1282,18 @@ class _TappedLink:
         return getattr(self._link, name)
 
 
-def _make_link(cls: Any, url: str, config: Any, on_event: Callable[..., None]) -> Any:
+def _make_link(url: str, config: Any, on_event: Callable[..., None]) -> ArmLink:
     """ArmLink from the config's [link] section: its watchdog_ms arms the firmware watchdog at connect."""
     section = _cfg(config, "link", None)
     if section is not None:
-        return cls.from_config(section, url=url, on_event=on_event)
-    return cls(url, on_event=on_event)
+        return ArmLink.from_config(section, url=url, on_event=on_event)
+    return ArmLink(url, on_event=on_event)
 
 
 def _default_config() -> Any:
-    try:
-        from console.config import load_config
+    from console.config import load_config
 
-        return load_config()
-    except ImportError:
-        return None
+    return load_config()
 
 
 def _as_dict(obj: Any) -> dict[str, Any]:
@@ -1343,9 +1315,7 @@ def _as_dict(obj: Any) -> dict[str, Any]:
 
 
 def _is_rejection(result: Any) -> bool:
-    from console.voice.intents import Rejection
-
-    return isinstance(result, Rejection)
+    return isinstance(result, intents.Rejection)
 
 
 def _is_plan(obj: Any) -> bool:
@@ -1368,26 +1338,5 @@ def _final_joints(plan: Any) -> list[float] | None:
     return None
 
 
-def _make_intent(name: str, slots: dict[str, Any], text: str) -> Any:
-    from console.voice.intents import Intent
-
-    return Intent(name=name, slots=dict(slots), confidence=1.0, text=text)
-
-
-def _make_plan(plan_cls: Any, step_cls: Any, label: str, trajectory: Any) -> Any:
-    return _make_plan_from(plan_cls, [step_cls(label, trajectory)], label)
-
-
-def _make_plan_from(plan_cls: Any, steps: list[Any], description: str) -> Any:
-    return plan_cls(steps=steps, description=description)
-
-
-def _make_tip(kinematics: Any, x: float, y: float, z: float, pitch: float, roll: float) -> Any:
-    tip_cls = getattr(kinematics, "Tip", None)
-    if tip_cls is None:
-        return (x, y, z, pitch, roll)
-    return tip_cls(x=x, y=y, z=z, pitch=pitch, roll=roll)
-
-
-def _isfinite(values: Iterable[float]) -> bool:
-    return all(math.isfinite(v) for v in values)
+def _make_intent(name: str, slots: dict[str, Any], text: str) -> intents.Intent:
+    return intents.Intent(name=name, slots=dict(slots), confidence=1.0, text=text)

@@ -11,7 +11,7 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import board_pulses, make_engine  # noqa: F401 - fixture
+from tests.fixtures.engine import make_engine  # noqa: F401 - fixture
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -113,6 +113,35 @@ async def test_cartesian_jog_moves_the_fingertip_in_a_straight_line(make_engine)
     end = engine.state.tip
     assert (end.x, end.y, end.z) == pytest.approx((start[0], start[1], start[2] - 20.0), abs=0.6)
     assert end.pitch == pytest.approx(tip.pitch, abs=0.5)
+
+
+async def test_held_cartesian_key_streams_one_straight_line(make_engine) -> None:
+    from console.arm import kinematics, servo
+
+    engine, rec = await make_engine()
+    tip = engine.state.tip
+    rec.clear()
+    presses = []
+    for _ in range(8):  # autorepeat every 40 ms, 5 mm a press
+        presses.append(engine.jog_cartesian(-5.0, 0.0, 0.0))
+        await asyncio.sleep(0.04)
+    assert all(await asyncio.gather(*presses))
+    assert engine.state.tip.x == pytest.approx(tip.x - 40.0, abs=0.6)
+    # Every frame sent lies on the line: y and z held (to the wire's 1 us resolution), x only decreasing.
+    xs = []
+    for frame in rec.of("frame"):
+        joints = servo.pulses_to_joints(engine.model, servo.pulses_by_channel(engine.model, frame.data["pulses_us"]))
+        point = kinematics.forward(engine.model, joints)
+        assert point.y == pytest.approx(tip.y, abs=1.0) and point.z == pytest.approx(tip.z, abs=1.5)
+        xs.append(point.x)
+    assert len(xs) > 10 and all(b <= a + 0.5 for a, b in zip(xs, xs[1:]))
+
+
+async def test_cartesian_jog_out_of_reach_is_refused_before_moving(make_engine) -> None:
+    engine, rec = await make_engine()
+    assert not await engine.jog_cartesian(500.0, 0.0, 0.0)
+    assert "cannot go there" in rec.last("rejected").data["reason"]
+    assert rec.of("frame") == []
 
 
 async def test_save_and_go_to_a_pose_round_trips_through_the_pose_file(make_engine, tmp_path) -> None:
