@@ -9,10 +9,12 @@ its STATUS reply and the pulses it prints in debug mode.
 
 from __future__ import annotations
 
+import asyncio
 import tomllib
 from pathlib import Path
 
 import pytest
+from textual import events
 
 from console.tui.app import ArmConsoleApp, demo_clips
 from console.tui.widgets.intent import IntentPanel
@@ -219,3 +221,83 @@ async def test_leaving_the_app_stops_the_engine_and_the_simulated_arm(live_engin
         await pilot.press("ctrl+q")
     assert not sim.running
     assert not live_engine.state.link.up
+
+
+async def test_a_held_jog_key_stops_when_its_autorepeat_stops(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        start = engine.state.joints[0]
+        # A terminal's autorepeat: the same key every 40 ms and no release event. The Key events go
+        # through the app's real key dispatch; pilot.press waits for the app to be idle, too slow here.
+        for _ in range(12):
+            app.post_message(events.Key("q", "q"))
+            await asyncio.sleep(0.04)
+        asked = 12 * app.steps.joint_deg
+        released_at = asyncio.get_running_loop().time()
+        await wait_until(pilot, lambda: app.deadman.releases == 1, 2, "the deadman")
+        await idle(pilot, engine, 3)
+        assert asyncio.get_running_loop().time() - released_at < 1.5
+        await pilot.pause(0.5)  # the engine adopts the pose the board holds after a stop
+        travelled = engine.state.joints[0] - start
+        assert 5 < travelled < asked - 5  # it moved while held and stopped short of the piled-up steps
+        await pilot.pause(0.3)
+        assert engine.state.joints[0] - start == pytest.approx(travelled, abs=0.01)  # and holds there
+        assert (await board_pulses(engine))[channel(engine, "base")] == engine.state.pulses_us["base"]
+
+
+async def test_the_command_palette_switches_theme_and_goes_to_a_pose(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        await pilot.press("ctrl+p")
+        await pilot.press(*"theme: light")
+        await pilot.pause(0.3)
+        await pilot.press("enter")
+        await wait_until(pilot, lambda: app.theme == "light", 3, "the light theme")
+
+        live_engine.poses.save("left", [40.0, 90.0, -90.0, 0.0, 0.0, 30.0])
+        await pilot.press("ctrl+p")
+        await pilot.press(*"go to pose left")
+        await pilot.pause(0.3)
+        await pilot.press("enter")
+        await wait_until(pilot, lambda: abs(live_engine.state.joints[0] - 40.0) < 0.5, 15, "the arm at pose left")
+
+
+async def test_keys_remapped_in_the_config_take_effect(live_engine, console_config) -> None:
+    console_config.tui.keys = {"jog_base_plus": "z", "estop": "f10"}
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        start = engine.state.targets[0]
+        await pilot.press("q")  # no longer bound
+        await pilot.pause(0.3)
+        assert engine.state.targets[0] == start
+        await pilot.press("z")
+        await wait_until(pilot, lambda: engine.state.targets[0] > start, 3, "z to jog the base")
+        await pilot.press("f10")
+        await wait_until(pilot, lambda: engine.state.estopped, 2, "f10 to e-stop")
+
+
+@pytest.mark.parametrize("answer", ["y", "n"])
+async def test_a_large_fast_move_asks_first_and_the_dialog_answers(live_engine, answer) -> None:
+    from console.tui.screens.confirm import ConfirmScreen
+
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        assert engine.set_speed(100)
+        start = engine.state.joints[0]
+        engine.submit_text("turn the base left eighty degrees", "keyboard")
+        await wait_until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5, "the confirmation dialog")
+        assert "large move" in str(app.screen.query_one("#question").render())
+        await pilot.press(answer)
+        if answer == "y":
+            await wait_until(pilot, lambda: abs(engine.state.joints[0] - start) > 70, 10, "the confirmed move")
+        else:
+            await pilot.pause(0.5)
+            assert engine.state.joints[0] == start
+        assert not isinstance(app.screen, ConfirmScreen)

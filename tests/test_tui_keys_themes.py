@@ -1,0 +1,131 @@
+"""The TUI's own logic without a terminal: key map validation, themes, help, the jog deadman, the panels' bars."""
+
+from __future__ import annotations
+
+import pytest
+
+from console.errors import ConfigError
+from console.tui.jog import Deadman, JogSteps
+from console.tui.keymap import ALL_KEYS, KEY_IDS, keymap_from_config
+from console.tui.screens.help import help_markup
+from console.tui.themes import THEMES_DIR, VARIABLE_DEFAULTS, discover_themes, load_theme
+from console.tui.widgets.render import level_meter, limit_bar
+
+
+def test_binding_ids_are_unique_and_every_one_has_a_key() -> None:
+    ids = [spec.id for spec in ALL_KEYS]
+    assert len(ids) == len(set(ids))
+    assert all(spec.keys for spec in ALL_KEYS)
+
+
+def test_the_estop_binding_has_priority_so_no_widget_can_shadow_it() -> None:
+    estop = next(spec for spec in ALL_KEYS if spec.id == "estop")
+    assert estop.priority and estop.binding().priority
+
+
+def test_config_keys_map_binding_ids_and_reject_unknown_ones() -> None:
+    assert keymap_from_config({"jog_base_plus": "z", "estop": "f10, ctrl+c"}) == {
+        "jog_base_plus": "z", "estop": "f10,ctrl+c"}
+    with pytest.raises(ConfigError, match="jog_bsae_plus"):
+        keymap_from_config({"jog_bsae_plus": "z"})
+    with pytest.raises(ConfigError, match="key name"):
+        keymap_from_config({"home": ""})
+
+
+def test_the_help_lists_every_binding_with_its_current_key() -> None:
+    text = help_markup({"home": "f6"})
+    for binding_id in KEY_IDS:
+        assert binding_id in text
+    home_line = next(line for line in text.splitlines() if line.rstrip().endswith("home[/]"))
+    assert "f6" in home_line
+
+
+def test_bundled_themes_load_and_define_every_meaningful_colour() -> None:
+    themes = {theme.name: theme for theme in discover_themes()}
+    assert {"dark", "light", "high-contrast"} <= set(themes)
+    for theme in themes.values():
+        assert set(theme.variables) == set(VARIABLE_DEFAULTS), theme.name
+    assert themes["light"].dark is False
+
+
+def test_a_theme_file_with_a_typo_is_refused_with_its_name(tmp_path) -> None:
+    bad = tmp_path / "mine.toml"
+    bad.write_text((THEMES_DIR / "dark.toml").read_text().replace("arm-limit", "arm-limt"))
+    with pytest.raises(ConfigError, match="mine.toml.*arm-limt"):
+        load_theme(bad)
+
+
+def test_user_themes_are_found_in_the_config_folder(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
+    folder = tmp_path / "armconsole" / "themes"
+    folder.mkdir(parents=True)
+    (folder / "mine.toml").write_text('name = "mine"\nprimary = "#123456"\n')
+    assert "mine" in {theme.name for theme in discover_themes()}
+
+
+class FakeTimers:
+    """The deadman's timer factory, driven by hand (the real one is Textual's set_timer)."""
+
+    def __init__(self) -> None:
+        self.pending: list = []
+
+    def __call__(self, delay, callback):
+        timer = type("T", (), {"stopped": False})()
+        timer.stop = lambda: setattr(timer, "stopped", True)
+        self.pending.append((timer, callback))
+        return timer
+
+    def fire(self) -> None:
+        live = [(t, cb) for t, cb in self.pending if not t.stopped]
+        self.pending.clear()
+        for _, callback in live:
+            callback()
+
+
+def test_the_deadman_halts_a_held_jog_when_the_repeats_stop_but_lets_a_tap_finish() -> None:
+    now = [0.0]
+    released = []
+    timers = FakeTimers()
+    deadman = Deadman(timers, lambda: released.append(now[0]), timeout_s=0.5, clock=lambda: now[0])
+
+    deadman.pressed("jog base 1")  # a tap
+    timers.fire()
+    assert released == []
+
+    for i in range(5):  # held: autorepeat every 40 ms
+        now[0] = 10 + i * 0.04
+        deadman.pressed("jog base 1")
+    assert deadman.holding
+    timers.fire()  # 0.5 s without a repeat
+    assert released == [now[0]] and not deadman.holding
+
+
+def test_the_deadman_ends_a_hold_when_another_key_takes_over() -> None:
+    now = [0.0]
+    released = []
+    deadman = Deadman(FakeTimers(), lambda: released.append(True), timeout_s=0.5, clock=lambda: now[0])
+    for i in range(3):
+        now[0] = i * 0.04
+        deadman.pressed("jog base 1")
+    deadman.pressed("jog elbow -1")
+    assert released == [True]
+
+
+def test_jog_steps_start_at_the_configured_step_and_stay_in_range() -> None:
+    steps = JogSteps(5.0, 10.0)
+    assert (steps.joint_deg, steps.cartesian_mm) == (5.0, 10.0)
+    for _ in range(10):
+        steps.change(1)
+    assert steps.joint_deg == max(steps.joint_steps)
+    for _ in range(10):
+        steps.change(-1)
+    assert steps.joint_deg == min(steps.joint_steps)
+    assert JogSteps(3.0, None).joint_deg == 3.0
+
+
+def test_the_limit_bar_marks_angle_and_target_and_warns_near_a_limit() -> None:
+    middle = limit_bar(0.0, 45.0, -90.0, 90.0, 11)
+    assert "$arm-target" in middle and "●" in middle and "◇" in middle
+    assert middle.index("●") < middle.index("◇")  # the target is to the right of the angle
+    assert "$arm-limit" in limit_bar(89.0, 89.0, -90.0, 90.0, 11)
+    assert "$arm-limit" in level_meter(-3.0, 10) and "$arm-ok" in level_meter(-30.0, 10)
