@@ -228,3 +228,33 @@ async def test_a_stop_asked_while_the_port_is_gone_is_sent_first_when_it_returns
         held = await link.request_status()
     assert not held.moving and list(held.pulses) == list(first.pulses), "the stop reached the board"
     assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses)), "it stopped mid-move"
+
+
+async def test_a_board_that_goes_silent_degrades_the_link_and_its_move_still_applies_once(proxied):
+    arm, proxy, url = proxied
+    states: list[str] = []
+    faults: list[str] = []
+
+    def listen(event) -> None:
+        if event.type == "state":
+            states.append(event.data["state"])
+        elif event.type == "fault":
+            faults.append(event.data["kind"])
+
+    async with running(url, watchdog_ms=0, on_event=listen) as link:
+        link.heartbeats_paused = True
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        await asyncio.sleep(0.1)
+        proxy.set_rates(TO_HOST, drop=1.0)  # every answer lost for a while
+        link.send_targets(B, 400)
+        await asyncio.sleep(0.8)  # far more than retries x ack timeout
+        assert link.state == LinkState.DEGRADED and "lost" in faults
+        assert link.in_flight == 1, "the move is still being resent, not given up"
+        proxy.clear()
+        await link.wait_idle(timeout=5)
+        await link.wait_state(LinkState.UP, timeout=3)  # no faults for a second: up again
+        status = await quiet_status(link, proxy)
+    assert list(status.pulses) == B
+    assert move_span(arm, A, B) == 20, "resent many times, applied once (a 400 ms move is 20 frames)"
+    assert link.stats.retries > link.retries

@@ -15,18 +15,21 @@ What the engine sees is three calls and some read-only state:
 
 Two boards are spoken (``board=``):
 
-``binary`` -- the project's PIC firmware (``firmware/PROTOCOL.md``). Every frame is acknowledged. Several
-frames may be unacknowledged at once: at most ``window``, and no more than ``max_in_flight_ms`` of wire time
-(but always ``MIN_IN_FLIGHT``, so the wire does not idle while ACKs travel back and the host wakes up). Bounding by wire time keeps a stop from
-queueing behind a long train of setpoints at 9600 baud, while 115200 still gets a deep enough pipe to run at
-full speed. The rule that keeps retries from ever reordering motion: a
-motion frame (targets, stop, limp) that times out is resent, with the same SEQ so the board's duplicate
-check drops it if it had in fact arrived, only if it is still the newest frame on the wire; if a newer motion
-frame followed, the old one is obsolete and dropped. Keep-alive frames (heartbeat, status request) are never
-sent while a motion frame awaits its ACK, and are not retried (the next one is due soon anyway). After
-``retries`` failed resends the link reports DEGRADED and a motion message goes back to the queue as a fresh
-frame, so a stop is never given up on. The ACK deadline is ``ack_timeout_ms`` plus the wire time of the bytes
-still ahead of the frame (and their replies): a fixed 40 ms would count a busy 9600 baud queue as timeouts.
+``binary`` -- the project's PIC firmware (``firmware/PROTOCOL.md``). Every frame is acknowledged.
+
+- Several frames may be unacknowledged at once: at most ``window``, and no more than ``max_in_flight_ms`` of
+  wire time (but always ``MIN_IN_FLIGHT``, so the wire does not idle while ACKs travel back). Bounding by
+  wire time keeps the queue short at 9600 baud while 115200 still gets a pipe deep enough for full speed.
+  Stop and limp ignore these limits.
+- The rule that keeps retries from ever reordering motion: a motion frame (targets, stop, limp) whose ACK
+  is overdue is resent, with the same SEQ so the board's duplicate check drops it if it had in fact arrived,
+  only while it is the newest frame written; if a newer motion frame followed, it is obsolete and dropped.
+  Keep-alive frames (heartbeat, status request) are never sent while a motion frame awaits its ACK, which is
+  what keeps the awaited frame the newest, and they are not retried themselves (the next is due soon).
+- After ``retries`` unanswered resends the link reports DEGRADED, but the frame is not given up: it is resent
+  more and more slowly, still with its SEQ, so a stop is never lost and nothing is ever applied twice.
+- The ACK deadline is ``ack_timeout_ms`` plus the wire time of the bytes still ahead of the frame and of
+  their replies: a fixed 40 ms would count a busy 9600 baud queue as timeouts.
 
 ``ssc32`` -- a stock Lynxmotion SSC-32, which never acknowledges. Moves are confirmed by polling: ``Q`` until
 it answers "done", then ``QP`` for every channel, compared with the targets to the board's 10 us resolution.
@@ -62,6 +65,9 @@ RECONNECT_MIN_S = 0.1
 RECONNECT_MAX_S = 2.0
 READ_TIMEOUT_S = 0.05
 MIN_IN_FLIGHT = 3  # frames always allowed in flight, whatever the baud rate
+RESEND_MAX_S = 1.0  # slowest resend of a frame the board keeps not answering
+GRACE_S = 0.005  # an overdue ACK with unread input waiting gets this much longer ...
+MAX_GRACE = 4  # ... this many times
 
 
 class LinkState(str, Enum):
@@ -195,6 +201,7 @@ class _Outstanding:
     deadline: float
     order: int  # increasing with every write, to know which frame is the newest
     attempts: int = 1
+    grace: int = 0  # times the deadline was extended because unread input was waiting
 
 
 class ArmLink:
@@ -640,11 +647,18 @@ class _BinarySession(_Session):
         self._count_decoder()
 
     def _idle_limit(self) -> float:
-        """Silence after which a partial frame from the board is given up (the firmware uses ~50 ms)."""
-        return 0.02 + self.wire_time(10)
+        """Silence after which a partial frame from the board is given up.
 
-    def _expire_partial(self, now: float) -> None:
-        if self.decoder.partial and now - self._last_rx >= self._idle_limit():
+        Generous on purpose (the firmware uses ~50 ms): on a loaded machine the simulated arm or our reader
+        can pause for tens of milliseconds mid-frame, and giving up a frame that was only slow costs a
+        resend. The only job of this limit is to free good frames hidden behind a corrupted length.
+        """
+        return max(self.link.ack_timeout_s, 0.05) + self.wire_time(protocol.OVERHEAD + protocol.MAX_PAYLOAD)
+
+    def _expire_partial(self, now: float, limit: float | None = None) -> None:
+        if limit is None:
+            limit = self._idle_limit()
+        if self.decoder.partial and now - self._last_rx >= limit and not self._input_waiting():
             self._deliver(self.decoder.expire())
 
     def _count_decoder(self) -> None:
@@ -807,7 +821,28 @@ class _BinarySession(_Session):
         elif isinstance(message, protocol.Stop):
             self.want_status = True  # learn where the arm stopped
 
+    def _input_waiting(self) -> bool:
+        """Bytes already in the OS buffer that our reader thread has not picked up yet (a busy machine)."""
+        try:
+            return bool(self.port.in_waiting)
+        except Exception:
+            return False
+
     async def _expire(self, now: float) -> None:
+        overdue = [e for e in self.outstanding.values() if 0 < e.deadline <= now]
+        if overdue and self._input_waiting():
+            # The answer may be sitting in the kernel's buffer: give the reader a moment (a few times at
+            # most) rather than count a timeout and resend.
+            for entry in overdue:
+                if entry.grace < MAX_GRACE:
+                    entry.grace += 1
+                    entry.deadline = now + GRACE_S
+        if any(e.deadline <= now for e in self.outstanding.values()):
+            # An answer is overdue and a partial frame has stalled: it may be a reply whose length byte was
+            # corrupted upward, waiting for bytes that are not coming and hiding the answers behind it (every
+            # resend's ACK too). A frame really still arriving gets a byte every byte time, so a short
+            # silence is enough to tell.
+            self._expire_partial(now, limit=0.005 + self.wire_time(4))
         for entry in sorted(self.outstanding.values(), key=lambda e: e.order):
             if entry.deadline > now or entry.seq not in self.outstanding:
                 continue
@@ -831,20 +866,26 @@ class _BinarySession(_Session):
             del self.outstanding[entry.seq]
             link._fault("timeout", f"no answer to {name}")
             return False
-        if newest and entry.attempts <= link.retries:
+        if newest:
             # Same bytes, same SEQ: if the frame did arrive and only its ACK was lost, the board's
-            # duplicate check re-ACKs it without applying it twice.
+            # duplicate check re-ACKs it without applying it twice. Once ``retries`` resends went
+            # unanswered the link is degraded, but the frame is not given up (a stop must never be): it is
+            # resent more and more slowly, still with its SEQ, until answered or superseded.
             entry.attempts += 1
             entry.last_sent = now
             entry.deadline = self._deadline(now, entry.message)
             self.stats.retries += 1
-            link._fault("timeout", f"no ACK for {name}: resending")
+            beyond = entry.attempts - 1 - link.retries
+            if beyond <= 0:
+                link._fault("timeout", f"no ACK for {name}: resending")
+            else:
+                entry.deadline += min(RESEND_MAX_S, link.ack_timeout_s * 2**beyond)
+                if beyond == 1:
+                    link._fault("lost", f"{name} unacknowledged after {entry.attempts - 1} tries; still resending")
             return True
+        # Only a control frame (the watchdog configuration) can be overtaken: it is idempotent, send it afresh.
         del self.outstanding[entry.seq]
-        if newest:
-            link._fault("lost", f"{name} unacknowledged after {entry.attempts} tries")
-        else:
-            link._fault("timeout", f"no ACK for {name}; newer frames followed, sending it afresh")
+        link._fault("timeout", f"no ACK for {name}; newer frames followed, sending it afresh")
         self._requeue(entry)
         return False
 
