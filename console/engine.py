@@ -1161,8 +1161,15 @@ class Engine:
         self.emit("transcript", kind="partial", text=text, confidence=0.0)
 
     def on_final(self, text: str, confidence: float, acted_stop: str | None, rejected: str | None = None) -> None:
-        """A final result. A recognizer-rejected final is shown and refused, never parsed into motion."""
+        """A final result. A recognizer-rejected final is shown and refused, never parsed into motion.
+
+        A final with no words and no rejection (the endpointer closed on a noise) is not an utterance:
+        nothing to show or refuse, only the partial text is cleared. A wordless final the recognizer
+        rejected was speech it could not place: that is shown and refused, so the operator knows.
+        """
         self._state.partial_text = ""
+        if not text.strip() and rejected is None:
+            return
         self._state.last_final = {"text": text, "confidence": confidence}
         self.emit("transcript", kind="final", text=text, confidence=round(confidence, 4), rejected=rejected)
         if rejected is not None:
