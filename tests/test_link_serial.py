@@ -135,6 +135,7 @@ async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
         await asyncio.sleep(0.5)  # heartbeats keep the slow move going
         alive = await link.request_status()
         assert alive.moving and list(alive.targets) == B and alive.watchdog_ms == 200
+        assert not alive.watchdog_tripped
         link.heartbeats_paused = True
         await asyncio.sleep(0.5)  # > 200 ms without a frame: the firmware must hold
         # Read the trace before asking (a STATUS_REQ is a valid frame and feeds the watchdog again).
@@ -142,6 +143,7 @@ async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
         await asyncio.sleep(0.2)
         assert arm.debug_lines()[-1] == trace_before, "no output changed while the watchdog held"
         held = await link.request_status()
+        assert held.watchdog_tripped, "STATUS latches the trip even though the request itself ended it"
         assert not held.moving
         assert list(held.targets) == list(held.pulses), "tripping holds: targets := current pulses"
         assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses))
