@@ -88,6 +88,7 @@ def test_messages_refuse_values_the_wire_cannot_carry(build):
         build()
 
 
+@settings(deadline=None)  # a loaded CI machine must not turn slowness into failures
 @given(frames)
 def test_decode_of_encode_is_identity(frame):
     decoder = p.FrameDecoder()
@@ -95,6 +96,7 @@ def test_decode_of_encode_is_identity(frame):
     assert decoder.stats.dropped == 0 and decoder.stats.noise_bytes == 0
 
 
+@settings(deadline=None)  # a loaded CI machine must not turn slowness into failures
 @given(st.lists(frames, max_size=8), st.lists(st.integers(0, 10_000), max_size=20))
 def test_any_chunking_yields_the_same_frames(items, cuts):
     decoder = p.FrameDecoder()
@@ -102,7 +104,7 @@ def test_any_chunking_yields_the_same_frames(items, cuts):
     assert decoder.stats.frames == len(items)
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=600), st.lists(st.integers(0, 10_000), max_size=30))
 def test_arbitrary_bytes_never_raise(data, cuts):
     decoder = p.FrameDecoder()
@@ -110,7 +112,7 @@ def test_arbitrary_bytes_never_raise(data, cuts):
     assert all(isinstance(f, p.Frame) for f in out)
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(
     st.lists(frames, min_size=1, max_size=6),
     st.data(),
@@ -190,7 +192,7 @@ def test_random_line_noise_between_frames_is_survived():
     assert feed_in_chunks(decoder, bytes(stream), [rng.randrange(0, len(stream)) for _ in range(50)]) == items
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(st.lists(frames, min_size=2, max_size=6), st.data())
 def test_a_corrupted_frame_glued_to_its_neighbours_costs_only_itself(items, data):
     # No padding this time: a corrupted length makes the decoder read into the next frame, and the rescan

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from console.link import ssc32
@@ -43,6 +43,7 @@ def test_bad_commands_are_refused_before_they_reach_the_wire(call):
         call()
 
 
+@settings(deadline=None)  # a loaded CI machine must not turn slowness into failures
 @given(st.dictionaries(st.integers(0, 31), pulse, min_size=1, max_size=8), st.none() | st.integers(0, 65535))
 def test_group_move_round_trips_through_the_board_parser(pulses, move_ms):
     line = ssc32.group_move(pulses, move_ms)
@@ -87,6 +88,7 @@ def test_timeout_forgets_the_question_so_later_replies_line_up():
     assert parser.feed(b".") == [ssc32.MovingReply(False)]
 
 
+@settings(deadline=None)  # a loaded CI machine must not turn slowness into failures
 @given(st.binary(max_size=300), st.lists(st.sampled_from(["Q", "QP", "VER"]), max_size=10))
 def test_arbitrary_reply_bytes_never_raise(data, questions):
     parser = ssc32.ReplyParser()
