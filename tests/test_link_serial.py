@@ -127,7 +127,8 @@ async def test_setpoints_coalesce_latest_wins(sim_arm_factory):
 
 async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running(arm.path, watchdog_ms=200) as link:
+    faults: list[str] = []
+    async with running(arm.path, watchdog_ms=200, on_event=lambda e: faults.append(e.data.get("kind"))) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
         link.send_targets(B, 3000)
@@ -144,6 +145,7 @@ async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
         assert arm.debug_lines()[-1] == trace_before, "no output changed while the watchdog held"
         held = await link.request_status()
         assert held.watchdog_tripped, "STATUS latches the trip even though the request itself ended it"
+        assert "watchdog" in faults, "the link reports the trip to its listener"
         assert not held.moving
         assert list(held.targets) == list(held.pulses), "tripping holds: targets := current pulses"
         assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses))

@@ -693,6 +693,9 @@ class _BinarySession(_Session):
                     self.stats.record_rtt((time.monotonic() - pending.first_sent) * 1000)
             if isinstance(message, protocol.Status):
                 self.link.version = message.version_text
+                if message.watchdog_tripped:
+                    # Not resumed automatically: the arm holds until the engine (or the user) moves it again.
+                    self.link._fault("watchdog", f"the firmware held the arm: no frame for {message.watchdog_ms} ms")
                 self.link._publish_status(message)
             return
         self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
