@@ -117,3 +117,32 @@ async def test_motion_is_refused_while_the_link_is_down_and_works_after_reconnec
     assert await engine.connect()
     assert engine.state.link.up
     assert await engine.jog("base", 5.0)
+
+
+async def test_stop_holds_and_limps_when_configured(make_engine, tmp_path) -> None:
+    from tests.fixtures.engine import engine_config
+
+    config = engine_config(tmp_path)
+    config.link.limp_on_exit = True  # [link] limp_on_exit: outputs off when the console exits
+    engine, rec = await make_engine(config)
+    sim = engine.sim_arm
+    motion = engine.jog("base", 40.0)
+    await rec.wait_for(lambda e: e.type == "frame")
+    await asyncio.sleep(0.3)  # well under way
+    assert sim.last_pulses() is not None and all(sim.last_pulses())
+    await engine.stop()
+    assert await motion is False
+    assert any(e.type == "stopped" and e.data["source"] == "shutdown" for e in rec.events)
+    assert sim.last_pulses() == [0] * 6  # the firmware turned every output off
+    assert not sim.running
+
+
+async def test_stop_without_limp_holds_the_last_pose(make_engine) -> None:
+    engine, rec = await make_engine()
+    sim = engine.sim_arm
+    assert await engine.jog("base", 10.0)
+    await asyncio.sleep(0.1)
+    held = sim.last_pulses()
+    assert held is not None and all(held)
+    await engine.stop()
+    assert sim.last_pulses() == held  # the default: hold where it is, outputs stay on

@@ -117,7 +117,9 @@ def test_missing_script_is_a_clear_error(tmp_path: Path) -> None:
     assert "no such script file" in result.stderr and "Traceback" not in result.stderr
 
 
-def test_sigterm_stops_the_arm_and_exits(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_a_signal_stops_the_arm_and_exits(tmp_path: Path, signum: int, status: int) -> None:
+    """SIGTERM (service stop) and SIGHUP (the terminal or SSH session went away) end the run safely."""
     script = tmp_path / "long.txt"
     script.write_text("speed 20 percent\nturn left 80 degrees\nturn right 80 degrees\n")
     env = dict(os.environ, XDG_DATA_HOME=str(tmp_path))
@@ -135,11 +137,11 @@ def test_sigterm_stops_the_arm_and_exits(tmp_path: Path) -> None:
         lines.append(line)
         if json.loads(line)["type"] == "frame":
             break
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     rest, err = proc.communicate(timeout=30)
     events = parse_lines("".join(lines) + rest)
-    assert proc.returncode == 143, err
+    assert proc.returncode == status, err
     assert any(e["type"] == "stopped" and e["source"] == "shutdown" for e in events)
-    assert events[-1]["type"] == "summary" and events[-1]["exit"] == 143
+    assert events[-1]["type"] == "summary" and events[-1]["exit"] == status
     link_states = [e["state"] for e in events if e["type"] == "link"]
     assert link_states[-1] == "disconnected"
