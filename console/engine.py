@@ -201,6 +201,7 @@ class Engine:
         if self._started:
             return
         self._loop = asyncio.get_running_loop()
+        self._stopping = False
         self._queue = asyncio.Queue(maxsize=COMMAND_QUEUE_LIMIT)
         self._build_core()
         self._started = True
@@ -870,6 +871,7 @@ class Engine:
         while True:
             cmd = await self._queue.get()
             try:
+                await self._motion_finished()  # a key motion in progress: the voice command waits for it
                 ok = await self._run_command(cmd)
             except asyncio.CancelledError:
                 if not cmd.done.done():
@@ -881,6 +883,13 @@ class Engine:
                 ok = False
             if not cmd.done.done():
                 cmd.done.set_result(ok)
+
+    async def _motion_finished(self) -> None:
+        """Wait until no motion runs (each motion, whatever started it, has the arm to itself)."""
+        while self._motion is not None and not self._motion.done():
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.shield(self._motion)
+            await asyncio.sleep(0)
 
     async def _preempt(self) -> None:
         """A key press takes over: stop the motion in progress (no hold: the key's motion follows at once).

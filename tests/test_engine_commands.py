@@ -170,3 +170,20 @@ async def test_losing_the_link_during_a_motion_stops_it_with_an_error(make_engin
     assert not engine.state.link.up
     assert not await engine.jog("base", 1.0)
     assert "link" in rec.last("rejected").data["reason"]
+
+
+async def test_a_voice_command_waits_for_a_key_motion_in_progress(make_engine) -> None:
+    engine, rec = await make_engine()
+    jog = engine.jog("base", 30.0)
+    await rec.wait_for(lambda e: e.type == "frame")
+    voice = engine.submit_text("open the gripper", source="voice")
+    assert await jog is True  # not interrupted: voice never overrides a key
+    assert await voice is True
+    plan = next(e for e in rec.of("plan") if e.data["description"] == "opening the gripper")
+    jog_frames = [e for e in rec.of("frame") if e.t < plan.t]
+    assert jog_frames[-1].data["pulses_us"]["base"] == engine.state.pulses_us["base"]  # the jog had arrived
+    # No frame of the gripper motion interleaved with the jog's.
+    gripper_start = jog_frames[-1].data["pulses_us"]["gripper"]
+    assert all(e.data["pulses_us"]["gripper"] == gripper_start for e in jog_frames)
+    assert engine.state.joints[0] == pytest.approx(30.0, abs=0.1)
+    assert engine.state.joints[5] == pytest.approx(engine.model.gripper_open_deg)
