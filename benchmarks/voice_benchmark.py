@@ -322,6 +322,7 @@ def main() -> int:
     parser.add_argument("--oog", type=int, default=len(OUT_OF_GRAMMAR), help="out-of-grammar sentences per voice")
     parser.add_argument("--noise-seeds", type=int, default=5)
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--vad-window", type=float, default=None, help="endpointer window (s) to try")
     parser.add_argument("--dump", metavar="FILE", help="pickle the clips and raw outputs, for analysis")
     parser.add_argument("--quick", action="store_true", help="2 voices, 1 speed, 30 commands, 20 oog: for tuning")
     args = parser.parse_args()
@@ -336,7 +337,10 @@ def main() -> int:
     clips = build_corpus(args, g)
     if args.backend in ("pocketsphinx", "all"):
         # decode once with the phone-loop gap computed but not applied; policies are applied when scoring
-        outputs = run_backend("pocketsphinx", None, clips, args.jobs, {"max_phone_gap": 1e9, "max_disagreement": 1e9})
+        options = {"max_phone_gap": 1e9, "max_disagreement": 1e9}
+        if args.vad_window:
+            options["vad_window"] = args.vad_window
+        outputs = run_backend("pocketsphinx", None, clips, args.jobs, options)
         if args.dump:
             import pickle
 
@@ -350,7 +354,8 @@ def main() -> int:
             print("\n== vosk: skipped, no English model (set VOSK_MODEL_PATH or --model; "
                   "`armconsole models --download` on a machine with internet)")
         else:
-            outputs = run_backend("vosk", args.model, clips, args.jobs, {})
+            outputs = run_backend("vosk", args.model, clips, args.jobs,
+                                  {"vad_window": args.vad_window} if args.vad_window else {})
             report("vosk", clips, outputs, g, Policy())
     return 0
 

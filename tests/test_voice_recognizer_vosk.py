@@ -131,7 +131,6 @@ def test_the_model_dir_from_the_environment(korean_model_dir, monkeypatch):
     assert recognizers.create("vosk", PHRASES).backend == "vosk"
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # vosk's Model.__del__
 def test_downloading_an_english_model_offline_is_a_clear_message(tmp_path, monkeypatch):
     """``vosk.Model(lang="en-us")`` needs alphacephei.com, which these machines cannot reach."""
     monkeypatch.setenv("HOME", str(tmp_path))  # no cached model to find

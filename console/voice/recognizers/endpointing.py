@@ -13,12 +13,18 @@ decoder sees, so a file and a live microphone look alike to the acoustic model.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 RATE = 16000
+
+VAD_WINDOW_S = 0.2
+"""Endpointer decision window. 0.3 s gave end-of-speech -> intent p50 446 / p95 529 ms on the benchmark;
+0.2 s gave 357 / 449 ms with no loss of accuracy (synthetic speech has no long pauses inside a command;
+raise it if a slow speaker's commands get cut in two)."""
 
 NOISE_FLOOR_RMS = 8.0
 """Dither added to every frame: about -72 dBFS, far below any microphone's own floor."""
@@ -55,15 +61,21 @@ class UtteranceDetector:
 
     ``window`` and ``ratio`` are the endpointer's decision window (s) and the fraction of it that must agree;
     ``vad_mode`` 0-3 is the aggressiveness (3 shuts out more noise). Mode 2 with a 0.3 s window kept finals
-    quick and still closed utterances at 10 dB SNR, where the default mode never did.
+    quick and still closed utterances at 10 dB SNR, where the default mode never did (DESIGN.md 6).
+
+    The endpointer only *decides* here. Its own speech output lags the input by its whole window (it hands
+    back the oldest frame of its buffer), which would delay every partial result, and so "stop", by 0.3 s.
+    Instead we keep our own ring of the last window of frames: when speech starts, the decoders get that
+    ring as pre-roll (it holds the onset the VAD needed to see), then every frame the moment it arrives.
     """
 
-    def __init__(self, vad_mode: int = 2, window: float = 0.3, ratio: float = 0.9,
+    def __init__(self, vad_mode: int = 2, window: float = VAD_WINDOW_S, ratio: float = 0.9,
                  noise_floor_rms: float = NOISE_FLOOR_RMS, seed: int = 1) -> None:
         from pocketsphinx import Endpointer
 
         self._endpointer = Endpointer(window=window, ratio=ratio, vad_mode=vad_mode, sample_rate=RATE)
         self.frame = self._endpointer.frame_bytes // 2
+        self._ring: deque[np.ndarray] = deque(maxlen=int(round(window / self._endpointer.frame_length)) + 2)
         self._buffer = np.zeros(0, dtype=np.int16)
         self._rng = np.random.default_rng(seed)
         self._floor = noise_floor_rms
@@ -92,34 +104,34 @@ class UtteranceDetector:
             frame = self._dither(self._buffer[used:used + n])
             used += n
             self._seen += n
-            yield from self._step(self._endpointer.process(frame.tobytes()))
+            yield from self._step(frame)
         self._buffer = self._buffer[used:]
 
-    def _step(self, speech: bytes | None) -> Iterator[Event]:
+    def _step(self, frame: np.ndarray) -> Iterator[Event]:
         ep = self._endpointer
+        ep.process(frame.tobytes())
+        self._ring.append(frame)
         if ep.in_speech and not self._in_speech:
             self._in_speech = True
             yield SpeechStart(ep.speech_start)
-        if speech:
-            yield SpeechFrame(np.frombuffer(speech, dtype=np.int16), self.audio_time)
-        if self._in_speech and not ep.in_speech:
-            self._in_speech = False
-            yield SpeechEnd(ep.speech_end, self.audio_time)
+            yield SpeechFrame(np.concatenate(list(self._ring)), self.audio_time)
+            return
+        if self._in_speech:
+            yield SpeechFrame(frame, self.audio_time)
+            if not ep.in_speech:
+                self._in_speech = False
+                yield SpeechEnd(ep.speech_end, self.audio_time)
 
     def flush(self) -> Iterator[Event]:
         """End of input: close an open utterance with whatever speech is left."""
-        if not self._in_speech:
-            self._buffer = np.zeros(0, dtype=np.int16)
-            return
-        # end_stream fails on an empty buffer: complete the last frame with the noise floor
-        rest = self._dither(np.concatenate([self._buffer, np.zeros(self.frame - self._buffer.size, np.int16)]))
-        self._seen += self._buffer.size
+        if self._in_speech and self._buffer.size:
+            rest = self._dither(self._buffer)
+            self._seen += rest.size
+            yield SpeechFrame(rest, self.audio_time)
         self._buffer = np.zeros(0, dtype=np.int16)
-        speech = self._endpointer.end_stream(rest.tobytes())
-        if speech:
-            yield SpeechFrame(np.frombuffer(speech, dtype=np.int16), self.audio_time)
-        self._in_speech = False
-        yield SpeechEnd(self.audio_time, self.audio_time)
+        if self._in_speech:
+            self._in_speech = False
+            yield SpeechEnd(self.audio_time, self.audio_time)
 
     def reset(self) -> None:
         """Forget any open utterance (after a grammar swap or a pause in listening)."""

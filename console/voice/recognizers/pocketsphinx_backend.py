@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from console.voice.recognizers import ModelUnavailable, SpeechResult
-from console.voice.recognizers.endpointing import SpeechEnd, SpeechFrame, SpeechStart, UtteranceDetector
+from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, SpeechFrame, SpeechStart,
+                                                     UtteranceDetector)
 
 GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
 
@@ -137,7 +138,7 @@ class PocketsphinxRecognizer:
     def __init__(self, grammar: Any, model_path: str | None = None, *,
                  max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP,
                  max_disagreement: float | None = DEFAULT_MAX_DISAGREEMENT,
-                 vad_mode: int = 2, vad_window: float = 0.3, partial_every: int = 1,
+                 vad_mode: int = 2, vad_window: float = VAD_WINDOW_S, partial_every: int = 1,
                  decoder_options: dict[str, Any] | None = None) -> None:
         self.grammar = grammar
         self.decoder_options = dict(decoder_options or {})

@@ -14,8 +14,10 @@ usually closes the utterance first; whichever comes first produces the final (``
 
 from __future__ import annotations
 
+import gc
 import json
 import os
+import sys
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -23,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from console.voice.recognizers import ModelUnavailable, SpeechResult
-from console.voice.recognizers.endpointing import SpeechEnd, UtteranceDetector
+from console.voice.recognizers.endpointing import VAD_WINDOW_S, SpeechEnd, UtteranceDetector
 
 RATE = 16000
 UNKNOWN_TOKENS = ("[unk]", "<UNK>", "<unk>")
@@ -66,14 +68,30 @@ def load_model(path: str):
 
 
 def model_for_language(lang: str = "en-us"):
-    """``vosk.Model(lang=...)``: finds a cached model or downloads one; offline, a clear error."""
+    """``vosk.Model(lang=...)``: finds a cached model or downloads one; offline, a clear error.
+
+    A failed ``vosk.Model()`` leaves a half-built object whose ``__del__`` raises AttributeError; that noise
+    is silenced here (and only that), so the user sees one sentence.
+    """
     vosk = _vosk()
+    previous = sys.unraisablehook
+
+    def quiet(unraisable) -> None:
+        if not (isinstance(unraisable.exc_value, AttributeError) and "_handle" in str(unraisable.exc_value)):
+            previous(unraisable)
+
+    sys.unraisablehook = quiet
     try:
-        return vosk.Model(lang=lang)
-    except SystemExit:  # vosk exits when the model list has no such language
-        raise ModelUnavailable(f"vosk has no model for language {lang!r}") from None
-    except Exception as err:  # noqa: BLE001 - requests' ConnectionError, timeouts, bad zips, ...
-        raise ModelUnavailable(offline_message(lang, err)) from None
+        try:
+            return vosk.Model(lang=lang)
+        except SystemExit:  # vosk exits when the model list has no such language
+            failure = f"vosk has no model for language {lang!r}"
+        except Exception as err:  # noqa: BLE001 - requests' ConnectionError, timeouts, bad zips, ...
+            failure = offline_message(lang, err)
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
+    raise ModelUnavailable(failure)
 
 
 def offline_message(what: str, err: BaseException) -> str:
@@ -111,7 +129,7 @@ class VoskRecognizer:
 
     backend = "vosk"
 
-    def __init__(self, model, phrases: list[str], *, vad_mode: int = 2, vad_window: float = 0.3,
+    def __init__(self, model, phrases: list[str], *, vad_mode: int = 2, vad_window: float = VAD_WINDOW_S,
                  use_vad: bool = True) -> None:
         self.model = model
         # A phrase list ending in an unknown token is a word list (Grammar.vosk_phrases does that when the
