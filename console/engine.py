@@ -896,6 +896,8 @@ class Engine:
 
         A voice or script motion overridden this way also loses the commands queued behind it.
         """
+        if self._pending is not None and not self._pending.answer.done():
+            self._pending.answer.set_result(False)  # a plan waiting for "yes" is overridden too
         if self._motion is not None and not self._motion.done():
             if self._motion_source not in ("keyboard", "jog", "jog_tip"):
                 self._drop_queued("overridden by the keyboard")
@@ -989,6 +991,7 @@ class Engine:
 
     async def _execute(self, plan: Any, cmd: _Command) -> bool:
         """Run the plan on the executor; the task is what stops/e-stops/keys cancel."""
+        await self._motion_finished()  # defensive: one motion at a time, whatever the timing
         task = asyncio.create_task(self._run_executor(plan), name=f"motion {cmd.text}")
         final = _final_joints(plan)
         self._begin_motion(task, cmd.source, final)
