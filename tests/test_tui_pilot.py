@@ -23,6 +23,7 @@ from console.tui.widgets.link import LinkPanel
 from console.tui.widgets.voice import VoicePanel
 from tests.fixtures.app import wait_until
 from tests.fixtures.engine import board_pulses
+from tests.helpers import require_tool
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -72,14 +73,15 @@ async def test_a_jog_key_changes_the_target_and_the_pulse_on_the_armsim(live_eng
         assert f"{before_target + step:+.1f}" in shown and str(pulse) in shown
 
 
-async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_engine) -> None:
-    clip = next(p for p in demo_clips() if "rotate-the-base-right" in p.name)
+async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_engine, clips) -> None:
+    require_tool("flite")
+    clip = clips.clip("rotate the base right twenty degrees")  # flite's slt voice, 16 kHz mono
     app = ArmConsoleApp(live_engine, demo=False)
     async with app.run_test(size=SIZE) as pilot:
         await started(pilot, app)
         engine = live_engine
         start = engine.state.joints[0]
-        app.play_demo_clip(clip)  # what the n key and the palette's "Demo: play" do
+        app.play_demo_clip(clip)  # what the n key and the palette's "Demo: play" do, with this recording
         await wait_until(pilot, lambda: engine.state.last_final is not None, 30, "a final transcript")
         await wait_until(pilot, lambda: abs(engine.state.targets[0] - start) > 1, 10, "the base target to change")
         await idle(pilot, engine)
@@ -91,6 +93,21 @@ async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_
         assert abs(abs(engine.state.joints[0] - start) - 20) < 0.5
         assert f"{engine.state.joints[0]:+.1f}" in text_of(app.screen.query_one(JointsPanel)).splitlines()[0]
         assert (await board_pulses(engine))[channel(engine, "base")] == engine.state.pulses_us["base"]
+
+
+async def test_the_demo_plays_every_bundled_recording_through_the_real_recognizer(live_engine) -> None:
+    """No microphone, simulated arm: the demo starts by itself and each clip becomes its command."""
+    app = ArmConsoleApp(live_engine, demo="auto")
+    heard: list[str] = []
+    live_engine.subscribe(lambda e: heard.append(e.data["text"]) if e.type == "intent" else None)
+    from console.tui.demo.make_clips import CLIPS
+
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        await wait_until(pilot, lambda: len(heard) >= len(CLIPS), 60, f"the demo's intents (heard {heard})")
+        await idle(pilot, live_engine)
+        assert heard == [text for _, text, _, _ in CLIPS]
+        assert [p.stem for p in demo_clips()] == [stem for stem, _, _, _ in CLIPS]
 
 
 async def test_the_estop_key_stops_a_move_in_progress_even_from_the_command_line(live_engine) -> None:

@@ -191,9 +191,11 @@ class ArmConsoleApp(App):
         if not self._dirty:
             return
         self._dirty = False
+        main = self.main_screen()
+        if main is None or not main.is_mounted:
+            return  # starting up or shutting down: nothing to paint into
         started = asyncio.get_running_loop().time()
         state = self.engine.state
-        main = self.get_screen_main()
         news, self._news = list(self._news), deque(maxlen=LOG_BACKLOG)
         for event in news:
             main.log_event(event)
@@ -227,11 +229,11 @@ class ArmConsoleApp(App):
         rejection = self.engine.state.last_rejection
         return str(rejection.get("reason")) if rejection else None
 
-    def get_screen_main(self) -> MainScreen:
+    def main_screen(self) -> MainScreen | None:
         for screen in self.screen_stack:
             if isinstance(screen, MainScreen):
                 return screen
-        raise LookupError("the main screen is not on the stack")
+        return None
 
     # ----------------------------------------------------------------- app-wide actions
 
