@@ -492,6 +492,9 @@ class Engine:
             done.set_result(True)
             return done
         result = self._parse(text, 1.0 if confidence is None else float(confidence))
+        if word == "stop" and getattr(result, "name", None) != "stop" and (self._state.moving or not self._queue_empty()):
+            # A stop word anywhere halts, whatever the rest means ("stop listening", or not understood).
+            self.halt(source)
         if result is None or _is_rejection(result):
             reason = getattr(result, "reason", "the command parser is not available")
             self._reject(text, reason, source)
@@ -564,7 +567,9 @@ class Engine:
         if name == "speed":
             return self._speak_speed(intent, source, text)
         if name == "status":
+            tip = self._state.tip
             self.emit("status", **self._state.to_json())
+            self._say(f"the fingertip is at x {tip.x:.0f}, y {tip.y:.0f}, z {tip.z:.0f} millimeters")
             return True
         self._reject(text, f"{name!r} cannot act immediately", source)
         return False
@@ -611,7 +616,8 @@ class Engine:
             self._pending.answer.set_result(True)
 
     def cancel(self) -> None:
-        """Answer no to the pending confirmation, or stop the motion in progress when nothing is pending."""
+        """Answer no to the pending confirmation (ignored when there is none; "cancel" spoken or typed with
+        nothing pending stops the motion in progress instead)."""
         if self._pending is not None and not self._pending.answer.done():
             self._pending.answer.set_result(False)
 
@@ -632,6 +638,9 @@ class Engine:
         if motion is not None and not motion.done():
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await asyncio.wait_for(asyncio.shield(motion), 1.0)
+
+    def _queue_empty(self) -> bool:
+        return self._queue is None or self._queue.empty()
 
     def _drop_queued(self, reason: str) -> None:
         if self._queue is None:

@@ -187,3 +187,16 @@ async def test_a_voice_command_waits_for_a_key_motion_in_progress(make_engine) -
     assert all(e.data["pulses_us"]["gripper"] == gripper_start for e in jog_frames)
     assert engine.state.joints[0] == pytest.approx(30.0, abs=0.1)
     assert engine.state.joints[5] == pytest.approx(engine.model.gripper_open_deg)
+
+
+async def test_a_stop_word_in_text_that_is_not_a_command_still_halts(make_engine) -> None:
+    engine, rec = await make_engine()
+    assert engine.set_speed(20)
+    motion = engine.submit_text("turn left 60 degrees", source="voice")
+    await rec.wait_for(lambda e: e.type == "frame")
+    assert not await engine.submit_text("stop you silly thing", source="keyboard")
+    assert await motion is False
+    assert rec.last("stopped").data == {"source": "keyboard"}
+    refused = {e.data["text"] for e in rec.of("rejected")}
+    assert "stop you silly thing" in refused  # and it says it did not understand the rest
+    assert len(rec.of("stopped")) == 1
