@@ -98,13 +98,17 @@ class ArmView(Widget):
         self.border_title = "Arm  side · top"
         self.reach = reach_mm
         self.state: Any = None
+        self._drawn: tuple = ()
 
     def show(self, state: Any) -> None:
-        self.state = state
-        self.refresh()
+        """Redraw only when the arm moved (the points are the whole picture)."""
+        points = tuple(getattr(state, "points", ()) or ())
+        if self.state is None or points != self._drawn:
+            self.state, self._drawn = state, points
+            self.refresh()
 
     def render(self) -> Content:
-        points = getattr(self.state, "points", None) if self.state is not None else None
+        points = self._drawn
         if not points:
             return Content.from_markup("[$arm-muted]no arm drawing yet[/]")
         width, height = self.content_size.width, self.content_size.height

@@ -52,15 +52,24 @@ class LinkPanel(Vertical):
     def __init__(self, *, id: str | None = "link") -> None:
         super().__init__(id=id, classes="panel")
         self.border_title = "Link"
+        self._markup = ""
+        self._rtts: list[float] = []
 
     def compose(self) -> ComposeResult:
         yield Static(Content.from_markup("[$arm-muted]waiting for the engine…[/]"), id="link-text")
         yield Sparkline([], id="rtt-sparkline")
 
     def show(self, state: Any) -> None:
+        """Update the text and the sparkline only when they changed (statistics tick at 4 Hz)."""
         link = state.link
-        self.query_one("#link-text", Static).update(Content.from_markup(link_markup(link)))
-        sparkline = self.query_one("#rtt-sparkline", Sparkline)
-        sparkline.data = list(link.rtt_ms) or list((link.stats or {}).get("rtt_history_ms", ()))
-        sparkline.display = len(sparkline.data) > 1
+        markup = link_markup(link)
+        if markup != self._markup:
+            self._markup = markup
+            self.query_one("#link-text", Static).update(Content.from_markup(markup))
+        rtts = list(link.rtt_ms) or list((link.stats or {}).get("rtt_history_ms", ()))
+        if rtts != self._rtts:
+            self._rtts = rtts
+            sparkline = self.query_one("#rtt-sparkline", Sparkline)
+            sparkline.data = rtts
+            sparkline.display = len(rtts) > 1
         self.set_class(link.state not in ("up",), "link-down")

@@ -4,6 +4,8 @@ Why a pull model: the engine may change the state hundreds of times a second
 (frames at 50 Hz, audio levels, link statistics). The app refreshes panels at
 most ~25 times a second from a timer, and each panel renders what the state
 says *now*, so bursts coalesce into one repaint and no update is queued twice.
+A panel whose text did not change is not repainted at all, and none of them
+asks for a new layout (their sizes are fixed by the stylesheet).
 """
 
 from __future__ import annotations
@@ -25,15 +27,22 @@ class StatePanel(Widget):
         super().__init__(id=id, classes="panel")
         self.border_title = title
         self.state: Any = None
+        self._markup = "[$arm-muted]waiting for the engine…[/]"
 
     def show(self, state: Any) -> None:
+        """Re-render only when the text would change: most ticks change one panel, not all of them."""
         self.state = state
-        self.refresh(layout=True)
+        markup = self.render_markup(state, self.content_size.width)
+        if markup != self._markup:
+            self._markup = markup
+            self.refresh()
+
+    def on_resize(self) -> None:
+        if self.state is not None:
+            self._markup = self.render_markup(self.state, self.content_size.width)
 
     def render(self) -> Content:
-        if self.state is None:
-            return Content.from_markup("[$arm-muted]waiting for the engine…[/]")
-        return Content.from_markup(self.render_markup(self.state, self.content_size.width))
+        return Content.from_markup(self._markup)
 
     def render_markup(self, state: Any, width: int) -> str:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -36,4 +36,6 @@ class StatusBar(Static):
         holding = " holding" if state.holding else ""
         text = (f"{head}speed {state.speed_percent}%  step {escape(step_text)}  "
                 f"listen {escape(state.listening)}{holding}")
-        self.update(Content.from_markup(text))
+        if text != getattr(self, "_text", None):
+            self._text = text
+            self.update(Content.from_markup(text))
