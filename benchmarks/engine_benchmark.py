@@ -180,6 +180,37 @@ async def bare_timer_jitter(seconds: float) -> list[float]:
     return [abs(v - FRAME_MS) for v in np.diff(np.array(times)) * 1000.0]
 
 
+def spoken_clip(folder: Path, text: str) -> Path | None:
+    """A 16 kHz clip of ``text`` from espeak-ng (padded with room-level silence), or None without it."""
+    if not (shutil.which("espeak-ng") and shutil.which("sox")):
+        return None
+    raw, out = folder / "raw.wav", folder / "spoken.wav"
+    subprocess.run(["espeak-ng", "-v", "en-us", "-w", str(raw), text], check=True, capture_output=True)
+    subprocess.run(["sox", str(raw), "-r", "16000", "-c", "1", "-b", "16", str(out), "pad", "0.5", "0.8"],
+                   check=True, capture_output=True)
+    return out
+
+
+async def estop_latency(engine: Engine, clip: Path, runs: int = 3) -> list[tuple[float, int]]:
+    """Say "emergency stop" (live-paced) during a long jog: (hand-over latency ms, frames after the stop)."""
+    out = []
+    for _ in range(runs):
+        events: list[Event] = []
+        unsubscribe = engine.subscribe(events.append)
+        sign = 1.0 if engine.state.joints[0] < 0 else -1.0
+        motion = engine.jog("base", sign * 60.0)
+        await asyncio.sleep(0.2)
+        await engine.play_wav(clip, realtime=True)
+        await motion
+        unsubscribe()
+        stops = [e for e in events if e.type == "estop"]
+        if stops:
+            late = sum(1 for e in events if e.type == "frame" and e.t > stops[0].t)
+            out.append((float(stops[0].data.get("latency_ms", float("nan"))), late))
+        engine.resume("benchmark")
+    return out
+
+
 async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock, FrameClock]:
     """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long."""
     planned = FrameClock()
@@ -249,6 +280,9 @@ async def main(seconds: float) -> None:
             await asyncio.sleep(0.5)
             quiet = await stream_phase(engine, seconds)
             engine.emergency_stop("benchmark")
+            engine.resume("benchmark")
+            clip = spoken_clip(Path(tmp), "emergency stop")
+            stops = await estop_latency(engine, clip) if clip is not None else []
 
             print("setpoint stream at 50 Hz, deviation of each interval from 20 ms:")
             for label, (planned, held) in (("recognizer decoding live audio", busy), ("recognizer idle", quiet)):
@@ -259,6 +293,13 @@ async def main(seconds: float) -> None:
             if latency:
                 print(f"  link asked -> written latency (last {len(latency)}): p50 {percentile(latency, 0.5):5.2f} ms  "
                       f"p99 {percentile(latency, 0.99):5.2f} ms")
+            if stops:
+                latencies = ", ".join(f"{ms:.2f}" for ms, _ in stops)
+                frames = ", ".join(str(n) for _, n in stops)
+                print(f"e-stop spoken during a move ({len(stops)} runs, espeak-ng): stop word in a partial -> "
+                      f"executor.stop() + link.stop() in {latencies} ms; setpoints after it: {frames}")
+            else:
+                print("e-stop latency: skipped (no espeak-ng/sox, or the stop word was not heard)")
             print("CPU, % of one core (console process, all threads | armsim):")
             print(f"  idle, link heartbeats only                           {idle_console:5.1f} %  | {idle_sim:5.1f} %")
             if mic_console is not None:

@@ -576,8 +576,11 @@ class Engine:
 
     # ------------------------------------------------------------------ stop, e-stop, resume, confirm
 
-    def emergency_stop(self, source: str = "keyboard") -> None:
-        """Stop now, from any source, bypassing every queue; motion stays refused until resume()."""
+    def emergency_stop(self, source: str = "keyboard", **detail: Any) -> None:
+        """Stop now, from any source, bypassing every queue; motion stays refused until resume().
+
+        ``detail`` goes into the `estop` event (the voice path adds the words heard and the latency).
+        """
         self._hard_stop()
         if self._speaker is not None:
             with contextlib.suppress(Exception):
@@ -588,15 +591,15 @@ class Engine:
         if self._pending is not None and not self._pending.answer.done():
             self._pending.answer.set_result(False)
         if first:
-            self.emit("estop", source=source)
+            self.emit("estop", source=source, **detail)
         self._publish_state()
         self._spawn(self._resync_after_stop())
 
-    def halt(self, source: str = "keyboard") -> None:
+    def halt(self, source: str = "keyboard", **detail: Any) -> None:
         """Plain "stop": hold where the arm is, drop queued commands, do not latch."""
         self._hard_stop()
         self._drop_queued("stopped")
-        self.emit("stopped", source=source)
+        self.emit("stopped", source=source, **detail)
         self._publish_state()
         self._spawn(self._resync_after_stop())
 
@@ -1170,12 +1173,18 @@ class Engine:
 
     # called by the voice pipeline on the loop -------------------------------------------------------
 
-    def on_speech_stop(self, word: str, text: str) -> None:
-        """A stop word heard in a recognizer result (partial or final): act before anything else."""
+    def on_speech_stop(self, word: str, text: str, heard_t: float | None = None) -> None:
+        """A stop word heard in a recognizer result (partial or final): act before anything else.
+
+        ``heard_t`` is when the recognizer thread saw it; the event reports the hand-over latency.
+        """
+        detail: dict[str, Any] = {"text": text}
+        if heard_t is not None:
+            detail["latency_ms"] = round((time.monotonic() - heard_t) * 1000.0, 3)
         if word == "emergency_stop":
-            self.emergency_stop("voice")
+            self.emergency_stop("voice", **detail)
         else:
-            self.halt("voice")
+            self.halt("voice", **detail)
 
     def on_partial(self, text: str) -> None:
         self._state.partial_text = text

@@ -229,7 +229,7 @@ class VoicePipeline:
         word = stop_word(result.text, self.engine.grammar) if result.text else None
         if word is not None and _stronger(word, self._acted_stop):
             self._acted_stop = word
-            self._call(self.engine.on_speech_stop, word, result.text)
+            self._call(self.engine.on_speech_stop, word, result.text, time.monotonic())
         if result.kind == "partial":
             pending = self._partial is not None
             self._partial = result.text

@@ -30,7 +30,8 @@ async def test_emergency_stop_from_a_partial_result_interrupts_a_move(make_engin
     played = asyncio.create_task(engine.play_wav(clip, realtime=True))
 
     estop = await rec.wait_for(lambda e: e.type == "estop", timeout=20)
-    assert estop.data["source"] == "voice"
+    assert estop.data["source"] == "voice" and "emergency" in estop.data["text"]
+    assert 0 <= estop.data["latency_ms"] < 1000  # recognizer thread -> executor.stop() + link.stop()
     assert await motion is False
     await played
     # It acted on a partial: the stop came before the utterance's final result.
