@@ -193,3 +193,18 @@ def test_every_stop_word_of_the_grammar_is_in_the_dictionary(grammar):
     for text in ("stop", "emergency stop", "halt", "freeze", "abort"):
         assert intents.stop_word(text) is not None
         assert text.split()[-1] in grammar.vocabulary()
+
+
+async def test_the_async_pipeline_decodes_a_file_in_a_worker_thread(clips, recognizer, grammar):
+    from console.voice.audio import WavSource
+    from console.voice.listening import listen
+
+    recognizer.reset()
+    path = clips.clip("open the gripper", "flite:slt")
+    events = [e async for e in listen(WavSource(path), recognizer, grammar)]
+    assert [(e.name, e.slots) for e in events if e.type == "intent"] == [("gripper", {"action": "open"})]
+    recognizer.reset()
+    strict = [e async for e in listen(WavSource(path), recognizer, grammar, min_confidence=1.01)]
+    rejected = [e for e in strict if e.type == "rejected"]
+    assert rejected and "min_confidence" in rejected[0].reason
+    assert not [e for e in strict if e.type == "intent"]

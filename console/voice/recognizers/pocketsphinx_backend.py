@@ -47,12 +47,6 @@ DEFAULT_MAX_DISAGREEMENT = 0.5
 rate (or mean the same intent). Exact agreement rejected a third of correct commands from espeak voices;
 half the words still separates commands from other speech."""
 
-NGRAM_DISCOUNT = 0.5
-"""Probability mass the n-gram LM keeps for unseen word sequences (ArpaBoLM's default)."""
-
-NGRAM_LANGUAGE_WEIGHT = 6.5
-"""pocketsphinx's default language weight for the n-gram decoder."""
-
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
 
@@ -111,19 +105,15 @@ def _normalize(text: str) -> str:
 
 
 def command_sentences(grammar: Any, n: int = N_EXAMPLES) -> list[str]:
-    try:
-        examples = grammar.examples(n, seed=0)
-    except TypeError:
-        examples = grammar.examples(n)
-    sentences = sorted({sentence for sentence, _ in examples})
-    return sentences
+    """The n-gram's training text: a fixed sample of the grammar's sentences (fillers included)."""
+    return sorted({sentence for sentence, _ in grammar.examples(n, seed=0)})
 
 
 def build_ngram_arpa(sentences: list[str]) -> str:
     """A trigram ARPA LM of the command sentences; ``add_start`` gives it the <s> </s> context it needs."""
     from pocketsphinx.lm import ArpaBoLM
 
-    lm = ArpaBoLM(text="\n".join(sentences) + "\n", add_start=True, discount_mass=NGRAM_DISCOUNT)
+    lm = ArpaBoLM(text="\n".join(sentences) + "\n", add_start=True)
     lm.compute()
     out = io.StringIO()
     lm.write(out)
@@ -179,8 +169,7 @@ class PocketsphinxRecognizer:
         self.decoders[GRAMMAR] = grammar_decoder
 
         if self.require_agreement:
-            ngram_decoder = _decoder(model_path, dict=dictionary, **{"lw": NGRAM_LANGUAGE_WEIGHT,
-                                                                     **self.decoder_options})
+            ngram_decoder = _decoder(model_path, dict=dictionary, **self.decoder_options)
             arpa = os.path.join(tmp, "commands.arpa")
             with open(arpa, "w", encoding="utf-8") as out:
                 out.write(build_ngram_arpa(sentences))
