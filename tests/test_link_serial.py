@@ -159,8 +159,9 @@ async def test_reconnects_after_the_arm_is_killed_and_restarted(sim_arm_factory,
     async with running(str(link_path), on_event=lambda e: states.append(e.data.get("state"))) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        arm.process.kill()  # as abrupt as pulling the cable
-        arm.process.wait()
+        # SIGTERM: armsim removes its symlink on the way out. (After a SIGKILL the symlink would stay and
+        # point at a /dev/pts number the kernel may hand to another program's pty in the meantime.)
+        arm.stop()
         await link.wait_state(LinkState.DISCONNECTED, timeout=3)
         await asyncio.sleep(0.3)  # some failed reopen attempts, nothing may crash
         assert link.state == LinkState.DISCONNECTED
@@ -193,6 +194,16 @@ async def test_a_port_without_permission_names_the_dialout_group(tmp_path):
     with pytest.raises(UserError) as err:
         await link.run()
     assert "dialout" in str(err.value) and str(path) in str(err.value)
+
+
+async def test_a_port_another_program_holds_is_refused_as_busy(sim_arm_factory):
+    import serial
+
+    arm = sim_arm_factory()
+    with serial.Serial(arm.path, 115200, exclusive=True):
+        with pytest.raises(UserError) as err:
+            await ArmLink(arm.path, 115200).run()
+    assert "busy" in str(err.value) and arm.path in str(err.value)
 
 
 @pytest.mark.parametrize(

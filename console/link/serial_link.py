@@ -181,7 +181,7 @@ def port_error(url: str, exc: BaseException) -> UserError:
             f"serial port {url} does not exist. Is the arm plugged in? List the ports with "
             "`armconsole ports`, set [link] port in the config (or --port), or run with --sim."
         )
-    if code == errno.EBUSY or "busy" in text.lower():
+    if code in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or "exclusively lock" in text:
         return UserError(
             f"serial port {url} is busy: another program (a serial terminal, ModemManager) holds it. "
             "Close it and try again."
@@ -265,7 +265,7 @@ class ArmLink:
         self._run_task: asyncio.Task | None = None
         self._listeners: list[Callable[[LinkEvent], None]] = []
         self._last_fault = -1e9
-        self._status_waiters: list[asyncio.Future] = []
+        self._status_waiters: list[tuple[float, asyncio.Future]] = []  # (asked at, future)
         self._session: _Session | None = None
 
     @classmethod
@@ -357,15 +357,16 @@ class ArmLink:
         """Ask the board for a fresh status now (even with heartbeats paused) and return it."""
         loop = asyncio.get_running_loop()
         future: asyncio.Future = loop.create_future()
-        self._status_waiters.append(future)
+        waiter = (time.monotonic(), future)
+        self._status_waiters.append(waiter)
         if self._session is not None:
             self._session.want_status = True
         self._kick()
         try:
             return await asyncio.wait_for(future, timeout)
         finally:
-            if future in self._status_waiters:
-                self._status_waiters.remove(future)
+            if waiter in self._status_waiters:
+                self._status_waiters.remove(waiter)
 
     # --- lifetime -------------------------------------------------------------------------------------
 
@@ -417,7 +418,11 @@ class ArmLink:
                 await asyncio.wait_for(asyncio.shield(task), 2.0)
 
     def _open(self) -> serial.SerialBase:
-        port = serial.serial_for_url(self.url, baudrate=self.baud, timeout=READ_TIMEOUT_S, write_timeout=2.0)
+        # exclusive: a second console (or a serial terminal using flock) on the same port would interleave
+        # bytes with ours and corrupt both conversations; better to refuse at open.
+        port = serial.serial_for_url(
+            self.url, baudrate=self.baud, timeout=READ_TIMEOUT_S, write_timeout=2.0, exclusive=True
+        )
         with contextlib.suppress(Exception):
             port.reset_input_buffer()
         return port
@@ -497,17 +502,25 @@ class ArmLink:
         elif self._last_motion in ("stop", "limp"):
             self._urgent.append(self._last_motion)
 
-    def _publish_status(self, status: protocol.Status | Ssc32Status, complete: bool = True) -> None:
-        """Record and announce a status; ``complete=False`` when more of it (the SSC-32's QP) is on its way."""
+    def _publish_status(self, status: protocol.Status | Ssc32Status, asked_at: float | None) -> None:
+        """Record and announce a status.
+
+        ``asked_at`` is when the question it answers was written (None: a partial status, like an SSC-32 ``Q``
+        answer before its ``QP``). It answers only the ``request_status()`` calls made before that question:
+        a reply to a poll that was already on its way describes the arm before the caller's last command.
+        """
         self.last_status = status
-        if not complete:
-            self._emit("status", status=status)
-            return
-        for future in self._status_waiters:
-            if not future.done():
-                future.set_result(status)
-        self._status_waiters.clear()
+        if asked_at is not None:
+            for waiter in [w for w in self._status_waiters if w[0] <= asked_at]:
+                self._status_waiters.remove(waiter)
+                if not waiter[1].done():
+                    waiter[1].set_result(status)
         self._emit("status", status=status)
+
+    @property
+    def status_wanted(self) -> bool:
+        """Someone awaits ``request_status()``."""
+        return bool(self._status_waiters)
 
 
 class _Session:
@@ -685,6 +698,7 @@ class _BinarySession(_Session):
             if isinstance(message, protocol.Ack):
                 self.stats.acks += 1
             pending = self.outstanding.pop(frame.seq, None)
+            asked_at = pending.first_sent if pending is not None else None
             self.link._answered()
             if pending is None:
                 self.stats.late_acks += 1
@@ -696,7 +710,9 @@ class _BinarySession(_Session):
                 if message.watchdog_tripped:
                     # Not resumed automatically: the arm holds until the engine (or the user) moves it again.
                     self.link._fault("watchdog", f"the firmware held the arm: no frame for {message.watchdog_ms} ms")
-                self.link._publish_status(message)
+                self.link._publish_status(message, asked_at)
+                if self.link.status_wanted:
+                    self.want_status = True  # that one was asked before the caller's request: ask again
             return
         self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
         self.link._fault("decode", f"unexpected {type(message).__name__} frame from the board")
@@ -921,8 +937,8 @@ class _Ssc32Session(_Session):
         self._last_poll = 0.0
         self._parser_errors = 0
         self._want_pulses = False
-        self._status_asked = False  # request_status(): answer with Q and QP both
         self._moving = False
+        self._moving_asked_at = 0.0
         self._quiet_until = 0.0
         self.channels = list(range(CHANNELS))
 
@@ -936,33 +952,35 @@ class _Ssc32Session(_Session):
         for reply in self.parser.feed(data):
             self.stats.frames_in += 1
             self.link._answered()
-            about_move = self._moves
+            about_move, asked_at = self._moves, time.monotonic()
             if self._question is not None:
                 self.stats.record_rtt((time.monotonic() - self._question[1]) * 1000)
-                about_move = self._question[3]
+                asked_at, about_move = self._question[1], self._question[3]
                 self._question = None
-            self._on_reply(reply, current=about_move == self._moves)
+            self._on_reply(reply, current=about_move == self._moves, asked_at=asked_at)
         if self.parser.errors != self._parser_errors:
             new = self.parser.errors - self._parser_errors
             self._parser_errors = self.parser.errors
             self.stats.decode_errors += new
             self.link._fault("decode", f"{new} unexpected byte(s) from the SSC-32")
 
-    def _on_reply(self, reply: ssc32.Reply, current: bool) -> None:
+    def _on_reply(self, reply: ssc32.Reply, current: bool, asked_at: float) -> None:
         """``current``: the question was asked after the newest move was sent, so it can confirm that move."""
         link = self.link
         if isinstance(reply, ssc32.VersionReply):
             link.version = reply.text
         elif isinstance(reply, ssc32.MovingReply):
-            self._moving = reply.moving
-            if (not reply.moving and self._confirming and current) or self._status_asked:
+            self._moving, self._moving_asked_at = reply.moving, asked_at
+            if (not reply.moving and self._confirming and current) or link.status_wanted:
                 self._want_pulses = True  # a QP follows: the status is complete with it
             pulses = link.last_status.pulses if isinstance(link.last_status, Ssc32Status) else (0,) * CHANNELS
-            link._publish_status(Ssc32Status(tuple(pulses), reply.moving), complete=not self._want_pulses)
+            link._publish_status(Ssc32Status(tuple(pulses), reply.moving), None)
         elif isinstance(reply, ssc32.PulsesReply):
             pulses = tuple(reply.pulses.get(ch, 0) for ch in self.channels)
-            self._status_asked = False
-            link._publish_status(Ssc32Status(pulses, self._moving))
+            # As old as the older of its two questions (the moving flag came from the Q before this QP).
+            link._publish_status(Ssc32Status(pulses, self._moving), min(asked_at, self._moving_asked_at))
+            if link.status_wanted:
+                self.want_status = True  # asked before the caller's request: ask Q and QP again
             if self._confirming and current and link.wire_pulses is not None:
                 wanted = link.wire_pulses
                 if all(w == 0 or abs(w - p) < 10 for w, p in zip(wanted, pulses)):
@@ -1029,7 +1047,6 @@ class _Ssc32Session(_Session):
                 self._want_pulses = False
                 await self._ask("QP", ssc32.query_pulses(self.channels))
             elif self.want_status or now - self._last_poll >= link.status_poll_s:
-                self._status_asked = self._status_asked or self.want_status
                 self.want_status = False
                 self._last_poll = now
                 await self._ask("Q", ssc32.query_moving())
