@@ -2,7 +2,8 @@
 
 Deterministic by construction: the engine is a real Engine that is never
 started (no link, no voice, no timers of its own) and its state is a fixed
-picture computed by the real core (tests/fixtures/app.py ``frozen_engine``);
+picture computed by the real core (console/tui/sample.py, via the
+``frozen_engine`` fixture), the log lines have fixed times;
 the terminal size is fixed and textual is pinned exactly in pyproject.toml.
 Update after an intended change with ``pytest tests/test_tui_snapshots.py
 --snapshot-update`` and review the SVGs in tests/__snapshots__/.
@@ -13,10 +14,14 @@ from __future__ import annotations
 import pytest
 
 from console.tui.app import ArmConsoleApp
+from console.tui.sample import SAMPLE_EVENTS
 
 
 def frozen_app(engine, **kwargs) -> ArmConsoleApp:
-    return ArmConsoleApp(engine, start_engine=False, demo=False, **kwargs)
+    app = ArmConsoleApp(engine, start_engine=False, demo=False, **kwargs)
+    for event in SAMPLE_EVENTS:  # log lines with fixed times
+        app.engine_event(event)
+    return app
 
 
 def test_main_screen_80x24(snap_compare, frozen_engine):

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from textual.app import App
+from textual.css.query import NoMatches
 from textual.screen import Screen
 
 from console.tui.commands import ConsoleCommands
@@ -108,6 +109,7 @@ class ArmConsoleApp(App):
         self._unsubscribe = None
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
+        self._repaint_timer: Any = None
         self.repaints = 0  # counted for the benchmark and tests
         self.repaint_times: list[float] = []
 
@@ -130,9 +132,9 @@ class ArmConsoleApp(App):
                         f"Themes: {', '.join(self.console_theme_names())}", severity="warning", timeout=8)
         if self.keymap:
             self.set_keymap(self.keymap)
-        self._unsubscribe = self.engine.subscribe(self._on_engine_event)
+        self._unsubscribe = self.engine.subscribe(self.engine_event)
         self._install_hangup_handler()
-        self.set_interval(1.0 / self.refresh_hz, self._repaint)
+        self._repaint_timer = self.set_interval(1.0 / self.refresh_hz, self._repaint)
         if self.start_engine:
             self.run_worker(self._start_engine(), name="engine-start", group="engine")
         self.call_after_refresh(self._repaint)
@@ -171,6 +173,8 @@ class ArmConsoleApp(App):
                 loop.add_signal_handler(sig, self.exit)
 
     async def on_unmount(self) -> None:
+        if self._repaint_timer is not None:
+            self._repaint_timer.stop()
         if self._unsubscribe is not None:
             self._unsubscribe()
         with contextlib.suppress(Exception):
@@ -178,7 +182,7 @@ class ArmConsoleApp(App):
 
     # ----------------------------------------------------------------- engine events -> repaint
 
-    def _on_engine_event(self, event: Any) -> None:
+    def engine_event(self, event: Any) -> None:
         """Runs for every engine event (frames at 50 Hz included): mark dirty, keep news; nothing else."""
         self._dirty = True
         if event.type not in ("frame", "state", "level", "progress"):
@@ -190,20 +194,24 @@ class ArmConsoleApp(App):
     def _repaint(self) -> None:
         if not self._dirty:
             return
-        self._dirty = False
         main = self.main_screen()
         if main is None or not main.is_mounted:
-            return  # starting up or shutting down: nothing to paint into
+            return  # starting up or shutting down: nothing to paint into (still dirty)
+        self._dirty = False
         started = asyncio.get_running_loop().time()
         state = self.engine.state
         news, self._news = list(self._news), deque(maxlen=LOG_BACKLOG)
+        try:
+            for event in news:
+                main.log_event(event)
+            main.show(state, self.steps.describe())
+        except NoMatches:
+            return  # the panels are being torn down (the app is exiting)
         for event in news:
-            main.log_event(event)
             if event.type == "confirm":
                 self._open_confirmation(event)
             elif event.type == "estop":
                 self.bell()
-        main.show(state, self.steps.describe())
         bindings_key = (state.estopped, state.link.state, state.listening, self.engine_started)
         if bindings_key != self._bindings_key:
             self._bindings_key = bindings_key

@@ -47,6 +47,11 @@ class KeySpec:
     group: str
     show: bool = False
     priority: bool = False
+    help: str = ""  # the longer text of the help screen and docs (the footer shows ``description``)
+
+    @property
+    def explanation(self) -> str:
+        return self.help or self.description
 
     def binding(self) -> Binding:
         return Binding(
@@ -69,11 +74,12 @@ def _jog_specs() -> list[KeySpec]:
 
 
 APP_KEYS: tuple[KeySpec, ...] = (
-    KeySpec("estop", "ctrl+c,f12", "estop", "E-STOP", "Safety", show=True, priority=True),
-    KeySpec("resume", "ctrl+r", "resume", "Resume", "Safety"),
-    KeySpec("help", "f1,question_mark", "help", "Help", "Screens", show=True),
-    KeySpec("quit", "ctrl+q", "quit", "Quit", "Screens"),
-    KeySpec("theme_next", "ctrl+t", "next_theme", "Next theme", "Screens"),
+    KeySpec("estop", "ctrl+c,f12", "estop", "E-STOP", "Safety", show=True, priority=True,
+            help="stop now, on every screen; motion locked until resume"),
+    KeySpec("resume", "ctrl+r", "resume", "Resume", "Safety", help="clear the e-stop latch (the arm stays put)"),
+    KeySpec("help", "f1,question_mark", "help", "Help", "Screens", show=True, help="this list of keys"),
+    KeySpec("quit", "ctrl+q", "quit", "Quit", "Screens", help="quit: stops the motion and closes the link first"),
+    KeySpec("theme_next", "ctrl+t", "next_theme", "Next theme", "Screens", help="next colour theme"),
 )
 
 MAIN_KEYS: tuple[KeySpec, ...] = (
@@ -84,20 +90,25 @@ MAIN_KEYS: tuple[KeySpec, ...] = (
     KeySpec("cart_right", "right", "jog_cartesian(0, -1, 0)", "tip right (-y)", "Jog fingertip"),
     KeySpec("cart_up", "pageup", "jog_cartesian(0, 0, 1)", "tip up (+z)", "Jog fingertip"),
     KeySpec("cart_down", "pagedown", "jog_cartesian(0, 0, -1)", "tip down (-z)", "Jog fingertip"),
-    KeySpec("step_smaller", "left_square_bracket", "step(-1)", "smaller jog step", "Jog fingertip"),
-    KeySpec("step_larger", "right_square_bracket", "step(1)", "larger jog step", "Jog fingertip"),
-    KeySpec("gripper_open", "o", "gripper('open')", "Open", "Motion", show=True),
-    KeySpec("gripper_close", "c", "gripper('close')", "Close", "Motion", show=True),
-    KeySpec("home", "home,0", "home", "Home", "Motion", show=True),
-    KeySpec("speed_down", "minus", "speed(-10)", "slower", "Motion"),
-    KeySpec("speed_up", "plus,equals_sign", "speed(10)", "faster", "Motion"),
-    KeySpec("listen_toggle", "l", "toggle_listening", "Listen", "Voice", show=True),
-    KeySpec("push_to_talk", "v", "push_to_talk", "Talk", "Voice"),
-    KeySpec("demo_next", "n", "demo", "Demo clip", "Voice"),
-    KeySpec("command_line", "colon,slash", "focus_command", "Type", "Screens", show=True),
-    KeySpec("pose_editor", "p", "poses", "Poses", "Screens", show=True),
-    KeySpec("port_chooser", "P", "ports", "choose port", "Link"),
-    KeySpec("link_toggle", "k", "toggle_link", "Link on/off", "Link", show=True),
+    KeySpec("step_smaller", "left_square_bracket", "step(-1)", "smaller step", "Jog step",
+            help="smaller jog step (joints and fingertip)"),
+    KeySpec("step_larger", "right_square_bracket", "step(1)", "larger step", "Jog step",
+            help="larger jog step (joints and fingertip)"),
+    KeySpec("gripper_open", "o", "gripper('open')", "Open", "Motion", show=True, help="open the gripper"),
+    KeySpec("gripper_close", "c", "gripper('close')", "Close", "Motion", show=True, help="close the gripper"),
+    KeySpec("home", "home,0", "home", "Home", "Motion", show=True, help="go to the home pose"),
+    KeySpec("speed_down", "minus", "speed(-10)", "slower", "Motion", help="speed -10 %"),
+    KeySpec("speed_up", "plus,equals_sign", "speed(10)", "faster", "Motion", help="speed +10 %"),
+    KeySpec("listen_toggle", "l", "toggle_listening", "Listen", "Voice", show=True,
+            help="listening mode: off, on, push-to-talk"),
+    KeySpec("push_to_talk", "v", "push_to_talk", "Talk", "Voice",
+            help="push-to-talk: press to talk, press again to stop (no key releases in terminals)"),
+    KeySpec("demo_next", "n", "demo", "Demo clip", "Voice", help="play the next bundled demo recording"),
+    KeySpec("command_line", "colon,slash", "focus_command", "Type", "Screens", show=True,
+            help="type a command as it would be spoken"),
+    KeySpec("pose_editor", "p", "poses", "Poses", "Screens", show=True, help="the pose editor"),
+    KeySpec("port_chooser", "P", "ports", "Port", "Link", help="choose a serial port or the simulated arm"),
+    KeySpec("link_toggle", "k", "toggle_link", "Link", "Link", show=True, help="disconnect / connect the link"),
 )
 
 ALL_KEYS: tuple[KeySpec, ...] = APP_KEYS + MAIN_KEYS

@@ -44,15 +44,15 @@ def _literal(text: str) -> str:
 def help_markup(keymap: dict[str, str]) -> str:
     groups: dict[str, list[tuple[str, str, str]]] = defaultdict(list)
     for spec in ALL_KEYS:
-        groups[spec.group].append((pretty_keys(keymap.get(spec.id, spec.keys)), spec.description, spec.id))
+        groups[spec.group].append((pretty_keys(keymap.get(spec.id, spec.keys)), spec.explanation, spec.id))
     note = escape('(remap by id in the config: [tui.keys] id = "key")')
     lines = [f"[b]Keys[/b]  [$arm-muted]{note}[/]", ""]
     for group, rows in groups.items():
         lines.append(f"[b $accent]{escape(group)}[/]")
-        lines.extend(f"  {_literal(k.ljust(22))} {_literal(d.ljust(28))} [$arm-muted]{i}[/]" for k, d, i in rows)
+        lines.extend(f"  {_literal(k.ljust(18))} {_literal(d.ljust(52))} [$arm-muted]{i}[/]" for k, d, i in rows)
         lines.append("")
     lines.append("[b $accent]Other screens[/]")
-    lines.extend(f"  {_literal(k.ljust(22))} [$arm-muted]{_literal(where)}:[/] {_literal(d)}" for where, k, d in LOCAL_KEYS)
+    lines.extend(f"  {_literal(k.ljust(18))} [$arm-muted]{_literal(where)}:[/] {_literal(d)}" for where, k, d in LOCAL_KEYS)
     return "\n".join(lines)
 
 
