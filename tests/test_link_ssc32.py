@@ -19,7 +19,8 @@ def test_group_move_is_the_documented_text():
 
 
 def test_stop_limp_and_queries():
-    assert ssc32.stop([0, 1]) == b"STOP 0\rSTOP 1\r"
+    assert ssc32.stop([0, 1]) == b"STOP 0 STOP 1\r"
+    assert ssc32.parse_command(ssc32.stop([0, 1])) == ("STOP", [0, 1])
     assert ssc32.limp(range(3)) == b"#0P0#1P0#2P0\r"
     assert ssc32.query_moving() == b"Q\r"
     assert ssc32.query_pulses([0, 5]) == b"QP0QP5\r"

@@ -1023,7 +1023,7 @@ class _Ssc32Session(_Session):
         while link._urgent:
             kind = link._urgent.popleft()
             line = ssc32.stop(self.channels) if kind == "stop" else ssc32.limp(self.channels)
-            if not await self.write(line):
+            if not await self.write(line * 2):  # twice: unacknowledged, and a damaged line is dropped whole
                 link._urgent.appendleft(kind)
                 return
             self.stats.frames_out += 1

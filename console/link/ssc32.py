@@ -70,8 +70,14 @@ def limp(channels: Sequence[int]) -> bytes:
 
 
 def stop(channels: Sequence[int]) -> bytes:
-    """``STOP <ch>`` for each channel, one line each, so a partly received stop still stops something."""
-    return b"".join(f"STOP {_check_channel(ch)}".encode("ascii") + CR for ch in channels)
+    """``STOP <ch>`` for every channel on one line, so they all hold in the same servo frame.
+
+    A line with a corrupted byte is discarded whole by the board; nothing acknowledges it, so the transport
+    sends a stop line twice.
+    """
+    if not channels:
+        raise ValueError("stop at least one channel")
+    return " ".join(f"STOP {_check_channel(ch)}" for ch in channels).encode("ascii") + CR
 
 
 def query_moving() -> bytes:
@@ -107,8 +113,8 @@ class GroupMove:
 def parse_command(line: bytes | str) -> GroupMove | tuple[str, int | list[int] | None]:
     """Parse one command line (without CR) the way the board reads it: case and spaces are free.
 
-    Returns a ``GroupMove`` or ``(name, arg)`` for ``Q``, ``QP`` (list of channels), ``STOP`` (channel) and
-    ``VER``. Raises ValueError on anything else. Used by tests and the fault proxy to read the wire.
+    Returns a ``GroupMove`` or ``(name, arg)`` for ``Q``, ``QP`` (list of channels), ``STOP`` (a channel, or
+    a list of them when several share the line) and ``VER``. Raises ValueError on anything else. Used by tests and the fault proxy to read the wire.
     """
     text = (line.decode("ascii", "replace") if isinstance(line, bytes) else line).upper().replace(" ", "")
     text = text.rstrip("\r")
@@ -117,7 +123,8 @@ def parse_command(line: bytes | str) -> GroupMove | tuple[str, int | list[int] |
     if text == "VER":
         return ("VER", None)
     if text.startswith("STOP"):
-        return ("STOP", int(text[4:]))
+        channels = [int(part) for part in text.split("STOP")[1:]]
+        return ("STOP", channels[0] if len(channels) == 1 else channels)
     if text.startswith("QP"):
         channels = [int(part) for part in text.split("QP")[1:]]
         return ("QP", channels)
