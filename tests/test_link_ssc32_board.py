@@ -68,15 +68,24 @@ async def test_stop_holds_mid_move_and_limp_turns_outputs_off(sim_arm_factory):
         await asyncio.sleep(0.4)
         assert (await link.request_status()).moving
         link.stop()
-        await asyncio.sleep(0.1)
-        held = await link.request_status()
+        held = await status_when(link, lambda s: not s.moving)
         await asyncio.sleep(0.3)
         later = await link.request_status()
         assert not later.moving and later.pulses == held.pulses, "the arm holds where it stopped"
         assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses) if a != b)
         link.limp()
-        await asyncio.sleep(0.1)
-        assert list((await link.request_status()).pulses) == [0] * 6
+        await status_when(link, lambda s: list(s.pulses) == [0] * 6)
+
+
+async def status_when(link: ArmLink, condition, timeout: float = 5.0):
+    """The first status that satisfies ``condition``: a loaded machine may take a few polls to get there."""
+    deadline = asyncio.get_running_loop().time() + timeout
+    while True:
+        status = await link.request_status()
+        if condition(status):
+            return status
+        assert asyncio.get_running_loop().time() < deadline, f"never reached: last status {status}"
+        await asyncio.sleep(0.05)
 
 
 async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
