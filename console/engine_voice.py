@@ -1,15 +1,16 @@
-"""The engine's voice pipeline: audio sources -> one recognizer thread -> the engine, on its loop.
+"""The engine's voice pipeline: audio sources -> the recognizer (its own process) -> the engine's loop.
 
-Part of the engine (split out of engine.py to keep each file readable). Why a thread: a recognizer's
-``accept`` blocks for milliseconds to seconds (loading a model, decoding at an utterance's end) and must
-never stall the loop that streams setpoints to the arm.
+Part of the engine (split out of engine.py to keep each file readable). The recognizer blocks for
+milliseconds to seconds (loading a model, decoding at an utterance's end) while holding the GIL, so it runs
+in a child process (``engine_recognizer``); two threads here talk to it: a writer that sends audio and a
+reader that receives results. Neither ever stalls the loop that streams setpoints to the arm.
 
 Hand-over rules (DESIGN.md section 1):
-* audio goes to the thread through a *bounded* ``queue.Queue``; a live microphone drops its oldest block
-  when the recognizer falls behind (fresh audio is worth more), a file waits for room (nothing is lost);
+* audio goes to the writer thread through a *bounded* ``queue.Queue``; a live microphone drops its oldest
+  block when the recognizer falls behind (fresh audio is worth more), a file waits for room (nothing lost);
 * results come back with ``loop.call_soon_threadsafe``; partial results are coalesced so that at most one
   partial hand-over is pending at any time;
-* the stop word is checked *in the recognizer thread*, on every result, partial or final, accepted or
+* the stop word is checked *in the reader thread*, on every result, partial or final, accepted or
   rejected, before any coalescing: stopping wrongly is the safe error, so a stop heard by any path acts.
 """
 
@@ -32,11 +33,15 @@ MIC_OPEN_TIMEOUT_S = 3.0  # a device that delivers nothing for this long is not 
 
 
 class _Flush:
-    """Marker in the audio queue: close the open utterance, then set ``done`` (from the thread)."""
+    """Marker in the audio queue: close the open utterance, then set ``done`` (from the reader thread)."""
+
+    _next = 0
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self.loop = loop
         self.done: asyncio.Future[None] = loop.create_future()
+        _Flush._next += 1
+        self.token = _Flush._next
 
     def finish(self) -> None:
         def resolve() -> None:
@@ -57,8 +62,10 @@ class VoicePipeline:
         self.engine = engine
         self._loop: asyncio.AbstractEventLoop | None = None
         self._audio: queue.Queue[Any] = queue.Queue(maxsize=AUDIO_QUEUE_BLOCKS)
-        self._thread: threading.Thread | None = None
-        self._recognizer: Any = None
+        self._process: Any = None  # engine_recognizer.RecognizerProcess
+        self._writer: threading.Thread | None = None
+        self._reader: threading.Thread | None = None
+        self._flushes: dict[int, _Flush] = {}
         self._mic: Any = None
         self._mic_task: asyncio.Task[None] | None = None
         self._playing = 0  # files being played: the microphone is muted meanwhile
@@ -73,29 +80,41 @@ class VoicePipeline:
     # ------------------------------------------------------------------ life cycle
 
     async def open(self) -> None:
-        """Load the recognizer (in a thread: vosk takes seconds) and start the decoding thread."""
+        """Start the recognizer process (it loads the model: up to seconds) and the two pipe threads."""
         from console.engine import _cfg
-        from console.voice import recognizers
+        from console.engine_recognizer import RecognizerProcess
 
         self._loop = asyncio.get_running_loop()
         config = self.engine.config
-        backend = str(_cfg(config, "voice.backend", recognizers.DEFAULT_BACKEND))
+        backend = str(_cfg(config, "voice.backend", "pocketsphinx"))
         model_path = _cfg(config, "voice.model", None) or None
         if self.engine.grammar is None:
             raise RuntimeError("the command grammar is not available")
-        self._recognizer = await asyncio.to_thread(
-            recognizers.create, backend, self.engine.grammar, str(model_path) if model_path else None
-        )
-        self.backend = backend
-        self._thread = threading.Thread(target=self._decode_loop, name="recognizer", daemon=True)
-        self._thread.start()
+        files = [str(p) for p in _cfg(config, "voice.grammar_files", ()) or ()]
+        process = RecognizerProcess(backend, files, str(model_path) if model_path else None)
+        await asyncio.to_thread(process.start)
+        self._process, self.backend = process, backend
+        self._writer = threading.Thread(target=self._write_loop, name="recognizer-writer", daemon=True)
+        self._reader = threading.Thread(target=self._read_loop, name="recognizer-reader", daemon=True)
+        self._writer.start()
+        self._reader.start()
+
+    @property
+    def recognizer_pid(self) -> int | None:
+        return self._process.pid if self._process is not None else None
 
     async def close(self) -> None:
         self.close_microphone()
-        if self._thread is not None:
+        if self._writer is not None:
             await asyncio.to_thread(self._put_blocking, _CLOSE)
-            await asyncio.to_thread(self._thread.join, 5.0)
-            self._thread = None
+            await asyncio.to_thread(self._writer.join, 5.0)
+            self._writer = None
+        if self._process is not None:
+            await asyncio.to_thread(self._process.close)
+            self._process = None
+        if self._reader is not None:
+            await asyncio.to_thread(self._reader.join, 5.0)
+            self._reader = None
 
     # ------------------------------------------------------------------ inputs
 
@@ -201,31 +220,54 @@ class VoicePipeline:
             self._last_level_t = now
             self.engine.on_level(dbfs)
 
-    # ------------------------------------------------------------------ the recognizer thread
+    # ------------------------------------------------------------------ the two pipe threads
 
-    def _decode_loop(self) -> None:
-        from console.voice.intents import stop_word
-
-        recognizer = self._recognizer
+    def _write_loop(self) -> None:
+        """Audio and flush markers from the queue to the recognizer process."""
+        process = self._process
         while True:
             item = self._audio.get()
             if item is _CLOSE:
                 return
             try:
                 if isinstance(item, _Flush):
-                    results = recognizer.flush() or []
+                    self._flushes[item.token] = item
+                    process.send_flush(item.token)
                 else:
-                    results = recognizer.accept(item) or []
-            except Exception as err:  # noqa: BLE001 - a decoder failure must reach the operator
-                self._call(self.engine.on_voice_error, f"recognizer failed: {err}")
-                results = []
-            for result in results:
-                self._hand_over(result, stop_word)
-            if isinstance(item, _Flush):
-                item.finish()
+                    process.send_audio(item)
+            except (OSError, ValueError):  # the recognizer process died
+                if isinstance(item, _Flush):
+                    item.finish()
+                return
+
+    def _read_loop(self) -> None:
+        """Results from the recognizer process: stop words at once, then hand-over to the loop."""
+        from console.engine_recognizer import Result
+        from console.voice.intents import stop_word
+
+        process = self._process
+        while True:
+            try:
+                message = process.receive()
+            except (EOFError, OSError):
+                if not self.engine._stopping:
+                    self._call(self.engine.on_voice_error, "the recognizer process ended")
+                for flush in self._flushes.values():
+                    flush.finish()
+                return
+            kind = message[0]
+            if kind == "results":
+                for fields in message[1]:
+                    self._hand_over(Result(*fields), stop_word)
+            elif kind == "flushed":
+                flush = self._flushes.pop(message[1], None)
+                if flush is not None:
+                    flush.finish()
+            elif kind == "error":
+                self._call(self.engine.on_voice_error, str(message[1]))
 
     def _hand_over(self, result: Any, stop_word: Any) -> None:
-        """Runs in the recognizer thread: stop words first, then coalesced partials, then finals."""
+        """Runs in the reader thread: stop words first, then coalesced partials, then finals."""
         word = stop_word(result.text, self.engine.grammar) if result.text else None
         if word is not None and _stronger(word, self._acted_stop):
             self._acted_stop = word
