@@ -129,3 +129,11 @@ def test_the_limit_bar_marks_angle_and_target_and_warns_near_a_limit() -> None:
     assert middle.index("●") < middle.index("◇")  # the target is to the right of the angle
     assert "$arm-limit" in limit_bar(89.0, 89.0, -90.0, 90.0, 11)
     assert "$arm-limit" in level_meter(-3.0, 10) and "$arm-ok" in level_meter(-30.0, 10)
+
+
+def test_docs_console_md_lists_every_binding_id() -> None:
+    from tests.helpers import REPO
+
+    doc = (REPO / "docs" / "console.md").read_text(encoding="utf-8")
+    missing = sorted(i for i in KEY_IDS if f"`{i}`" not in doc)
+    assert not missing, f"docs/console.md does not document {missing}"

@@ -6,9 +6,10 @@ from typing import Any
 
 from textual.app import ComposeResult
 from textual.containers import Vertical
-from textual.content import Content
 from textual.markup import escape
-from textual.widgets import Sparkline, Static
+from textual.widgets import Sparkline
+
+from console.tui.widgets.panel import MarkupLine
 
 STATE_STYLE = {"up": "$arm-ok", "degraded": "$arm-limit", "connecting": "$arm-limit",
                "disconnected": "$arm-rejected"}
@@ -45,27 +46,23 @@ def link_markup(link: Any) -> str:
 class LinkPanel(Vertical):
     DEFAULT_CSS = """
     LinkPanel { height: auto; }
-    LinkPanel > Static { height: auto; text-wrap: nowrap; text-overflow: ellipsis; }
+    LinkPanel > MarkupLine { height: 5; text-wrap: nowrap; text-overflow: ellipsis; }
     LinkPanel > Sparkline { height: 1; }
     """
 
     def __init__(self, *, id: str | None = "link") -> None:
         super().__init__(id=id, classes="panel")
         self.border_title = "Link"
-        self._markup = ""
         self._rtts: list[float] = []
 
     def compose(self) -> ComposeResult:
-        yield Static(Content.from_markup("[$arm-muted]waiting for the engine…[/]"), id="link-text")
+        yield MarkupLine("[$arm-muted]waiting for the engine…[/]", id="link-text")
         yield Sparkline([], id="rtt-sparkline")
 
     def show(self, state: Any) -> None:
         """Update the text and the sparkline only when they changed (statistics tick at 4 Hz)."""
         link = state.link
-        markup = link_markup(link)
-        if markup != self._markup:
-            self._markup = markup
-            self.query_one("#link-text", Static).update(Content.from_markup(markup))
+        self.query_one("#link-text", MarkupLine).set_markup(link_markup(link))
         rtts = list(link.rtt_ms) or list((link.stats or {}).get("rtt_history_ms", ()))
         if rtts != self._rtts:
             self._rtts = rtts

@@ -46,3 +46,22 @@ class StatePanel(Widget):
 
     def render_markup(self, state: Any, width: int) -> str:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+class MarkupLine(Widget):
+    """Text that changes often, repainted without a new layout (``Static.update`` asks for one each time).
+
+    Its height comes from the stylesheet, so changing the text never moves anything else.
+    """
+
+    def __init__(self, markup: str = "", *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes)
+        self._markup = markup
+
+    def set_markup(self, markup: str) -> None:
+        if markup != self._markup:
+            self._markup = markup
+            self.refresh()
+
+    def render(self) -> Content:
+        return Content.from_markup(self._markup)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from textual.content import Content
 from textual.markup import escape
-from textual.widgets import Static
+
+from console.tui.widgets.panel import MarkupLine
 
 
 def why_motion_is_disabled(state: Any) -> str | None:
@@ -20,7 +20,7 @@ def why_motion_is_disabled(state: Any) -> str | None:
     return None
 
 
-class StatusBar(Static):
+class StatusBar(MarkupLine):
     DEFAULT_CSS = """
     StatusBar { height: 1; width: 1fr; }
     """
@@ -36,6 +36,4 @@ class StatusBar(Static):
         holding = " holding" if state.holding else ""
         text = (f"{head}speed {state.speed_percent}%  step {escape(step_text)}  "
                 f"listen {escape(state.listening)}{holding}")
-        if text != getattr(self, "_text", None):
-            self._text = text
-            self.update(Content.from_markup(text))
+        self.set_markup(text)
