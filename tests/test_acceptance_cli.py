@@ -13,18 +13,14 @@ voice a clip uses) are left to each layer's own tests.
 
 from __future__ import annotations
 
-import fcntl
 import json
 import math
 import os
-import pty
 import re
 import select
 import signal
-import struct
 import subprocess
 import sys
-import termios
 import time
 import tomllib
 from pathlib import Path
@@ -844,61 +840,58 @@ def test_make_test_and_make_run_do_what_the_readme_says():
     assert "armconsole" in run.stdout
 
 
-def _screen_text(raw: bytes) -> str:
-    return re.sub(r"\x1b\[[0-9;?<>=]*[ -/]*[@-~]|\x1b[()][0-9A-Za-z]|\x1b[=>]", " ", raw.decode(errors="replace"))
+DEMO_DIR = REPO / "console" / "tui" / "demo"
+LOG_DECISION = re.compile(r"\b\d+\.\d\d (intent|rejected) (.*)")  # the event log's "12.34 intent jog ..." lines
 
 
-def test_make_run_starts_the_console_and_a_closed_terminal_stops_it(home, armsim):
-    """`make run` in a real pseudo-terminal shows the joints panel with live pulses on the simulated arm;
-    closing the terminal (an SSH drop) ends the console and the simulated arm it started."""
+def _tmux(socket: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["tmux", "-L", socket, *args], capture_output=True, text=True, timeout=20)
+
+
+def test_make_run_shows_the_demo_chain_and_a_closed_terminal_stops_it(home, armsim):
+    """`make run` in a real terminal (tmux, 120x40): with no microphone the bundled demo recordings go
+    through the real recognizer, so the screen shows what was heard, the intent, and the joints/pulses on the
+    simulated arm (issue 7). Killing the terminal (as an SSH drop does) ends the console and its arm."""
     require_tool("make")
+    require_tool("tmux")
     stale = subprocess.run(["make", "-q", "-C", str(REPO), ".venv/.installed-stamp"], capture_output=True)
     if stale.returncode != 0 and not in_ci():
         pytest.skip("the shared .venv is not up to date: `make run` would reinstall it")
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
-
-    def controlling_terminal() -> None:
-        os.setsid()
-        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-    # sh plays the login shell: it leads the session, so the hangup reaches it first and its death hangs up
-    # the foreground job (make and the console), as when sshd loses the connection.
-    proc = subprocess.Popen(
-        ["sh", "-c", "make --no-print-directory run; exit $?"], cwd=REPO, stdin=slave, stdout=slave, stderr=slave,
-        env=user_env(home, TERM="xterm-256color"), preexec_fn=controlling_terminal,
+    clips = sorted(DEMO_DIR.glob("*.wav"))
+    assert clips, "no bundled demo recordings"
+    socket = f"acceptance-{os.getpid()}"
+    env = user_env(home, TERM="xterm-256color")
+    started = subprocess.run(
+        ["tmux", "-L", socket, "-f", "/dev/null", "new-session", "-d", "-x", "120", "-y", "40", "-s", "arm",
+         f"cd {REPO} && make --no-print-directory run"],
+        env=env, capture_output=True, text=True, timeout=20,
     )
-    os.close(slave)
-    raw = b""
+    assert started.returncode == 0, started.stderr
     family: list[int] = []
+    screen = ""
     try:
-        deadline = time.monotonic() + 30
-        wanted = ("shoulder", "elbow", "gripper", "1500")
-        while time.monotonic() < deadline and proc.poll() is None:
-            ready, _, _ = select.select([master], [], [], 0.5)
-            if ready:
-                try:
-                    raw += os.read(master, 65536)
-                except OSError:
-                    break
-            family = children_of(proc.pid) or family
-            if all(word in _screen_text(raw) for word in wanted) and any(
-                "armsim" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")
-                for p in family if alive(p)
-            ):
+        pane = int(_tmux(socket, "display-message", "-p", "-t", "arm", "#{pane_pid}").stdout.strip())
+        deadline = time.monotonic() + 45
+        while time.monotonic() < deadline:
+            time.sleep(1)
+            family = [pane, *children_of(pane)] if alive(pane) else family
+            screen = _tmux(socket, "capture-pane", "-p", "-t", "arm").stdout
+            decided = len(re.findall(LOG_DECISION, screen))
+            if decided >= len(clips) or not alive(pane):
                 break
-        screen = _screen_text(raw)
-        assert proc.poll() is None, f"`make run` exited ({proc.returncode}): {screen[-800:]}"
-        for word in wanted:
-            assert word in screen, f"{word!r} not on the console screen: {screen[-800:]}"
+        assert any("armsim" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")
+                   for p in family if alive(p)), f"no simulated arm running under `make run`:\n{screen}"
+        for word in ("base", "shoulder", "elbow", "wrist", "gripper", "heard"):
+            assert word in screen, f"{word!r} not on the console screen:\n{screen}"
+        heard = [m.group(2) for m in re.finditer(LOG_DECISION, screen) if m.group(1) == "intent"]
+        refused = [m.group(2) for m in re.finditer(LOG_DECISION, screen) if m.group(1) == "rejected"]
+        assert len(heard) >= len(clips) and not refused, (
+            f"each of the {len(clips)} demo recordings should reach an intent; intents {heard}, "
+            f"rejections {refused}:\n{screen}"
+        )
     finally:
-        os.close(master)  # the terminal goes away: the kernel hangs up the session
-    try:
-        proc.wait(15)
-    except subprocess.TimeoutExpired:
-        pass
-    left = wait_gone(family + [proc.pid], 10)
+        _tmux(socket, "kill-server")  # the terminal goes away: the shell and its job get SIGHUP
+    left = wait_gone(family, 15)
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, "processes outlived the closed terminal"
