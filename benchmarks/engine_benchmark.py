@@ -153,11 +153,18 @@ class FrameClock:
         return out
 
 
+def console_pids(engine: Engine) -> list[int]:
+    """The console: this process and, once voice is up, its recognizer process."""
+    voice = getattr(engine, "_voice", None)
+    pid = voice.recognizer_pid if voice is not None else None
+    return [os.getpid()] + ([pid] if pid else [])
+
+
 async def measure_cpu(engine: Engine, seconds: float) -> tuple[float, float]:
-    me, sim = os.getpid(), engine.sim_arm.pid
-    c0, s0, t0 = process_cpu_s(me), process_cpu_s(sim), time.monotonic()
+    pids, sim = console_pids(engine), engine.sim_arm.pid
+    c0, s0, t0 = sum(map(process_cpu_s, pids)), process_cpu_s(sim), time.monotonic()
     await asyncio.sleep(seconds)
-    c1, s1, t1 = process_cpu_s(me), process_cpu_s(sim), time.monotonic()
+    c1, s1, t1 = sum(map(process_cpu_s, pids)), process_cpu_s(sim), time.monotonic()
     wall = t1 - t0
     return 100.0 * (c1 - c0) / wall, 100.0 * (s1 - s0) / wall
 
@@ -184,7 +191,8 @@ def spoken_clip(folder: Path, text: str) -> Path | None:
     """A 16 kHz clip of ``text`` from espeak-ng (padded with room-level silence), or None without it."""
     if not (shutil.which("espeak-ng") and shutil.which("sox")):
         return None
-    raw, out = folder / "raw.wav", folder / "spoken.wav"
+    name = "".join(c for c in text if c.isalnum())[:24]
+    raw, out = folder / f"{name}-raw.wav", folder / f"{name}.wav"
     subprocess.run(["espeak-ng", "-v", "en-us", "-w", str(raw), text], check=True, capture_output=True)
     subprocess.run(["sox", str(raw), "-r", "16000", "-c", "1", "-b", "16", str(out), "pad", "0.5", "0.8"],
                    check=True, capture_output=True)
@@ -273,10 +281,19 @@ async def main(seconds: float) -> None:
             await asyncio.sleep(1.0)  # recognizer running
             listen_console, listen_sim = await measure_cpu(engine, seconds)
 
-            # Setpoint streams while the recognizer keeps decoding, then again with voice quiet.
+            # Setpoint streams while someone talks (out-of-grammar speech, live-paced: the recognizer
+            # decodes and finishes utterances), then again with voice quiet.
+            listening.cancel()
+            chatter = spoken_clip(Path(tmp), "the weather is lovely in the mountains today, isn't it") or noise
+
+            async def talk() -> None:
+                while True:
+                    await engine.play_wav(chatter, realtime=True, wait=False)
+
+            talking = asyncio.create_task(talk())
             assert engine.set_speed(25)
             busy = await stream_phase(engine, seconds)
-            listening.cancel()
+            talking.cancel()
             await asyncio.sleep(0.5)
             quiet = await stream_phase(engine, seconds)
             engine.emergency_stop("benchmark")
@@ -285,7 +302,7 @@ async def main(seconds: float) -> None:
             stops = await estop_latency(engine, clip) if clip is not None else []
 
             print("setpoint stream at 50 Hz, deviation of each interval from 20 ms:")
-            for label, (planned, held) in (("recognizer decoding live audio", busy), ("recognizer idle", quiet)):
+            for label, (planned, held) in (("someone talking (recognizer decoding speech)", busy), ("quiet", quiet)):
                 print(f" {label}:")
                 report_jitter("planned motions (executor)", planned)
                 report_jitter("held jog key (jog tracker)", held)
@@ -300,7 +317,7 @@ async def main(seconds: float) -> None:
                       f"executor.stop() + link.stop() in {latencies} ms; setpoints after it: {frames}")
             else:
                 print("e-stop latency: skipped (no espeak-ng/sox, or the stop word was not heard)")
-            print("CPU, % of one core (console process, all threads | armsim):")
+            print("CPU, % of one core (console: engine process + recognizer process, all threads | armsim):")
             print(f"  idle, link heartbeats only                           {idle_console:5.1f} %  | {idle_sim:5.1f} %")
             if mic_console is not None:
                 print(f"  idle-listening, microphone (PulseAudio -> sounddevice) {mic_console:5.1f} %  | {mic_sim:5.1f} %")

@@ -1134,16 +1134,17 @@ class Engine:
         )
         return ok
 
-    async def play_wav(self, path: str | Path, realtime: bool = True) -> bool:
+    async def play_wav(self, path: str | Path, realtime: bool = True, wait: bool = True) -> bool:
         """Feed a WAV file through the real recognizer into the same pipeline as the microphone (demo, tests).
 
-        Returns once the file has been decoded and its commands have run (or been refused).
+        Returns once the file has been decoded and (with ``wait``) its commands have run or been refused.
         """
         voice = await self._ensure_voice()
         if voice is None:
             return False
         ok = await voice.play_file(Path(path), realtime)
-        await self.wait_idle()
+        if wait:
+            await self.wait_idle()
         return ok
 
     async def wait_idle(self) -> None:
