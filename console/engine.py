@@ -726,7 +726,8 @@ class Engine:
             self._end_motion(task)
         if tracker.problem:
             self._reject(label, f"stopped before {tracker.problem}", "keyboard")
-        await self._settle_wire()
+        if ok:
+            await self._settle_wire()
         self._publish_state(now=True)
         for waiter in self._jog_waiters if self._jog_tracker is tracker else [done]:
             if not waiter.done():
@@ -944,7 +945,7 @@ class Engine:
         if question:
             reason = question if isinstance(question, str) else plan.description
             if not await self._ask(reason):
-                self._reject(cmd.text, "not confirmed", cmd.source)
+                self._reject(cmd.text, "not confirmed", cmd.source)  # no, cancel, a key, or no answer in time
                 return False
             refusal = self._motion_refusal()
             if refusal:
@@ -990,15 +991,15 @@ class Engine:
         self._pending = _Pending(reason, answer, timeout_s)
         self._state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
         self.emit("confirm", reason=reason, timeout_s=timeout_s)
+        timed_out = False
         try:
             ok = await asyncio.wait_for(answer, timeout_s)
         except asyncio.TimeoutError:
-            ok = False
-            self.emit("error", message=f"no answer within {timeout_s:g} s: cancelled")
+            ok, timed_out = False, True
         finally:
             self._pending = None
             self._state.pending_confirmation = None
-        self.emit("confirmed", answer="yes" if ok else "no")
+        self.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"))
         return ok
 
     async def _execute(self, plan: Any, cmd: _Command) -> bool:
@@ -1021,7 +1022,8 @@ class Engine:
         if refused is not None:
             self._reject(cmd.text, refused, cmd.source)
             return False
-        await self._settle_wire()
+        if completed:
+            await self._settle_wire()  # interrupted: the post-stop resync reads where the board holds
         if completed and final is not None and self._motion is task:
             self._state.joints = tuple(final)
             self._update_tip(pulses_known=True)

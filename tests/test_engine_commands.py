@@ -74,9 +74,12 @@ async def test_cancel_or_silence_refuses_the_move(make_engine) -> None:
     assert await motion is False
     assert rec.last("rejected").data["reason"] == "not confirmed"
 
+    assert rec.last("confirmed").data["answer"] == "no"
+
     engine.confirm_timeout_s = 0.3
     motion = engine.submit_text("turn left 80 degrees")
     assert await motion is False
+    assert rec.last("confirmed").data["answer"] == "timeout"
     assert rec.of("frame") == []
     assert engine.state.pending_confirmation is None
 
