@@ -145,3 +145,25 @@ def test_a_signal_stops_the_arm_and_exits(tmp_path: Path, signum: int, status: i
     assert events[-1]["type"] == "summary" and events[-1]["exit"] == status
     link_states = [e["state"] for e in events if e["type"] == "link"]
     assert link_states[-1] == "disconnected"
+
+
+def test_port_drives_a_board_on_that_port(sim_arm: str, tmp_path: Path) -> None:
+    """--port: no simulator is started by the console; the given port (here a simulated board's pty) is used."""
+    script = tmp_path / "s.txt"
+    script.write_text("open the gripper\n")
+    result = run_cli("--port", sim_arm, "--script", str(script), "--no-frames")
+    events = parse_lines(result.stdout)
+    assert result.returncode == 0, [e for e in events if e["type"] in ("rejected", "error")]
+    links = [e for e in events if e["type"] == "link"]
+    assert links and all(e["port"] == sim_arm for e in links)
+
+
+def test_a_port_that_does_not_exist_is_a_clear_error_and_exit_2(tmp_path: Path) -> None:
+    script = tmp_path / "s.txt"
+    script.write_text("open the gripper\n")
+    result = run_cli("--port", str(tmp_path / "ttyNOPE"), "--script", str(script))
+    events = parse_lines(result.stdout)
+    assert result.returncode == 2
+    errors = [e["message"] for e in events if e["type"] == "error"]
+    assert any("does not exist" in m for m in errors), errors
+    assert not any(e["type"] == "intent" for e in events)
