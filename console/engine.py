@@ -301,7 +301,8 @@ class Engine:
     async def connect(self, port: str | None = None) -> bool:
         """Connect to ``port`` (a real board), or start and connect the simulated arm when none is given.
 
-        Returns True when a link task is running (it reconnects by itself); refusals are ``error`` events.
+        Returns True when the link runs (it is up, or keeps trying to reconnect by itself); False when the
+        port could not be opened at all. Failures are ``error`` events with the reason.
         """
         if self._link is not None:
             await self._close_link(limp=False)
@@ -331,6 +332,10 @@ class Engine:
         self._tapped = _TappedLink(self._link, self._on_frame)
         self._executor = self._make_executor()
         await self._wait_link_up(float(_cfg(self.config, "link.connect_timeout_s", 5.0)))
+        if self._link_task.done():  # the port could not be opened at all (the reason is an `error` event)
+            await self._close_link(limp=False)
+            self._poll_link(force=True)
+            return False
         self._poll_link(force=True)
         if self._link_state() in ("up", "degraded"):
             await self._adopt_board_pose()
