@@ -312,6 +312,14 @@ def test_config_is_found_by_option_env_and_xdg_in_that_order(home, tmp_path):
     assert math.isclose(x_with(XDG_CONFIG_HOME=str(xdg)) - base, 100.0 - 107.95, abs_tol=1e-3)
 
 
+def test_config_path_names_the_file_in_use(home, tmp_path):
+    mine = tmp_path / "mine.toml"
+    expected_default = home / "config" / "armconsole" / "config.toml"
+    assert cli(home, "config", "--path").stdout.strip() == str(expected_default)
+    assert cli(home, "config", "--path", ARMCONSOLE_CONFIG=str(mine)).stdout.strip() == str(mine)
+    assert cli(home, "--config", str(mine), "config", "--path").stdout.strip() == str(mine)
+
+
 @pytest.mark.parametrize(
     "text, key",
     [
