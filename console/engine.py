@@ -1232,6 +1232,15 @@ class Engine:
         self._state.mic_level_dbfs = dbfs
         self.emit("level", dbfs=round(dbfs, 1))
 
+    def on_voice_died(self, voice: Any) -> None:
+        """The recognizer process ended (crashed, killed): report it; the next use starts a fresh one."""
+        if self._voice is voice:
+            self._voice = None
+            self._state.voice_available = False
+            self._spawn(voice.close())  # its microphone and threads
+            if not self._stopping:
+                self.on_voice_error("the speech recognizer stopped; it restarts on the next use")
+
     def on_voice_error(self, message: str) -> None:
         """The recognizer failed, or the microphone went away: voice is off, everything else goes on."""
         self._state.voice_reason = message

@@ -76,6 +76,7 @@ class VoicePipeline:
         self._last_level_t = 0.0
         self.dropped_blocks = 0
         self.backend = ""
+        self.dead = False  # the recognizer process ended: this pipeline is finished, a new one must start
 
     # ------------------------------------------------------------------ life cycle
 
@@ -189,9 +190,12 @@ class VoicePipeline:
             flush = _Flush(self._loop)
             await self._put_waiting(flush)
             await flush.done
+        except RuntimeError as err:  # the recognizer process died under us
+            self.engine.on_voice_error(str(err))
+            return False
         finally:
             self._playing -= 1
-        return True
+        return not self.dead
 
     def _put_live(self, item: Any) -> None:
         while True:
@@ -204,12 +208,13 @@ class VoicePipeline:
                     self.dropped_blocks += 1
 
     async def _put_waiting(self, item: Any) -> None:
-        while True:
+        while not self.dead:
             try:
                 self._audio.put_nowait(item)
                 return
             except queue.Full:
                 await asyncio.sleep(0.005)
+        raise RuntimeError("the recognizer process ended")
 
     def _put_blocking(self, item: Any) -> None:
         self._audio.put(item, timeout=5.0)
@@ -250,8 +255,8 @@ class VoicePipeline:
             try:
                 message = process.receive()
             except (EOFError, OSError):
-                if not self.engine._stopping:
-                    self._call(self.engine.on_voice_error, "the recognizer process ended")
+                self.dead = True
+                self._call(self.engine.on_voice_died, self)
                 for flush in self._flushes.values():
                     flush.finish()
                 return

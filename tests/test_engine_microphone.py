@@ -24,8 +24,20 @@ async def test_a_command_spoken_into_the_microphone_moves_the_arm(pulse_micropho
     engine, rec = await make_engine(listen="on")
     assert engine.state.listening == "on", engine.state.voice_reason
     levels_before = len(rec.of("level"))
-    await wait_player(pulse_microphone.play(clip))
-    intent = await rec.wait_for(lambda e: e.type == "intent", timeout=20)
+    # Like a user, say it again when it was not understood: on a loaded machine PulseAudio's playback can
+    # glitch and the recognizer (rightly) refuses garbled speech. Its accuracy is tested in test_voice_*.
+    intent = None
+    for _attempt in range(3):
+        since = len(rec.events)
+        await wait_player(pulse_microphone.play(clip))
+        heard = await rec.wait_for(
+            lambda e: e.type == "intent" or (e.type == "transcript" and e.data["kind"] == "final"),
+            timeout=20, since=since)
+        await asyncio.sleep(0.3)
+        intent = rec.last("intent")
+        if intent is not None:
+            break
+    assert intent is not None, f"never understood; last heard {heard.data}"
     assert intent.data["name"] == "gripper" and intent.data["source"] == "voice"
     await engine.wait_idle()
     assert engine.state.joints[5] == pytest.approx(engine.model.gripper_open_deg)
