@@ -140,7 +140,7 @@ def test_the_console_in_tmux_shows_live_values_and_stops_the_arm_when_the_termin
     # A jog key moves the base by one step (5 degrees by default) from where the demo left it.
     before = float(joint_row(screen, "base").split()[1].rstrip("→"))
     tmux.keys("q")
-    tmux.wait_for(rf"base +{before + 5:+.1f} ", 10)
+    tmux.wait_for(rf"base +{re.escape(f'{before + 5:+.1f}')} ", 10)
 
     # A typed command, as it would be spoken.
     tmux.keys(":")

@@ -49,22 +49,16 @@ def demo_clips() -> list[Path]:
     return sorted(DEMO_DIR.glob("*.wav"))
 
 
-def _model_limits(engine: Any) -> list[tuple[str, float, float]]:
-    model = engine.model
-    if model is None:
-        from console.arm.model import ArmModel
+def arm_model(engine: Any) -> Any:
+    """The engine's arm model; before start() builds it, the same model from the engine's config."""
+    if engine.model is not None:
+        return engine.model
+    from console.arm.model import ArmModel
 
-        model = ArmModel.lynx6()
-    return [(spec.name, float(spec.min_deg), float(spec.max_deg)) for spec in model.joints]
-
-
-def _model_reach(engine: Any) -> float:
-    model = engine.model
-    if model is None:
-        from console.arm.model import ArmModel
-
-        model = ArmModel.lynx6()
-    return float(model.l1 + model.l2 + model.l3)
+    try:
+        return ArmModel.from_config(engine.config)
+    except Exception:  # noqa: BLE001 - no or partial config: the engine falls back to the same default
+        return ArmModel.lynx6()
 
 
 class ArmConsoleApp(App):
@@ -110,8 +104,9 @@ class ArmConsoleApp(App):
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
         self._repaint_timer: Any = None
-        self.repaints = 0  # counted for the benchmark and tests
-        self.repaint_times: list[float] = []
+        self.repaints = 0  # counted by the benchmark
+        # Loaded here, not on mount: a broken theme file is a ConfigError the CLI prints, not a crash.
+        self.themes = discover_themes()
 
     # ----------------------------------------------------------------- set-up and shutdown
 
@@ -119,10 +114,11 @@ class ArmConsoleApp(App):
         return dict(VARIABLE_DEFAULTS)
 
     def get_default_screen(self) -> Screen:
-        return MainScreen(_model_limits(self.engine), _model_reach(self.engine))
+        model = arm_model(self.engine)
+        return MainScreen(self.joint_limits(), float(model.l1 + model.l2 + model.l3))
 
     def on_mount(self) -> None:
-        for theme in discover_themes():
+        for theme in self.themes:
             self.register_theme(theme)
         if self.theme_name in self.available_themes:
             self.theme = self.theme_name
@@ -198,7 +194,6 @@ class ArmConsoleApp(App):
         if main is None or not main.is_mounted:
             return  # starting up or shutting down: nothing to paint into (still dirty)
         self._dirty = False
-        started = asyncio.get_running_loop().time()
         state = self.engine.state
         news, self._news = list(self._news), deque(maxlen=LOG_BACKLOG)
         try:
@@ -217,21 +212,19 @@ class ArmConsoleApp(App):
             self._bindings_key = bindings_key
             self.refresh_bindings()
         self.repaints += 1
-        self.repaint_times.append(asyncio.get_running_loop().time() - started)
-        del self.repaint_times[:-1000]
 
     def joint_limits(self) -> list[tuple[str, float, float]]:
-        return _model_limits(self.engine)
+        """(name, min_deg, max_deg) per joint in JOINTS order: what the bars and the pose editor show."""
+        return [(spec.name, float(spec.min_deg), float(spec.max_deg)) for spec in arm_model(self.engine).joints]
 
     def check_pose(self, joints: list[float]) -> list[str]:
         """Problems with a joint vector (limits, table, reach), from the core's safety checks; empty = safe."""
         check = getattr(self.engine, "check_pose", None)
         if check is not None:
             return list(check(joints))
-        from console.arm.model import ArmModel
         from console.arm.safety import check_joints
 
-        return list(check_joints(self.engine.model or ArmModel.lynx6(), joints))
+        return list(check_joints(arm_model(self.engine), joints))
 
     def last_rejection_reason(self) -> str | None:
         rejection = self.engine.state.last_rejection
@@ -264,7 +257,7 @@ class ArmConsoleApp(App):
         self.notify(f"theme: {self.theme}", timeout=2)
 
     def console_theme_names(self) -> list[str]:
-        return [theme.name for theme in discover_themes()]
+        return list(dict.fromkeys(theme.name for theme in self.themes))
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "resume":

@@ -29,9 +29,11 @@ RATE = 16000
 
 #: (file stem, what is said, espeak-ng voice, words per minute)
 CLIPS = (
-    ("01-rotate-the-base-right", "rotate the base right twenty degrees", "en-us", 160),
-    ("02-open-the-claw", "open the claw", "en-us", 160),
-    ("03-swing-right", "swing right", "en-us+m3", 150),
+    ("01-turn-the-base-left", "turn the base left", "en-us", 160),
+    ("02-lower-the-shoulder", "lower the shoulder", "en-us", 140),
+    ("03-open-the-gripper", "open the gripper", "en-us", 160),
+    ("04-swing-right", "swing right", "en-us+m3", 150),
+    ("05-go-home", "go home", "en-us", 140),
 )
 
 
@@ -72,7 +74,7 @@ async def check_through_the_engine(paths: list[Path]) -> list[tuple[Path, list[s
     try:
         for path in paths:
             heard.clear()
-            await engine.play_wav(path, realtime=False)
+            await engine.play_wav(path, realtime=True)  # as the demo plays them
             results.append((path, list(heard)))
     finally:
         await engine.stop()
