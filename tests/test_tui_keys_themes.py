@@ -137,3 +137,18 @@ def test_docs_console_md_lists_every_binding_id() -> None:
     doc = (REPO / "docs" / "console.md").read_text(encoding="utf-8")
     missing = sorted(i for i in KEY_IDS if f"`{i}`" not in doc)
     assert not missing, f"docs/console.md does not document {missing}"
+
+
+def test_an_unknown_binding_id_in_the_config_stops_the_console_with_a_clear_message(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    config = tmp_path / "config.toml"
+    config.write_text('[tui.keys]\njog_bsae_plus = "z"\n')
+    armconsole = Path(sys.executable).with_name("armconsole")
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "XDG_CONFIG_HOME": str(tmp_path)}
+    result = subprocess.run([str(armconsole), "--config", str(config), "run"], capture_output=True, text=True,
+                            env=env, timeout=60)
+    assert result.returncode != 0
+    assert "jog_bsae_plus" in result.stderr and "Traceback" not in result.stderr

@@ -148,7 +148,7 @@ async def test_estop_works_on_every_screen(live_engine) -> None:
     app = ArmConsoleApp(live_engine, demo=False)
     async with app.run_test(size=SIZE) as pilot:
         await started(pilot, app)
-        for open_keys in (["f1"], ["p"], ["P"]):
+        for open_keys in (["f1"], ["p"], ["P"], ["ctrl+p"]):  # help, pose editor, port chooser, palette
             await pilot.press(*open_keys)
             await pilot.pause(0.1)
             screen = type(app.screen).__name__
