@@ -268,6 +268,12 @@ def report(backend: str, clips: list[Clip], outputs: list[dict], grammar, policy
                   f" {1000 * quantile(s.latencies, .5):7.0f} {1000 * quantile(s.latencies, .95):7.0f}")
         else:
             print(f"{name:18} {s.n:5d}  false accepts {pct(s.wrong, s.n)}  rejected {pct(s.rejected, s.n)}")
+    not_stop = [o for c, o in zip(clips, outputs) if c.kind in ("command", "oog", "noise")
+                and not (c.expected and c.expected[0] in ("stop", "emergency_stop"))
+                and not (c.kind == "command" and "stop" in c.text.split())]
+    false_stops = sum(o["stop_latency"] is not None for o in not_stop)
+    print(f"false stops (a stop word in a partial of a clip that says none): {pct(false_stops, len(not_stop))} "
+          f"of {len(not_stop)} clips")
     stops = [o["stop_latency"] for c, o in zip(clips, outputs) if c.kind == "stop"]
     heard = [s for s in stops if s is not None]
     print(f"stop from partial: heard {len(heard)}/{len(stops)}, latency after the word ends "
@@ -361,6 +367,8 @@ def main() -> int:
     parser.add_argument("--noise-seeds", type=int, default=5)
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--vad-window", type=float, default=None, help="endpointer window (s) to try")
+    parser.add_argument("--vad-mode", type=int, default=None, help="endpointer aggressiveness 0-3 to try")
+    parser.add_argument("--rescore", metavar="FILE", help="score a --dump file again (new policy) without decoding")
     parser.add_argument("--dump", metavar="FILE", help="pickle the clips and raw outputs, for analysis")
     parser.add_argument("--quick", action="store_true", help="2 voices, 1 speed, 30 commands, 20 oog: for tuning")
     args = parser.parse_args()
@@ -372,12 +380,23 @@ def main() -> int:
     from console.voice.recognizers import pocketsphinx_backend
 
     g = grammar_module.load_grammar()
+    if args.rescore:
+        import pickle
+
+        with open(args.rescore, "rb") as dump:
+            clips, outputs = pickle.load(dump)
+        report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP))
+        tradeoff(clips, outputs, g)
+        return 0
     clips = build_corpus(args, g)
     if args.backend in ("pocketsphinx", "all"):
         # decode once with the phone-loop gap computed but not applied; policies are applied when scoring
         options = {"max_phone_gap": 1e9, "max_disagreement": 1e9}
         if args.vad_window:
             options["vad_window"] = args.vad_window
+        if args.vad_mode is not None:
+            options["vad_mode"] = args.vad_mode
         outputs = run_backend("pocketsphinx", None, clips, args.jobs, options)
         if args.dump:
             import pickle
