@@ -42,10 +42,11 @@ async def shoot(folder: Path) -> list[Path]:
         for event in SAMPLE_EVENTS:
             app.engine_event(event)
         async with app.run_test(size=size) as pilot:
-            await pilot.pause(0.2)
+            await pilot.pause(0.6)  # the footer fills in its keys a moment after the first frame
             if keys:
                 await pilot.press(*keys)
-                await pilot.pause(0.2)
+                await pilot.pause(0.6)
+            await pilot.wait_for_scheduled_animations()
             written.append(Path(app.save_screenshot(name, str(folder))))
     return written
 

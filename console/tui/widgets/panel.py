@@ -28,20 +28,21 @@ class StatePanel(Widget):
         self.border_title = title
         self.state: Any = None
         self._markup = "[$arm-muted]waiting for the engine…[/]"
+        self._width = -1  # the width the markup was made for
 
     def show(self, state: Any) -> None:
         """Re-render only when the text would change: most ticks change one panel, not all of them."""
         self.state = state
-        markup = self.render_markup(state, self.content_size.width)
+        width = self.content_size.width
+        markup = self.render_markup(state, width)
         if markup != self._markup:
-            self._markup = markup
+            self._markup, self._width = markup, width
             self.refresh()
 
-    def on_resize(self) -> None:
-        if self.state is not None:
-            self._markup = self.render_markup(self.state, self.content_size.width)
-
     def render(self) -> Content:
+        width = self.content_size.width
+        if self.state is not None and width != self._width:  # resized since (or shown before layout)
+            self._markup, self._width = self.render_markup(self.state, width), width
         return Content.from_markup(self._markup)
 
     def render_markup(self, state: Any, width: int) -> str:  # pragma: no cover - abstract
