@@ -745,9 +745,8 @@ class Engine:
         if self._tapped is None:
             raise asyncio.CancelledError  # the link went away under the jog
         pulses = servo.joints_to_pulses(self.model, list(joints))
-        self._tapped.send_targets(pulses, int(round(self._frame_s() * 1000)))
-        self._state.joints = tuple(float(v) for v in joints)
-        self._update_tip(pulses_known=True)
+        self._link.send_targets(pulses, int(round(self._frame_s() * 1000)))
+        self._on_frame(pulses, joints)  # the exact angles, not the 1 us-rounded ones
 
     def _joint_problems(self, joints: Any) -> list[str]:
         return safety.check_joints(self.model, list(joints))
@@ -1098,12 +1097,15 @@ class Engine:
         self._state.progress = {"label": str(label), "fraction": float(fraction)}
         self.emit("progress", label=str(label), fraction=round(float(fraction), 4))
 
-    def _on_frame(self, pulses_by_channel: list[int]) -> None:
-        """Every setpoint the executor sends, as sent: the `frame` event and the commanded joints."""
+    def _on_frame(self, pulses_by_channel: list[int], joints: Any = None) -> None:
+        """Every setpoint handed to the link, as sent: the `frame` event and the commanded joints
+        (``joints`` when the sender knows them exactly, else read back from the pulses)."""
         now = time.monotonic()
         by_joint = {name: int(v) for name, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
         self._state.pulses_us = by_joint
-        self._state.joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, list(pulses_by_channel)))
+        if joints is None:
+            joints = servo.pulses_to_joints(self.model, list(pulses_by_channel))
+        self._state.joints = tuple(float(v) for v in joints)
         self._update_tip(pulses_known=True)
         self._bus.publish(Event("frame", now, {"pulses_us": by_joint}))
         self._publish_state()
