@@ -453,7 +453,10 @@ class Engine:
     async def _link_monitor(self) -> None:
         while True:
             await asyncio.sleep(LINK_POLL_PERIOD_S)
-            self._poll_link()
+            try:
+                self._poll_link()
+            except Exception:  # noqa: BLE001 - the monitor must outlive one bad sample
+                log.exception("link poll failed")
 
     def _poll_link(self, force: bool = False) -> None:
         info = self._state.link
@@ -1260,10 +1263,19 @@ class Engine:
         return loop.create_future()
 
     def _spawn(self, coro: Any) -> asyncio.Task[Any]:
+        """A background task the engine owns: cancelled at stop(), and a crash in it is an `error` event."""
         task = asyncio.create_task(coro)
         self._tasks.append(task)
-        task.add_done_callback(lambda t: self._tasks.remove(t) if t in self._tasks and not self._stopping else None)
+        task.add_done_callback(self._task_done)
         return task
+
+    def _task_done(self, task: asyncio.Task[Any]) -> None:
+        if task in self._tasks and not self._stopping:
+            self._tasks.remove(task)
+        if not task.cancelled() and task.exception() is not None:
+            err = task.exception()
+            log.error("engine task %s failed", task.get_name(), exc_info=err)
+            self._fail(f"internal error in {task.get_name()}: {err}")
 
     def _reject(self, text: str, reason: str, source: str) -> None:
         self._state.last_rejection = {"text": text, "reason": reason, "source": source}
