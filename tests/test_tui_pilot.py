@@ -96,17 +96,22 @@ async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_
 
 
 async def test_the_demo_plays_every_bundled_recording_through_the_real_recognizer(live_engine) -> None:
-    """No microphone, simulated arm: the demo starts by itself and each clip becomes its command."""
-    app = ArmConsoleApp(live_engine, demo="auto")
-    heard: list[str] = []
-    live_engine.subscribe(lambda e: heard.append(e.data["text"]) if e.type == "intent" else None)
+    """No microphone, simulated arm: the demo starts by itself; its introduction is refused (not a
+    command, nothing moves) and each command clip becomes its command."""
     from console.tui.demo.make_clips import CLIPS
 
+    app = ArmConsoleApp(live_engine, demo="auto")
+    heard: list[str] = []
+    refused: list[str] = []
+    live_engine.subscribe(lambda e: heard.append(e.data["text"]) if e.type == "intent" else None)
+    live_engine.subscribe(lambda e: refused.append(e.data["text"]) if e.type == "rejected" else None)
+    commands = [text for _, text, _, _ in CLIPS if text]
     async with app.run_test(size=SIZE) as pilot:
         await started(pilot, app)
-        await wait_until(pilot, lambda: len(heard) >= len(CLIPS), 60, f"the demo's intents (heard {heard})")
+        await wait_until(pilot, lambda: len(heard) >= len(commands), 90, "the demo's intents")
         await idle(pilot, live_engine)
-        assert heard == [text for _, text, _, _ in CLIPS]
+        assert heard == commands
+        assert refused, "the introduction must be refused"
         assert [p.stem for p in demo_clips()] == [stem for stem, _, _, _ in CLIPS]
 
 

@@ -8,10 +8,10 @@ with the recognizer and fails loudly if one no longer decodes to its text.
 A -40 dB noise floor is added because exact digital silence decodes worse.
 
 Measured here: the outcome also depends on what the long-lived recognizer
-heard before (a clip accepted on its own may be rejected fourth in line), so
-the check plays the clips in demo order through a real engine; "go home",
-"lower the shoulder" and the gripper phrases did not survive in this order
-with any espeak voice tried, which is why the demo is these three.
+heard before (espeak commands played first to a fresh recognizer were mostly
+refused, the same clips later accepted), so the demo opens with a spoken
+introduction that is not a command, and the check plays the clips in demo
+order through a real engine, as the TUI does.
 """
 
 from __future__ import annotations
@@ -27,12 +27,18 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 RATE = 16000
 
-#: (file stem, what is said, espeak-ng voice, words per minute)
+#: What the first clip says. It is not a command: the demo shows that speech outside the grammar is
+#: refused and moves nothing, and (measured here) a few seconds of speech first let the recognizer's
+#: running normalisation settle, after which espeak commands are accepted far more often.
+INTRODUCTION = "hello, this is the arm console demo. here are a few spoken commands for the robot arm"
+
+#: (file stem, the command it must become ("" = none), espeak-ng voice, words per minute)
 CLIPS = (
+    ("00-hello", "", "en-us", 160),  # the introduction below: not a command, so nothing may move
     ("01-turn-the-base-left", "turn the base left", "en-us", 160),
-    ("02-lower-the-shoulder", "lower the shoulder", "en-us", 140),
-    ("03-open-the-gripper", "open the gripper", "en-us", 160),
-    ("04-swing-right", "swing right", "en-us+m3", 150),
+    ("02-hand-open", "hand open", "en-us", 160),
+    ("03-swing-right", "swing right", "en-us+m3", 150),
+    ("04-raise-the-wrist", "raise the wrist", "en-us", 160),
     ("05-go-home", "go home", "en-us", 140),
 )
 
@@ -89,10 +95,10 @@ def main() -> int:
     paths = []
     for stem, text, voice, wpm in CLIPS:
         paths.append(HERE / f"{stem}.wav")
-        synthesize(text, voice, wpm, paths[-1])
+        synthesize(text or INTRODUCTION, voice, wpm, paths[-1])
     failures = 0
     for (path, heard), (_, text, _, _) in zip(asyncio.run(check_through_the_engine(paths)), CLIPS):
-        ok = heard == [text]
+        ok = heard == ([text] if text else [])
         failures += not ok
         print(f"{'ok  ' if ok else 'FAIL'} {path.name}: heard {heard}")
     return 1 if failures else 0
