@@ -247,7 +247,9 @@ class MicrophoneSource(AudioSource):
 
     def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS,
                  rate: int | None = None) -> None:
-        self.device = device
+        if isinstance(device, str) and device.strip().isdigit():
+            device = int(device)  # "3" from a config file means device index 3
+        self.device = device if device not in ("", "default") else None
         self.block_ms = block_ms
         self.forced_rate = rate  # open the device at this rate (and resample) instead of asking for 16 kHz
         self.dropped = 0
