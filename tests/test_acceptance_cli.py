@@ -49,7 +49,8 @@ def home(tmp_path_factory) -> Path:
 
 
 def user_env(home: Path, **extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("ARMCONSOLE_CONFIG", "VOSK_MODEL_PATH")}
+    outside = ("ARMCONSOLE_CONFIG", "VOSK_MODEL_PATH", "MAKEFLAGS", "MFLAGS", "MAKELEVEL")  # not a user's
+    env = {k: v for k, v in os.environ.items() if k not in outside}
     env.update(XDG_CONFIG_HOME=str(home / "config"), XDG_DATA_HOME=str(home / "data"), PYTHONUNBUFFERED="1")
     env.update(extra)
     return env
@@ -841,13 +842,14 @@ def test_readme_links_point_to_files_that_exist():
 
 def test_make_test_and_make_run_do_what_the_readme_says():
     require_tool("make")
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     test = subprocess.run(["make", "-n", "-C", str(REPO), "--no-print-directory", "test"],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, env=env)
     assert test.returncode == 0, test.stderr
     assert "pytest" in test.stdout and "firmware" in test.stdout, test.stdout[-500:]
     assert "sim/run.py" in test.stdout or " sim" in test.stdout, "make test runs the gpsim scenarios"
     run = subprocess.run(["make", "-n", "-C", str(REPO), "--no-print-directory", "run"],
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=60, env=env)
     assert run.returncode == 0, run.stderr
     assert "armconsole" in run.stdout
 
@@ -866,7 +868,8 @@ def test_make_run_shows_the_demo_chain_and_a_closed_terminal_stops_it(home, arms
     simulated arm (issue 7). Killing the terminal (as an SSH drop does) ends the console and its arm."""
     require_tool("make")
     require_tool("tmux")
-    stale = subprocess.run(["make", "-q", "-C", str(REPO), ".venv/.installed-stamp"], capture_output=True)
+    stale = subprocess.run(["make", "-q", "-C", str(REPO), ".venv/.installed-stamp"], capture_output=True,
+                           env=user_env(home))
     if stale.returncode != 0 and not in_ci():
         pytest.skip("the shared .venv is not up to date: `make run` would reinstall it")
     clips = sorted(DEMO_DIR.glob("*.wav"))
