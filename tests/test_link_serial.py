@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
+import shutil
+import tempfile
 from collections.abc import AsyncIterator
 
 import pytest
@@ -182,18 +185,50 @@ async def test_a_missing_port_is_a_clear_error(tmp_path):
     assert "no-such-tty" in text and "armconsole ports" in text and "--sim" in text
 
 
-async def test_a_port_without_permission_names_the_dialout_group(tmp_path):
-    import os
+def _open_error_as_nobody(path: str) -> str:
+    """Run ArmLink.run() on ``path`` in a forked child that dropped root, and return its UserError text.
 
-    if os.geteuid() == 0:
-        pytest.skip("root can open anything: no permission error to provoke")
-    path = tmp_path / "locked"
-    path.write_text("")
-    path.chmod(0)
-    link = ArmLink(str(path), 115200)
-    with pytest.raises(UserError) as err:
-        await link.run()
-    assert "dialout" in str(err.value) and str(path) in str(err.value)
+    CI runs as root, and root opens any file: to provoke a real EACCES the child gives up its privileges
+    (uid/gid 65534, "nobody") before the open, exactly as an operator outside the dialout group would be.
+    """
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: no pytest machinery from here on, only os._exit
+        message = "no error"
+        try:
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            asyncio.run(ArmLink(path, 115200).run())
+        except UserError as err:
+            message = str(err)
+        except BaseException as err:  # noqa: BLE001 - reported to the parent as the test's failure
+            message = f"unexpected {type(err).__name__}: {err}"
+        os.write(write_end, message.encode())
+        os._exit(0)
+    os.close(write_end)
+    os.waitpid(pid, 0)
+    with os.fdopen(read_end, "rb") as pipe:
+        return pipe.read().decode()
+
+
+async def test_a_port_without_permission_names_the_dialout_group():
+    folder = tempfile.mkdtemp(prefix="armconsole-perm-")  # under /tmp, which "nobody" can traverse
+    try:
+        os.chmod(folder, 0o755)
+        path = os.path.join(folder, "ttyLOCKED")
+        with open(path, "w"):
+            pass
+        os.chmod(path, 0o600)  # like /dev/ttyUSB0: root:dialout, and the user is in neither
+        if os.geteuid() == 0:
+            text = _open_error_as_nobody(path)
+        else:
+            with pytest.raises(UserError) as err:
+                await ArmLink(path, 115200).run()
+            text = str(err.value)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    assert "permission denied" in text and "dialout" in text and path in text, text
 
 
 async def test_a_port_another_program_holds_is_refused_as_busy(sim_arm_factory):
