@@ -148,7 +148,7 @@ def test_the_console_in_tmux_shows_live_values_and_stops_the_arm_when_the_termin
     tmux.keys("-l", "open the gripper")
     tmux.wait_for(r"\n open the gripper *\n", 5)  # on the command line, not acted on as keys
     tmux.keys("Enter")
-    tmux.wait_for(r"✓ gripper action=open", 10)
+    tmux.wait_for(r"✓ gripper[^\n]*\n[^\n]*action=open", 10)
 
     # The e-stop key, then resume.
     tmux.keys("C-c")

@@ -25,11 +25,14 @@ class IntentPanel(StatePanel):
             verdict = (f"[$arm-rejected]✗ rejected[/] “{escape(str(rejection.get('text', '')))}”\n"
                        f"[$arm-rejected]{escape(str(rejection.get('reason', '')))}[/]")
         elif intent:
-            verdict = (f"[$arm-ok]✓[/] [b]{escape(str(intent.get('name', '')))}[/b] "
-                       f"{slots_text(intent.get('slots'))} "
-                       f"[$arm-muted]{escape(str(intent.get('source', '')))}[/]")
+            confidence = intent.get("confidence")
+            how = escape(str(intent.get("source", "")))
+            if isinstance(confidence, (int, float)) and intent.get("source") == "voice":
+                how += f" {confidence:.2f}"
+            verdict = (f"[$arm-ok]✓[/] [b]{escape(str(intent.get('name', '')))}[/b] [$arm-muted]{how}[/]\n"
+                       f"  {slots_text(intent.get('slots')) or '[$arm-muted](no slots)[/]'}")
         else:
-            verdict = "[$arm-muted]no command yet: speak, or press : and type one[/]"
+            verdict = "[$arm-muted]no command yet: speak, or press : and type one[/]\n"
         plan = state.last_plan
         plan_text = escape(str(plan.get("description", ""))) if plan else "[$arm-muted]—[/]"
         progress = state.progress
