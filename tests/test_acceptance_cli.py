@@ -194,6 +194,10 @@ def test_ik_json_has_joints_pulses_and_tip(home):
     for key, want in {"x": 200, "y": 50, "z": 100, "pitch": -45}.items():
         assert math.isclose(tip[key], want, abs_tol=1e-3), (key, tip)
     assert "error" not in out
+    plain = cli(home, "ik", "200", "50", "100", "--pitch", "-45")
+    assert plain.returncode == 0
+    for name in JOINTS:
+        assert re.search(rf"{name}\b.*\b{out['pulses_us'][name]}\b", plain.stdout), f"{name} pulse not shown"
 
 
 def test_ik_then_fk_gives_back_the_target_and_the_same_pulses(home):
@@ -532,6 +536,8 @@ def test_models_lists_the_recognizers(home):
     assert proc.returncode == 0, proc.stderr
     assert "pocketsphinx" in proc.stdout.lower()
     assert "vosk" in proc.stdout.lower()
+    as_json = one_json_object(cli(home, "models", "--json"))
+    assert "pocketsphinx" in json.dumps(as_json) and "vosk" in json.dumps(as_json)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -543,6 +549,13 @@ def test_ports_lists_or_explains(home):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip(), "ports should list ports or say there are none"
     assert "Traceback" not in proc.stderr
+
+
+def test_ports_json_is_one_json_object(home):
+    """Issue 2 and README: "`--json` output is one JSON object on stdout" (for every command that has it)."""
+    proc = cli(home, "ports", "--json")
+    assert proc.returncode == 0, proc.stderr
+    one_json_object(proc)
 
 
 def _start_sim(home: Path, *extra: str) -> tuple[subprocess.Popen, str]:
