@@ -323,3 +323,33 @@ async def test_a_large_fast_move_asks_first_and_the_dialog_answers(live_engine, 
             await pilot.pause(0.5)
             assert engine.state.joints[0] == start
         assert not isinstance(app.screen, ConfirmScreen)
+
+
+async def test_the_pose_editor_renames_and_deletes_poses_in_the_pose_file(frozen_engine, console_config) -> None:
+    """Rename and delete need no arm: a never-started engine with its real pose store is enough."""
+    from console.tui.screens.confirm import ConfirmScreen
+
+    pose_file = Path(console_config.poses.file)
+    app = ArmConsoleApp(frozen_engine, start_engine=False, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("p")
+        await pilot.pause(0.2)
+        pose_list = app.screen.query_one("#pose-list")
+        pose_list.highlighted = list(frozen_engine.poses.names()).index("ready")
+        await pilot.pause(0.1)
+        name = app.screen.query_one("#pose-name")
+        assert name.value == "ready"  # highlighting fills the fields in
+        name.value = "parked"
+        await pilot.press("f2")
+        await pilot.pause(0.2)
+        assert "parked" in frozen_engine.poses.names() and "ready" not in frozen_engine.poses.names()
+        assert "parked" in pose_file.read_text() and "ready" not in pose_file.read_text()
+
+        pose_list.highlighted = list(frozen_engine.poses.names()).index("parked")
+        await pilot.press("f8")
+        await wait_until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 3, "the delete question")
+        await pilot.press("y")
+        await pilot.pause(0.2)
+        assert "parked" not in frozen_engine.poses.names()
+        assert "parked" not in pose_file.read_text()
+        assert "deleted parked" in str(app.screen.query_one("#pose-message").render())
