@@ -12,7 +12,7 @@ the real simulated arm (firmware/build/armsim). Printed:
 * CPU of the console process (all threads) and armsim, % of one core: idle, and idle-listening (the
   recognizer fed live-paced room noise), with the TUI up.
 
-    python benchmarks/tui_benchmark.py [--seconds 8] [--size 120x40]
+    python benchmarks/tui_benchmark.py [--seconds 8] [--size 120x40] [--refresh-hz 25]
 
 Goals (issue 7): jitter p99 <= 3 ms, idle-listening CPU <= 15 % of one core; the UI should repaint within
 one refresh period (40 ms at 25 Hz). The engine-only figures come from benchmarks/engine_benchmark.py,
@@ -59,7 +59,7 @@ class MeasuredApp(ArmConsoleApp):
             self.call_after_refresh(lambda: self.frame_ms.append((time.perf_counter() - started) * 1000.0))
 
 
-async def main(seconds: float, size: tuple[int, int]) -> None:
+async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None:
     config = Config()
     config.voice.listen = "off"
     with tempfile.TemporaryDirectory() as tmp:
@@ -67,7 +67,7 @@ async def main(seconds: float, size: tuple[int, int]) -> None:
         config.poses.file = str(Path(tmp) / "poses.toml")
         noise = room_noise_wav(Path(tmp) / "room.wav", seconds * 4 + 10)
         engine = Engine(config, listen="off", interactive=False)
-        app = MeasuredApp(engine, demo=False)
+        app = MeasuredApp(engine, demo=False, refresh_hz=refresh_hz)
         async with app.run_test(size=size) as pilot:
             deadline = time.monotonic() + 20
             while not (app.engine_started and engine.state.link.up):
@@ -116,6 +116,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each measurement")
     parser.add_argument("--size", default="120x40", help="terminal size WIDTHxHEIGHT")
+    parser.add_argument("--refresh-hz", type=float, default=25.0, help="panel repaint rate (the app's default: 25)")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
-    asyncio.run(main(args.seconds, (width, height)))
+    asyncio.run(main(args.seconds, (width, height), args.refresh_hz))
