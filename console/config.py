@@ -116,6 +116,14 @@ class MotionSection:
 
 
 @dataclass
+class ActionsSection:
+    pick_xyz: list[float] = setting([180.0, 0.0, 20.0], "where pick (and pick and place) takes from when no "
+                                    "spot or pose is named and no pose called pick is saved: x, y, z (mm)")
+    place_xyz: list[float] = setting([150.0, 120.0, 20.0], "where place puts down when no spot or pose is "
+                                     "named and no pose called place is saved: x, y, z (mm)")
+
+
+@dataclass
 class PosesSection:
     file: str = setting("", "pose file (empty: $XDG_DATA_HOME/armconsole/poses.toml)")
 
@@ -156,6 +164,7 @@ class Config:
     voice: VoiceSection = field(default_factory=VoiceSection)
     motion: MotionSection = field(default_factory=MotionSection)
     poses: PosesSection = field(default_factory=PosesSection)
+    actions: ActionsSection = field(default_factory=ActionsSection)
     speech: SpeechSection = field(default_factory=SpeechSection)
     tui: TuiSection = field(default_factory=TuiSection)
     #: where it was read from (None: defaults only)
@@ -331,6 +340,10 @@ def _check_consistency(config: Config, where: str) -> None:
         s = config.servo[name]
         if s.min_us >= s.max_us:
             raise ConfigError(f"{where}: [servo.{name}] min_us ({s.min_us}) must be below max_us ({s.max_us})")
+    for key in ("pick_xyz", "place_xyz"):
+        spot = getattr(config.actions, key)
+        if len(spot) != 3:
+            raise ConfigError(f"{where}: [actions] {key}: expected three numbers [x, y, z] in mm, got {spot}")
 
 
 # ---------------------------------------------------------------------------------------------- default file
@@ -349,7 +362,7 @@ def default_config_text() -> str:
     for table in PER_JOINT_TABLES:
         for joint in JOINTS:
             lines += _section_text(f"{table}.{joint}", getattr(config, table)[joint])
-    for name in ("link", "voice", "motion", "poses", "speech", "tui"):
+    for name in ("link", "voice", "motion", "poses", "actions", "speech", "tui"):
         lines += _section_text(name, getattr(config, name))
     return "\n".join(lines).rstrip() + "\n"
 

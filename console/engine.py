@@ -40,6 +40,7 @@ from console.arm.planner import Plan, PlanContext, apply_speed
 from console.arm.planner import plan as plan_intent
 from console.arm.poses import PoseStore, default_path
 from console.engine_jog import JogTracker, TipTracker
+from console.engine_recording import RecordingError, SequenceRecording
 from console.errors import UserError
 from console.events import Event, EventBus
 from console.execution import Executor
@@ -145,6 +146,7 @@ class Engine:
         self.limits: Any = None
         self.grammar: Any = None
         self._poses: Any = None
+        self._recording: SequenceRecording | None = None
         self._link: Any = None
         self._link_task: asyncio.Task[Any] | None = None
         self._sim_arm: Any = None
@@ -263,6 +265,7 @@ class Engine:
             self._poses.load()
         except UserError as err:  # PoseFileError: the broken file was moved aside; say so
             self._fail(str(err))
+        self._recording = SequenceRecording(self._poses)
 
     def _make_limits(self) -> motion.MotionLimits:
         scale = max(0.01, min(1.0, self._state.speed_percent / 100.0))
@@ -525,6 +528,9 @@ class Engine:
         if refusal:
             self._reject(text, refusal, source)
             done.set_result(False)
+            return done
+        if source == "keyboard" and intent.name == "record":
+            done.set_result(self._record(intent, text, source) is not None)  # moves nothing: no need to preempt
             return done
         if source == "keyboard":
             self._spawn(self._preempt_then(_Command(text, source, intent, done)))
@@ -963,12 +969,16 @@ class Engine:
     def _plan(self, cmd: _Command) -> Plan | None:
         if cmd.intent.name == "save_pose":
             return self._save_pose_plan(cmd)
+        if cmd.intent.name == "record":
+            return self._record(cmd.intent, cmd.text, cmd.source)
         context = PlanContext(
             model=self.model,
             limits=self.limits,
             current_joints=list(self._state.joints),
             poses=self._poses,
             holding=self._state.holding,
+            pick_spot=_spot(_cfg(self.config, "actions.pick_xyz", None)),
+            place_spot=_spot(_cfg(self.config, "actions.place_xyz", None)),
         )
         result = plan_intent(cmd.intent, context)
         if _is_rejection(result):
@@ -984,6 +994,60 @@ class Engine:
                 self._reject(cmd.text, "a pose needs a name", cmd.source)
             return None
         return Plan(steps=[], description=f"saved the current pose as {name!r}")
+
+    # ------------------------------------------------------------------ sequences: recording, playback
+
+    def start_recording(self, name: str, live: bool = False) -> bool:
+        """Start recording the sequence ``name``: step by step (``record_step``), or ``live`` from every move."""
+        action = "live" if live else "start"
+        return self._record(_make_intent("record", {"action": action, "sequence": name}, f"record sequence {name}"),
+                            f"record sequence {name}", "keyboard") is not None
+
+    def record_step(self) -> bool:
+        """Add the current pose to the recording as its next step."""
+        return self._record(_make_intent("record", {"action": "step"}, "add step"), "add step", "keyboard") is not None
+
+    def stop_recording(self) -> bool:
+        """Save the recording as a sequence in the pose file (it stays open if it cannot be saved)."""
+        text = "save the sequence"
+        return self._record(_make_intent("record", {"action": "stop"}, text), text, "keyboard") is not None
+
+    def cancel_recording(self) -> bool:
+        text = "cancel the recording"
+        return self._record(_make_intent("record", {"action": "cancel"}, text), text, "keyboard") is not None
+
+    def play_sequence(self, name: str, loops: int = 1) -> asyncio.Future[bool]:
+        """Play a saved sequence ``loops`` times (0: until stopped) at the current speed; a key action."""
+        return self._key_intent(f"play sequence {name}", "play_sequence", {"sequence": name, "loops": int(loops)})
+
+    def _record(self, intent: Any, text: str, source: str) -> Plan | None:
+        """A ``record`` intent: act on the recording now and hand back an empty plan (nothing moves),
+        or refuse with the reason (None)."""
+        assert self._recording is not None
+        action = str(intent.slots.get("action"))
+        joints = list(self._state.joints)
+        try:
+            if action in ("start", "live"):
+                recording = self._recording.start(str(intent.slots.get("sequence", "")), action == "live", joints)
+                description = f"recording sequence {recording.name}" + (" live" if recording.live else "")
+            elif action == "step":
+                recording = self._recording.add_step(joints)
+                description = f"step {recording.step_count} of {recording.name}"
+            elif action == "stop":
+                name, count = self._recording.save()
+                description = f"saved sequence {name} with {count} steps"
+            elif action == "cancel":
+                recording = self._recording.cancel()
+                description = f"recording {recording.name} thrown away"
+            else:
+                raise RecordingError(f"record can start, live, step, stop or cancel, not {action!r}")
+        except UserError as err:  # RecordingError, or the store refusing a name or a step
+            self._reject(text, str(err), source)
+            return None
+        self._state.recording = self._recording.view()
+        self.emit("recording", action=action, description=description, recording=self._state.recording)
+        self._publish_state()
+        return Plan(steps=[], description=description)
 
     def _record_plan(self, plan: Any) -> None:
         every = plan.all_steps() if hasattr(plan, "all_steps") else _plan_steps(plan)
@@ -1036,6 +1100,8 @@ class Engine:
             self._update_tip(pulses_known=True)
         self._apply_plan_effects(plan, completed)
         self._publish_state(now=True)
+        if not completed and plan.loop_steps and not self._state.estopped and refused is None:
+            return True  # "loop until stopped" ends with a stop: that is its normal end, not a failure
         if not completed:
             self._reject(cmd.text, "interrupted before the motion finished", cmd.source)
         return completed
@@ -1053,6 +1119,8 @@ class Engine:
             self._motion_source = None
             self._state.moving = False
             self._state.progress = None
+            if self._recording is not None and self._recording.sample(self._state.joints):
+                self._state.recording = self._recording.view()  # a live recording takes the motion's end
 
     async def _settle_wire(self) -> None:
         """After a motion: wait for the link to write what it was asked, then show exactly the wire's pulses.
@@ -1098,7 +1166,13 @@ class Engine:
         else:
             return
         self._state.progress = {"label": str(label), "fraction": float(fraction)}
-        self.emit("progress", label=str(label), fraction=round(float(fraction), 4))
+        detail = {}
+        if len(args) == 1:  # the executor's Progress: which step of how many, which pass of a loop
+            p = args[0]
+            if hasattr(p, "step_index"):
+                detail = {"step": p.step_index + 1, "steps": p.step_count, "loop": p.loop}
+        self._state.progress.update(detail)
+        self.emit("progress", label=str(label), fraction=round(float(fraction), 4), **detail)
 
     def _on_frame(self, pulses_by_channel: list[int], joints: Any = None) -> None:
         """Every setpoint handed to the link, as sent: the `frame` event and the commanded joints
@@ -1325,6 +1399,7 @@ class Engine:
             estopped=s.estopped,
             holding=s.holding,
             speed_percent=s.speed_percent,
+            recording=s.recording,
         )
 
 
@@ -1404,6 +1479,10 @@ def _final_joints(plan: Any) -> list[float] | None:
         if traj is not None and len(traj.joints):
             return [float(v) for v in traj.joints[-1]]
     return None
+
+
+def _spot(xyz: Any) -> tuple[float, float, float] | None:
+    return tuple(float(v) for v in xyz) if xyz else None  # type: ignore[return-value]
 
 
 def _make_intent(name: str, slots: dict[str, Any], text: str) -> intents.Intent:

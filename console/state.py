@@ -73,6 +73,7 @@ class ArmState:
     last_plan: dict[str, Any] | None = None  # {"description", "steps"}
     progress: dict[str, Any] | None = None  # {"label", "fraction"} of the motion in progress
     pending_confirmation: dict[str, Any] | None = None  # {"reason", "timeout_s"}
+    recording: dict[str, Any] | None = None  # {"name", "steps", "live"} while a sequence is being recorded
 
     estopped: bool = False
     moving: bool = False
@@ -114,5 +115,6 @@ class ArmState:
             "moving": self.moving,
             "speed_percent": self.speed_percent,
             "holding": self.holding,
+            "recording": self.recording,
             "errors": list(self.errors),
         }

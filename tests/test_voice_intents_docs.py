@@ -18,7 +18,7 @@ ROWS = [row for row in TABLE_ROW.findall(DOC) if row[0] != "sentence"]  # skip t
 
 def test_the_doc_has_examples_of_every_family() -> None:
     assert len(ROWS) >= 80
-    assert len({name for _, name, _ in ROWS}) == 15
+    assert len({name for _, name, _ in ROWS}) == len({rule.intent for rule in load_grammar().rules})
 
 
 @pytest.mark.parametrize(("sentence", "name", "slots"), ROWS)

@@ -70,11 +70,11 @@ CANONICAL_SLOTS: dict[str, tuple[frozenset[str], ...]] = {
     for name, shapes in {
         "jog": [("joint", "direction", "degrees")],
         "move": [("direction", "mm")],
-        "move_to": [("x", "y", "z")],
+        "move_to": [("x", "y", "z"), ("x", "y", "z", "pitch")],
         "gripper": [("action",)],
         "goto_pose": [("pose",)],
         "save_pose": [("pose",)],
-        "action": [("name",)],
+        "action": [("name",), ("name", "from_pose", "to_pose")],
         "speed": [("percent",), ("change",)],
         "stop": [()],
         "emergency_stop": [()],
@@ -83,6 +83,8 @@ CANONICAL_SLOTS: dict[str, tuple[frozenset[str], ...]] = {
         "status": [()],
         "confirm": [()],
         "cancel": [()],
+        "record": [("action", "sequence"), ("action",)],
+        "play_sequence": [("sequence", "loops")],
     }.items()
 }
 
@@ -93,16 +95,21 @@ CLOSED_VALUES: dict[tuple[str, str], tuple[str, ...]] = {
     ("gripper", "action"): ("open", "close"),
     ("speed", "change"): ("faster", "slower"),
     ("listen", "state"): ("on", "off"),
+    ("record", "action"): ("start", "live", "step", "stop", "cancel"),
 }
 
 NUMERIC_SLOTS: dict[str, tuple[str, ...]] = {
-    "jog": ("degrees",), "move": ("mm",), "move_to": ("x", "y", "z"), "speed": ("percent",),
+    "jog": ("degrees",), "move": ("mm",), "move_to": ("x", "y", "z", "pitch"), "speed": ("percent",),
+    "play_sequence": ("loops",),
 }
-TEXT_SLOTS: dict[str, tuple[str, ...]] = {"goto_pose": ("pose",), "save_pose": ("pose",), "action": ("name",)}
+TEXT_SLOTS: dict[str, tuple[str, ...]] = {
+    "goto_pose": ("pose",), "save_pose": ("pose",), "action": ("name", "from_pose", "to_pose"),
+    "record": ("sequence",), "play_sequence": ("sequence",),
+}
 
 #: The order slots are listed in (JSON output, readable lines); others follow in template order.
-SLOT_ORDER = ("joint", "direction", "degrees", "mm", "x", "y", "z", "action", "pose", "name", "percent",
-              "change", "state")
+SLOT_ORDER = ("joint", "direction", "degrees", "mm", "x", "y", "z", "pitch", "action", "pose", "name",
+              "from_pose", "to_pose", "sequence", "loops", "percent", "change", "state")
 
 BUILTIN_FILE = "commands.toml"
 NUMBER_LIMIT = 999  # recognizer grammars spell out every number in a range; keep them small
