@@ -84,6 +84,9 @@ class Tmux:
 
     def kill(self) -> None:
         subprocess.run([self.tmux, "-L", self.socket, "kill-server"], capture_output=True)
+        # tmux leaves the socket file behind; it is ours, remove it
+        folder = Path(os.environ.get("TMUX_TMPDIR", "/tmp")) / f"tmux-{os.getuid()}"
+        (folder / self.socket).unlink(missing_ok=True)
 
 
 def descendants(pid: int) -> list[int]:
