@@ -388,9 +388,22 @@ SAY_CASES = [
 ]
 
 
+LISTEN_SAY_CASES = [("start listening", "on"), ("stop listening", "off")]
+
+
+@pytest.fixture(scope="module")
+def said(home) -> dict[str, subprocess.CompletedProcess]:
+    """Every `say` sentence below, run a few at a time (each is a separate process start)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    texts = [case[0] for case in SAY_CASES] + [case[0] for case in LISTEN_SAY_CASES]
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        return dict(zip(texts, pool.map(lambda text: cli(home, "say", text, "--json"), texts)))
+
+
 @pytest.mark.parametrize("text, name, slots", SAY_CASES, ids=[c[0] for c in SAY_CASES])
-def test_say_gives_the_canonical_intent_and_slots(home, text, name, slots):
-    proc = cli(home, "say", text, "--json")
+def test_say_gives_the_canonical_intent_and_slots(said, text, name, slots):
+    proc = said[text]
     assert proc.returncode == 0, proc.stderr
     out = one_json_object(proc)
     assert out["type"] == "intent"
@@ -399,10 +412,10 @@ def test_say_gives_the_canonical_intent_and_slots(home, text, name, slots):
     assert is_number(out["confidence"]) and 0 <= out["confidence"] <= 1
 
 
-@pytest.mark.parametrize("text, state", [("start listening", "on"), ("stop listening", "off")])
-def test_say_listen_intent_carries_on_or_off(home, text, state):
+@pytest.mark.parametrize("text, state", LISTEN_SAY_CASES)
+def test_say_listen_intent_carries_on_or_off(said, text, state):
     """The issue names the slot values (on | off) but not the slot's key."""
-    out = one_json_object(cli(home, "say", text, "--json"))
+    out = one_json_object(said[text])
     assert out["type"] == "intent" and out["name"] == "listen", out
     assert list(out["slots"].values()) == [state], out
 
@@ -905,8 +918,9 @@ def test_make_run_shows_the_demo_chain_and_a_closed_terminal_stops_it(home, arms
             time.sleep(1)
             family = list(dict.fromkeys([*family, pane, *children_of(pane)]))
             screen = _tmux(socket, "capture-pane", "-p", "-t", "arm").stdout
-            decided = len(re.findall(LOG_DECISION, screen))
-            if decided >= len(clips) or not alive(pane):  # every recording has been decided
+            decisions = [m.group(1) for m in re.finditer(LOG_DECISION, screen)]
+            enough = decisions.count("intent") > len(clips) / 2 and re.search(r"\b\d+\.\d\d plan: ", screen)
+            if enough or len(decisions) >= len(clips) or not alive(pane):
                 break
         assert any("armsim" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")
                    for p in family if alive(p)), f"no simulated arm running under `make run`:\n{screen}"
