@@ -39,12 +39,13 @@ from console.arm.model import ArmModel
 from console.arm.planner import Plan, PlanContext, apply_speed
 from console.arm.planner import plan as plan_intent
 from console.arm.poses import PoseStore, default_path
+from console.config import Config
 from console.engine_jog import JogTracker, TipTracker
 from console.engine_recording import RecordingError, SequenceRecording
 from console.errors import UserError
 from console.events import Event, EventBus
-from console.execution import Executor
-from console.link.serial_link import ArmLink
+from console.execution import Executor, Progress
+from console.link.serial_link import ArmLink, LinkEvent
 from console.link.virtual import start_sim
 from console.state import JOINTS, ArmState, TipState
 from console.voice import intents
@@ -92,16 +93,6 @@ class _Pending:
     timeout_s: float
 
 
-def _cfg(config: Any, dotted: str, default: Any) -> Any:
-    """Read ``config.a.b`` tolerating a missing section/key, so the engine runs on any config age."""
-    node = config
-    for part in dotted.split("."):
-        if node is None:
-            return default
-        node = node.get(part) if isinstance(node, dict) else getattr(node, part, None)
-    return default if node is None else node
-
-
 class Engine:
     """The orchestrator. Create it, ``subscribe`` listeners, ``await start()``, act, ``await stop()``.
 
@@ -113,7 +104,7 @@ class Engine:
 
     def __init__(
         self,
-        config: Any = None,
+        config: Config | None = None,
         *,
         port: str | None = None,
         sim: bool | None = None,
@@ -123,16 +114,17 @@ class Engine:
         interactive: bool = True,
         sim_options: dict[str, Any] | None = None,
     ) -> None:
-        if config is None:
-            config = _default_config()
-        self.config = config
-        self.port = port or _cfg(config, "link.port", None) or None
+        self.config = config if config is not None else Config()
+        self.port = port or self.config.link.port or None
         self.sim = (self.port is None) if sim is None else bool(sim)
         if self.sim and port is None:
             self.port = None
         self.wav_files = tuple(Path(p) for p in wav_files)
         self.script = Path(script) if script else None
-        self._listen_mode = listen if listen is not None else str(_cfg(config, "voice.listen", "off"))
+        # None: the config's [voice] listen ("on" by default). The TUI passes None (a console at a desk
+        # listens); headless runs pass "off" unless --listen says otherwise (a script on a server must not
+        # open a microphone or obey room noise). See docs/engine.md.
+        self._listen_mode = listen if listen is not None else self.config.voice.listen
         self._sim_options = dict(sim_options or {})  # e.g. {"debug": True}: tests read armsim's own pulses
         self._interactive = interactive  # False in headless runs: no spoken replies on "auto"
         self._bus = EventBus()
@@ -232,7 +224,7 @@ class Engine:
         if self._voice is not None:
             await self._voice.close()
             self._voice = None
-        await self._close_link(limp=bool(_cfg(self.config, "link.limp_on_exit", False)))
+        await self._close_link(limp=self.config.link.limp_on_exit)
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
@@ -247,20 +239,20 @@ class Engine:
     def _build_core(self) -> None:
         """The pure parts: arm model, limits, grammar, pose store. A broken grammar or pose file is reported
         and the engine goes on (keys still work)."""
-        self.model = ArmModel.from_config(self.config) if self.config is not None else ArmModel.lynx6()
+        self.model = ArmModel.from_config(self.config)
         home = tuple(float(v) for v in self.model.home)
         self._state.joints = home
         self._state.targets = home
-        self._state.speed_percent = int(round(float(_cfg(self.config, "motion.speed_percent", 50))))
+        self._state.speed_percent = int(round(self.config.motion.speed_percent))
         self._update_tip()
         self.limits = self._make_limits()
         try:
-            extra = [Path(p) for p in _cfg(self.config, "voice.grammar_files", ()) or ()]
+            extra = [Path(p) for p in self.config.voice.grammar_files]
             self.grammar = load_grammar(extra)
         except Exception as err:  # noqa: BLE001 - a bad grammar file: keys still work, commands are refused
             self.grammar = None
             self._fail(f"the command grammar is unavailable: {err}")
-        self._poses = PoseStore(default_path(_cfg(self.config, "poses.file", "") or None), self.model)
+        self._poses = PoseStore(default_path(self.config.poses.file or None), self.model)
         try:
             self._poses.load()
         except UserError as err:  # PoseFileError: the broken file was moved aside; say so
@@ -269,9 +261,7 @@ class Engine:
 
     def _make_limits(self) -> motion.MotionLimits:
         scale = max(0.01, min(1.0, self._state.speed_percent / 100.0))
-        section = _cfg(self.config, "motion", None)
-        limits = motion.MotionLimits.from_config(section) if section is not None else motion.MotionLimits()
-        return limits.with_scale(scale)
+        return motion.MotionLimits.from_config(self.config.motion).with_scale(scale)
 
     def _start_speaker(self) -> None:
         """Spoken replies (console.voice.speech_out): never in headless runs; the Speaker decides the rest
@@ -316,7 +306,7 @@ class Engine:
                 self._fail("no serial port configured: pass --port PORT or use the simulated arm (--sim)")
                 return False
             try:
-                baud = _cfg(self.config, "link.baud", None)
+                baud = self.config.link.baud
                 self._sim_arm = await asyncio.to_thread(start_sim, None, baud, **self._sim_options)
             except Exception as err:  # noqa: BLE001 - UserError or a missing build: tell the operator
                 self._fail(f"cannot start the simulated arm: {err}")
@@ -334,7 +324,7 @@ class Engine:
         self._link_task = asyncio.create_task(self._link.run(), name="engine-link")
         self._tapped = _TappedLink(self._link, self._on_frame)
         self._executor = self._make_executor()
-        await self._wait_link_up(float(_cfg(self.config, "link.connect_timeout_s", 5.0)))
+        await self._wait_link_up(self.config.link.connect_timeout_s)
         if self._link_task.done():  # the port could not be opened at all (the reason is an `error` event)
             await self._close_link(limp=False)
             self._poll_link(force=True)
@@ -363,7 +353,7 @@ class Engine:
             status = await self._link.request_status(timeout=1.0)
         except Exception:  # noqa: BLE001 - no status: keep the assumed home pose
             return
-        pulses = list(getattr(status, "pulses", ()) or ())
+        pulses = list(status.pulses)
         if len(pulses) != len(JOINTS) or not all(pulses):
             return
         joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
@@ -408,12 +398,8 @@ class Engine:
                 with contextlib.suppress(Exception):
                     link.limp()
             await asyncio.sleep(0.1)  # let the stop/limp frames reach the wire before the port closes
-            closer = getattr(link, "close", None)
-            if closer is not None:
-                with contextlib.suppress(Exception):
-                    result = closer()
-                    if asyncio.iscoroutine(result):
-                        await result
+            with contextlib.suppress(Exception):
+                await link.close()
         if task is not None:
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -434,17 +420,15 @@ class Engine:
     def _link_state(self) -> str:
         if self._link is None:
             return "disconnected"
-        state = getattr(self._link, "state", None)
-        name = getattr(state, "value", None) or getattr(state, "name", None) or str(state)
-        return str(name).lower()
+        return self._link.state.value
 
-    def _on_link_event(self, event: Any) -> None:
+    def _on_link_event(self, event: LinkEvent) -> None:
         """ArmLink's callback (a LinkEvent: state, status, confirmed, fault): faults are logged, all resample."""
         if self._loop is None or self._loop.is_closed():
             return
         with contextlib.suppress(RuntimeError):
-            if getattr(event, "type", None) == "fault":
-                self._loop.call_soon_threadsafe(self._on_link_fault, dict(getattr(event, "data", {})))
+            if event.type == "fault":
+                self._loop.call_soon_threadsafe(self._on_link_fault, dict(event.data))
             self._loop.call_soon_threadsafe(self._poll_link)
 
     def _on_link_fault(self, data: dict[str, Any]) -> None:
@@ -465,14 +449,14 @@ class Engine:
         info = self._state.link
         was_up = info.up
         info.state = self._link_state()
-        stats = _as_dict(getattr(self._link, "stats", None)) if self._link is not None else {}
+        stats = self._link.stats.to_dict() if self._link is not None else {}
         info.stats = stats
         history = stats.get("rtt_history_ms")
         if isinstance(history, list):
             info.rtt_ms.clear()
             info.rtt_ms.extend(float(v) for v in history[-info.rtt_ms.maxlen :] if v is not None)
-        status = getattr(self._link, "last_status", None) if self._link is not None else None
-        info.last_status = _as_dict(status) if status is not None else None
+        status = self._link.last_status if self._link is not None else None
+        info.last_status = status.to_json() if status is not None else None
         now = time.monotonic()
         changed = info.state != self._last_link_view[0] if self._last_link_view else True
         if force or changed or now - self._last_link_event_t >= LINK_EVENT_PERIOD_S:
@@ -503,11 +487,12 @@ class Engine:
             done.set_result(True)
             return done
         result = self._parse(text, 1.0 if confidence is None else float(confidence))
-        if word == "stop" and getattr(result, "name", None) != "stop" and (self._state.moving or not self._queue_empty()):
+        understood = isinstance(result, intents.Intent)
+        if word == "stop" and not (understood and result.name == "stop") and (self._state.moving or not self._queue_empty()):
             # A stop word anywhere halts, whatever the rest means ("stop listening", or not understood).
             self.halt(source)
-        if result is None or _is_rejection(result):
-            reason = getattr(result, "reason", "the command parser is not available")
+        if not isinstance(result, intents.Intent):
+            reason = result.reason if result is not None else "the command parser is not available"
             self._reject(text, reason, source)
             done.set_result(False)
             return done
@@ -515,7 +500,7 @@ class Engine:
         self._state.last_intent = {
             "name": intent.name,
             "slots": dict(intent.slots),
-            "confidence": float(getattr(intent, "confidence", 1.0)),
+            "confidence": float(intent.confidence),
             "source": source,
             "text": text,
         }
@@ -845,7 +830,7 @@ class Engine:
     def _speak_speed(self, intent: Any, source: str, text: str) -> bool:
         """A spoken speed change: the planner's ladder (faster/slower) and bounds, then set_speed."""
         result = apply_speed(self.limits, intent)
-        if _is_rejection(result):
+        if isinstance(result, intents.Rejection):
             self._reject(text, result.reason, source)
             return False
         limits, reply = result
@@ -887,7 +872,7 @@ class Engine:
             raise Refused("; ".join(problems))
 
     def _frame_s(self) -> float:
-        return 1.0 / float(_cfg(self.config, "link.stream_hz", 50))
+        return 1.0 / self.config.link.stream_hz
 
     # ------------------------------------------------------------------ running commands
 
@@ -946,18 +931,16 @@ class Engine:
         if refusal:
             self._reject(cmd.text, refusal, cmd.source)
             return False
-        plan = cmd.intent if _is_plan(cmd.intent) else self._plan(cmd)
+        plan = self._plan(cmd)
         if plan is None:
             return False
-        if not _plan_steps(plan):
+        if not plan.steps:
             # A plan with nothing to move (e.g. a pose saved by voice) is done once planned.
             self._record_plan(plan)
             return True
         self._record_plan(plan)
-        question = getattr(plan, "needs_confirmation", None)
-        if question:
-            reason = question if isinstance(question, str) else plan.description
-            if not await self._ask(reason):
+        if plan.needs_confirmation:
+            if not await self._ask(plan.needs_confirmation):
                 self._reject(cmd.text, "not confirmed", cmd.source)  # no, cancel, a key, or no answer in time
                 return False
             refusal = self._motion_refusal()
@@ -977,11 +960,11 @@ class Engine:
             current_joints=list(self._state.joints),
             poses=self._poses,
             holding=self._state.holding,
-            pick_spot=_spot(_cfg(self.config, "actions.pick_xyz", None)),
-            place_spot=_spot(_cfg(self.config, "actions.place_xyz", None)),
+            pick_spot=_spot(self.config.actions.pick_xyz),
+            place_spot=_spot(self.config.actions.place_xyz),
         )
         result = plan_intent(cmd.intent, context)
-        if _is_rejection(result):
+        if isinstance(result, intents.Rejection):
             self._reject(cmd.text, result.reason, cmd.source)
             return None
         return result
@@ -1050,8 +1033,7 @@ class Engine:
         return Plan(steps=[], description=description)
 
     def _record_plan(self, plan: Any) -> None:
-        every = plan.all_steps() if hasattr(plan, "all_steps") else _plan_steps(plan)
-        steps = [getattr(s, "label", str(s)) for s in every]
+        steps = [step.label for step in plan.all_steps()]
         self._state.last_plan = {"description": plan.description, "steps": steps}
         self.emit("plan", description=plan.description, steps=steps)
         self._say(plan.description)
@@ -1131,11 +1113,9 @@ class Engine:
         link = self._link
         if link is None:
             return
-        waiter = getattr(link, "wait_idle", None)
-        if waiter is not None:
-            with contextlib.suppress(Exception):
-                await waiter(timeout=0.5)
-        wire = getattr(link, "wire_pulses", None)
+        with contextlib.suppress(Exception):  # a timeout: show what was written so far
+            await link.wait_idle(timeout=0.5)
+        wire = link.wire_pulses
         if wire:
             self._state.pulses_us = servo.pulses_by_joint(self.model, list(wire))
 
@@ -1147,32 +1127,18 @@ class Engine:
             with contextlib.suppress(Exception):
                 self._executor.stop()
             return False
-        if result is False or getattr(result, "completed", True) is False:
-            return False
-        return not (self._state.estopped or getattr(self._executor, "stopped", False))
+        return result and not (self._state.estopped or self._executor.stopped)
 
-    def _apply_plan_effects(self, plan: Any, completed: bool) -> None:
-        holding = getattr(plan, "holding_after", None)
-        if completed and holding is not None:
-            self._state.holding = bool(holding)
+    def _apply_plan_effects(self, plan: Plan, completed: bool) -> None:
+        if completed and plan.holding_after is not None:
+            self._state.holding = plan.holding_after
 
-    def _on_progress(self, *args: Any) -> None:
-        """Executor progress: (label, fraction) or one object with those attributes."""
-        if len(args) >= 2:
-            label, fraction = args[0], args[1]
-        elif args:
-            label = getattr(args[0], "label", str(args[0]))
-            fraction = getattr(args[0], "fraction", 0.0)
-        else:
-            return
-        self._state.progress = {"label": str(label), "fraction": float(fraction)}
-        detail = {}
-        if len(args) == 1:  # the executor's Progress: which step of how many, which pass of a loop
-            p = args[0]
-            if hasattr(p, "step_index"):
-                detail = {"step": p.step_index + 1, "steps": p.step_count, "loop": p.loop}
-        self._state.progress.update(detail)
-        self.emit("progress", label=str(label), fraction=round(float(fraction), 4), **detail)
+    def _on_progress(self, progress: Progress) -> None:
+        """Executor progress: the label, the fraction of the pass, which step of how many, which loop pass."""
+        view = {"label": progress.label, "fraction": round(progress.fraction, 4), "step": progress.step_index + 1,
+                "steps": progress.step_count, "loop": progress.loop}
+        self._state.progress = view
+        self.emit("progress", **view)
 
     def _on_frame(self, pulses_by_channel: list[int], joints: Any = None) -> None:
         """Every setpoint handed to the link, as sent: the `frame` event and the commanded joints
@@ -1292,7 +1258,7 @@ class Engine:
         if rejected is not None:
             self._reject(text, f"not recognized as a command ({rejected})", "voice")
             return
-        floor = float(_cfg(self.config, "voice.min_confidence", 0.0))
+        floor = self.config.voice.min_confidence
         if text.strip() and confidence < floor:
             self._reject(text, f"heard with confidence {confidence:.2f}, below [voice] min_confidence {floor:.2f}", "voice")
             return
@@ -1425,64 +1391,24 @@ class _TappedLink:
         return getattr(self._link, name)
 
 
-def _make_link(url: str, config: Any, on_event: Callable[..., None]) -> ArmLink:
+def _make_link(url: str, config: Config, on_event: Callable[..., None]) -> ArmLink:
     """ArmLink from the config's [link] section: its watchdog_ms arms the firmware watchdog at connect."""
-    section = _cfg(config, "link", None)
-    if section is not None:
-        return ArmLink.from_config(section, url=url, on_event=on_event)
-    return ArmLink(url, on_event=on_event)
+    return ArmLink.from_config(config.link, url=url, on_event=on_event)
 
 
-def _default_config() -> Any:
-    from console.config import load_config
-
-    return load_config()
-
-
-def _as_dict(obj: Any) -> dict[str, Any]:
-    import dataclasses
-
-    if obj is None:
-        return {}
-    if isinstance(obj, dict):
-        return dict(obj)
-    if hasattr(obj, "to_dict"):
-        return dict(obj.to_dict())
-    if hasattr(obj, "to_json"):
-        return dict(obj.to_json())
-    if hasattr(obj, "snapshot"):
-        return dict(obj.snapshot())
-    if dataclasses.is_dataclass(obj):
-        return {k: v for k, v in dataclasses.asdict(obj).items()}
-    return {k: v for k, v in vars(obj).items() if not k.startswith("_")}
-
-
-def _is_rejection(result: Any) -> bool:
-    return isinstance(result, intents.Rejection)
-
-
-def _is_plan(obj: Any) -> bool:
-    return hasattr(obj, "steps") and hasattr(obj, "description")
-
-
-def _plan_steps(plan: Any) -> list[Any]:
-    return list(getattr(plan, "steps", []) or [])
-
-
-def _final_joints(plan: Any) -> list[float] | None:
+def _final_joints(plan: Plan) -> list[float] | None:
     """Where the plan ends (None for a plan that loops until stopped: it has no end)."""
-    if getattr(plan, "loop_steps", None):
+    if plan.loop_steps:
         return None
-    steps = _plan_steps(plan)
-    for step in reversed(steps):
-        traj = getattr(step, "trajectory", None)
-        if traj is not None and len(traj.joints):
-            return [float(v) for v in traj.joints[-1]]
+    for step in reversed(plan.steps):
+        if len(step.trajectory.joints):
+            return [float(v) for v in step.trajectory.joints[-1]]
     return None
 
 
-def _spot(xyz: Any) -> tuple[float, float, float] | None:
-    return tuple(float(v) for v in xyz) if xyz else None  # type: ignore[return-value]
+def _spot(xyz: list[float]) -> tuple[float, float, float]:
+    x, y, z = xyz  # the config checks there are three
+    return float(x), float(y), float(z)
 
 
 def _make_intent(name: str, slots: dict[str, Any], text: str) -> intents.Intent:

@@ -82,16 +82,15 @@ class VoicePipeline:
 
     async def open(self) -> None:
         """Start the recognizer process (it loads the model: up to seconds) and the two pipe threads."""
-        from console.engine import _cfg
         from console.engine_recognizer import RecognizerProcess
 
         self._loop = asyncio.get_running_loop()
-        config = self.engine.config
-        backend = str(_cfg(config, "voice.backend", "pocketsphinx"))
-        model_path = _cfg(config, "voice.model", None) or None
+        voice = self.engine.config.voice
+        backend = voice.backend
+        model_path = voice.model or None
         if self.engine.grammar is None:
             raise RuntimeError("the command grammar is not available")
-        files = [str(p) for p in _cfg(config, "voice.grammar_files", ()) or ()]
+        files = [str(p) for p in voice.grammar_files]
         process = RecognizerProcess(backend, files, str(model_path) if model_path else None)
         await asyncio.to_thread(process.start)
         self._process, self.backend = process, backend
@@ -124,10 +123,9 @@ class VoicePipeline:
         is no usable device (the first block is awaited here, not in the background, so the caller knows)."""
         if self._mic_task is not None and not self._mic_task.done():
             return
-        from console.engine import _cfg
         from console.voice.audio import MicrophoneSource
 
-        device = _cfg(self.engine.config, "voice.device", None)
+        device = self.engine.config.voice.device
         mic = MicrophoneSource(device if device not in ("", "default", None) else None)
         blocks = mic.blocks().__aiter__()
         try:
