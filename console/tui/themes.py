@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import tomllib
 from pathlib import Path
 
@@ -22,7 +23,19 @@ from textual.theme import Theme
 
 from console.errors import ConfigError
 
-THEMES_DIR = Path(__file__).resolve().parents[2] / "themes"
+def _bundled_themes_dir() -> Path:
+    """``themes/`` of a source checkout (and editable install), else where a wheel install put it.
+
+    The product's layout keeps ``themes/`` at the top of the repository, outside the package, so a regular
+    install ships it as data files under ``<prefix>/share/armconsole/themes`` (pyproject.toml).
+    """
+    checkout = Path(__file__).resolve().parents[2] / "themes"
+    if checkout.is_dir():
+        return checkout
+    return Path(sys.prefix) / "share" / "armconsole" / "themes"
+
+
+THEMES_DIR = _bundled_themes_dir()
 STYLESHEET = THEMES_DIR / "console.tcss"
 DEFAULT_THEME = "dark"
 
