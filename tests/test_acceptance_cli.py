@@ -391,12 +391,21 @@ SAY_CASES = [
 LISTEN_SAY_CASES = [("start listening", "on"), ("stop listening", "off")]
 
 
+def _readme_spoken_examples() -> list[str]:
+    """The sentences README.md's introduction quotes as spoken commands: ("open the gripper", ...)."""
+    match = re.search(r"Spoken commands \(([^)]*)\)", (REPO / "README.md").read_text())
+    return re.findall(r'"([^"]+)"', match.group(1)) if match else []
+
+
+README_SPOKEN = _readme_spoken_examples()
+
+
 @pytest.fixture(scope="module")
 def said(home) -> dict[str, subprocess.CompletedProcess]:
     """Every `say` sentence below, run a few at a time (each is a separate process start)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    texts = [case[0] for case in SAY_CASES] + [case[0] for case in LISTEN_SAY_CASES]
+    texts = [case[0] for case in SAY_CASES] + [case[0] for case in LISTEN_SAY_CASES] + README_SPOKEN
     with ThreadPoolExecutor(max_workers=3) as pool:
         return dict(zip(texts, pool.map(lambda text: cli(home, "say", text, "--json"), texts)))
 
@@ -418,6 +427,13 @@ def test_say_listen_intent_carries_on_or_off(said, text, state):
     out = one_json_object(said[text])
     assert out["type"] == "intent" and out["name"] == "listen", out
     assert list(out["slots"].values()) == [state], out
+
+
+@pytest.mark.parametrize("text", README_SPOKEN or ["<none found>"])
+def test_readme_spoken_examples_are_commands(said, text):
+    assert README_SPOKEN, "README.md's introduction should quote spoken commands"
+    out = one_json_object(said[text])
+    assert out["type"] == "intent", f"README.md calls {text!r} a spoken command; say gives {out}"
 
 
 def test_say_rejects_what_is_not_a_command(home):
