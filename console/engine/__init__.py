@@ -1,0 +1,44 @@
+"""The engine: one asyncio orchestrator that owns the console's tasks and its one ArmState.
+
+``from console.engine import Engine, ArmState, Event`` is the public face; the pieces, one idea each:
+
+| module | what it holds |
+| --- | --- |
+| ``core.py`` | ``Engine``: the facade and its life cycle, stop / e-stop / resume, keyboard actions |
+| ``link_supervisor.py`` | the arm's link: connect (starting the simulated arm), monitor, close |
+| ``jog.py`` | hold-to-jog trackers: one streamed motion toward a target that grows while a key is held |
+| ``recording.py`` | recording a sequence step by step or live |
+| ``voice.py`` | the voice pipeline: audio sources -> the recognizer process -> the engine |
+| ``recognizer_process.py`` | the recognizer's child process and its pipe protocol |
+
+The names are loaded on first use (``__getattr__`` below) rather than at import: the recognizer's child
+process is ``python -m console.engine.recognizer_process``, and importing this package must not drag the
+whole engine (planner, serial link, numpy-heavy kinematics) into that small process.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+__all__ = ["ArmState", "Engine", "Event", "Refused"]
+
+if TYPE_CHECKING:
+    from console.engine.core import Engine, Refused
+    from console.events import Event
+    from console.state import ArmState
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Engine", "Refused"):
+        from console.engine import core
+
+        return getattr(core, name)
+    if name == "Event":
+        from console.events import Event
+
+        return Event
+    if name == "ArmState":
+        from console.state import ArmState
+
+        return ArmState
+    raise AttributeError(f"module 'console.engine' has no attribute {name!r}")
