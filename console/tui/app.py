@@ -17,9 +17,7 @@ before the loop ends, which stops the motion, holds, and closes the link.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
-import signal
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
@@ -30,6 +28,7 @@ from textual.css.query import NoMatches
 from textual.screen import Screen
 
 from console.tui.commands import ConsoleCommands
+from console.tui.hangup import HangupGuard
 from console.tui.jog import Deadman, JogSteps
 from console.tui.keymap import app_bindings, keymap_from_config
 from console.tui.screens.confirm import ConfirmScreen
@@ -101,6 +100,7 @@ class ArmConsoleApp(App):
         self._dirty = True
         self._news: deque[Any] = deque(maxlen=LOG_BACKLOG)
         self._unsubscribe = None
+        self._hangup: HangupGuard | None = None
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
         self._repaint_timer: Any = None
@@ -162,13 +162,17 @@ class ArmConsoleApp(App):
         return state.link.simulated and not microphone_live
 
     def _install_hangup_handler(self) -> None:
-        """SIGHUP (terminal closed, SSH dropped) and SIGTERM end the app, which stops the engine safely."""
-        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-            loop = asyncio.get_running_loop()
-            for sig in (signal.SIGHUP, signal.SIGTERM):
-                loop.add_signal_handler(sig, self.exit)
+        """SIGHUP/SIGTERM or a terminal that stops answering: stop the arm first, then end the app."""
+        self._hangup = HangupGuard(self._stop_engine, self.exit)
+        self._hangup.install()
+
+    async def _stop_engine(self) -> None:
+        with contextlib.suppress(Exception):
+            await self.engine.stop()
 
     async def on_unmount(self) -> None:
+        if self._hangup is not None:
+            self._hangup.close()
         if self._repaint_timer is not None:
             self._repaint_timer.stop()
         if self._unsubscribe is not None:
