@@ -21,7 +21,7 @@ CLI = [sys.executable, "-m", "console"]
 def test_ports_lists_json_with_device_names():
     out = subprocess.run([*CLI, "ports", "--all", "--json"], capture_output=True, text=True, timeout=30)
     assert out.returncode == 0, out.stderr
-    ports = json.loads(out.stdout)
+    ports = json.loads(out.stdout)["ports"]  # --json is always one object, as for every command
     assert isinstance(ports, list)
     assert all(p["device"].startswith("/dev/") for p in ports)
 

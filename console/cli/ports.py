@@ -17,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="list the serial ports (to find the arm's)",
         description="List the serial ports pyserial can see, with their descriptions and USB ids.",
     )
-    parser.add_argument("--json", action="store_true", help="one JSON list on stdout")
+    parser.add_argument("--json", action="store_true", help='one JSON object on stdout: {"ports": [...]}')
     parser.add_argument("--all", action="store_true", help="include ports without a description (e.g. ttyS*)")
     parser.set_defaults(handler=run_ports)
 
@@ -47,7 +47,7 @@ def list_ports(include_all: bool = False) -> list[dict[str, str | None]]:
 def run_ports(args: argparse.Namespace) -> int:
     ports = list_ports(include_all=args.all)
     if args.json:
-        print(json.dumps(ports))
+        print(json.dumps({"ports": ports}))
         return 0
     if not ports:
         print("no serial ports found.")
