@@ -24,6 +24,14 @@ needs at least 38400 baud. Below that the executor sends *timed segments*: every
 ``move_ms`` = k frames (plus the lead), k chosen so that a segment takes at least four line times on the wire. The firmware's
 linear interpolation between segment points keeps the average speed of each segment, so no limit is exceeded.
 
+Timing off the loop: when the link offers ``stream()`` with ``direct_streaming`` (ArmLink on the binary board)
+and the executor streams (not timed segments), a pass of the plan is flattened into one array of setpoints
+and handed to the link's streamer thread, which sends each on its absolute ``time.monotonic()`` deadline
+(the clock ``loop.time()`` reads) straight to the wire: a long TUI render on the loop no longer delays frames.
+The loop only hears about frames afterwards (progress, ``send_times``, ``last_joints``), which may lag.
+A link wrapper that forwards attributes (``__getattr__``) but taps ``send_targets`` keeps the loop path until
+its class defines ``stream`` itself, so it never misses a frame it wants to see.
+
 Last gate: before the first frame, every sample of every step is checked once more against the joint limits
 and the table (vectorized: microseconds). A plan that fails is refused with ``UnsafePlan`` and nothing moves.
 """
@@ -32,6 +40,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -110,15 +119,24 @@ class Executor:
         self.late_frames = 0  # frames sent more than one frame period late (the schedule was re-anchored)
         self.send_times: list[float] = []  # loop.time() of each send of the current run (jitter figures)
         self._wake: asyncio.Future[None] | None = None
+        self._stream: Any = None  # the link's StreamHandle while a pass is being streamed
 
     @property
     def streaming(self) -> bool:
         """True when one setpoint goes out per frame; False when sending timed segments (slow links)."""
         return self.segment_s <= self.frame_s + 1e-9
 
+    @property
+    def threaded(self) -> bool:
+        """Setpoints are timed by the link's streamer thread rather than by the event loop."""
+        return (self.streaming and callable(getattr(type(self.link), "stream", None))
+                and bool(getattr(self.link, "direct_streaming", False)))
+
     def stop(self) -> None:
         """Halt now: no further setpoint from this executor, the link's stop jumps its queue."""
         self.stopped = True
+        if self._stream is not None:
+            self._stream.cancel()
         self.link.stop()
         if self._wake is not None and not self._wake.done():
             self._wake.set_result(None)
@@ -138,6 +156,8 @@ class Executor:
         count = len(plan.steps) + len(plan.loop_steps)
         clock = _Clock(loop.time(), self.frame_s)
         try:
+            if self.threaded:
+                return await self._run_threaded(plan, count, clock, on_progress)
             if not await self._play(plan.steps, 0, count, 0, stride, clock, on_progress, first=True):
                 return False
             passes = 0
@@ -152,6 +172,7 @@ class Executor:
         finally:
             self.running = False
             self._wake = None
+            self._stream = None
 
     # ------------------------------------------------------------------------------------------ internals
 
@@ -228,6 +249,56 @@ class Executor:
             done_before += traj.duration
         return True
 
+    async def _run_threaded(self, plan: Plan, count: int, clock: _Clock,
+                            on_progress: ProgressCallback | None) -> bool:
+        """Each pass (the steps, then every loop pass) goes to the link's streamer thread as one array."""
+        start = time.monotonic()
+        passes = [(plan.steps, 0, 0, True)]
+        loop_pass = 0
+        while passes:
+            steps, offset, loop_pass, first = passes.pop()
+            frames = _flatten(self.model, steps, first, self.frame_s, self.lead_frames)
+            end = await self._stream_pass(frames, start, offset, count, loop_pass, clock, on_progress)
+            if end is None:
+                return False
+            start = end
+            if plan.loop_steps:
+                passes.append((plan.loop_steps, len(plan.steps), loop_pass + 1, False))
+        await self._sleep_until(clock.last_send + clock.last_move_s)
+        return not self.stopped
+
+    async def _stream_pass(self, frames: _Frames, start: float, offset: int, count: int, loop_pass: int,
+                           clock: _Clock, on_progress: ProgressCallback | None) -> float | None:
+        """Stream one pass; the (shifted) time its last frame was due, or None when stopped."""
+        if len(frames.pulses) == 0:
+            for n in range(frames.step_count):  # zero moves only: nothing to send, still report each step
+                if on_progress is not None:
+                    on_progress(frames.progress(self.model, n, None, offset, count, loop_pass))
+            return start + frames.duration
+        last_report = [-1e9]
+
+        def on_frame(i: int, pulses: tuple[int, ...], sent_at: float) -> None:
+            self.frames_sent += 1
+            self.send_times.append(sent_at)
+            self.last_joints = frames.joints[i].copy()
+            clock.last_send, clock.last_move_s = sent_at, frames.move_ms[i] / 1000
+            if on_progress is not None and (frames.edge[i] or sent_at - last_report[0] >= PROGRESS_PERIOD_S):
+                last_report[0] = sent_at
+                on_progress(frames.progress(self.model, int(frames.step[i]), i, offset, count, loop_pass))
+
+        if self.stopped:
+            return None
+        handle = self.link.stream(frames.pulses, self.frame_s, frames.move_ms, on_frame,
+                                  times_s=frames.times, start_at=start)
+        self._stream = handle
+        completed = await handle.wait()
+        self.late_frames += handle.late_frames
+        if handle.error is not None and not self.stopped:
+            raise handle.error
+        if self.stopped or not completed:
+            return None
+        return start + handle.shift_s + frames.duration
+
     async def _sleep_until(self, deadline: float) -> None:
         loop = asyncio.get_running_loop()
         if deadline <= loop.time() or self.stopped:
@@ -254,6 +325,67 @@ class _Clock:
         self.frame_s = frame_s
         self.last_send = start
         self.last_move_s = 0.0
+
+
+@dataclass
+class _Frames:
+    """One pass of a plan as the streamer sends it: a row per setpoint, and what progress needs to know."""
+
+    pulses: np.ndarray  # (frames, 6) us by channel
+    times: np.ndarray  # (frames,) s from the pass's start
+    move_ms: np.ndarray  # (frames,) int
+    joints: np.ndarray  # (frames, 6) degrees
+    step: np.ndarray  # (frames,) index of the step within the pass
+    sample: np.ndarray  # (frames,) index of the sample within its step
+    edge: np.ndarray  # (frames,) bool: first or last setpoint of its step (always reported)
+    steps: Sequence[PlanStep]
+    step_starts: np.ndarray  # (steps,) s from the pass's start
+    duration: float
+
+    @property
+    def step_count(self) -> int:
+        return len(self.steps)
+
+    def progress(self, model: ArmModel, n: int, i: int | None, offset: int, count: int, loop_pass: int) -> Progress:
+        step = self.steps[n]
+        traj = step.trajectory
+        k = len(traj) - 1 if i is None else int(self.sample[i])
+        step_fraction = traj.times[k] / traj.duration if traj.duration > 0 else 1.0
+        total = self.duration
+        fraction = (self.step_starts[n] + traj.times[k]) / total if total > 0 else (n + 1) / len(self.steps)
+        pulses = servo.joints_to_pulses(model, traj.joints[k])
+        return Progress(step.label, offset + n, count, float(step_fraction), float(min(1.0, fraction)), loop_pass,
+                        tuple(float(v) for v in traj.joints[k]), tuple(pulses))
+
+
+def _flatten(model: ArmModel, steps: Sequence[PlanStep], first: bool, frame_s: float, lead_frames: int) -> _Frames:
+    """The setpoints of one pass, as ``_play`` would send them: sample 0 of later steps is not sent again."""
+    pulses, times, moves, joints, step_of, sample_of, edge = [], [], [], [], [], [], []
+    starts, t0 = [], 0.0
+    prev_t: float | None = None if first else 0.0  # a loop pass continues from the previous pass's goal
+    for n, step in enumerate(steps):
+        traj = step.trajectory
+        starts.append(t0)
+        indices = list(range(0 if (first and n == 0) else 1, len(traj)))
+        for k in indices:
+            t = t0 + float(traj.times[k])
+            interval = frame_s if prev_t is None else max(t - prev_t, 0.001)
+            moves.append(int(round((interval + (lead_frames - 1) * frame_s) * 1000)))
+            times.append(t)
+            joints.append(traj.joints[k])
+            step_of.append(n)
+            sample_of.append(k)
+            edge.append(k == indices[0] or k == len(traj) - 1)
+            prev_t = t
+        t0 += traj.duration
+    if joints:
+        q = np.array(joints, dtype=float)
+        pulse_rows = np.array([servo.joints_to_pulses(model, row) for row in q], dtype=int)
+    else:
+        q, pulse_rows = np.zeros((0, 6)), np.zeros((0, 6), dtype=int)
+    return _Frames(pulse_rows, np.array(times, dtype=float), np.array(moves, dtype=int), q,
+                   np.array(step_of, dtype=int), np.array(sample_of, dtype=int), np.array(edge, dtype=bool),
+                   steps, np.array(starts, dtype=float), t0)
 
 
 def _segment_for(link: Any, frame_s: float) -> float:

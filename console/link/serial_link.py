@@ -52,8 +52,11 @@ from typing import Any
 
 import serial
 
+import numpy as np
+
 from console.errors import UserError
 from console.link import protocol, ssc32
+from console.link.streamer import OnFrame, StreamHandle, start_stream
 
 log = logging.getLogger(__name__)
 
@@ -267,6 +270,7 @@ class ArmLink:
         self._last_fault = -1e9
         self._status_waiters: list[tuple[float, asyncio.Future]] = []  # (asked at, future)
         self._session: _Session | None = None
+        self._stream: StreamHandle | None = None  # the planned motion the streamer thread is sending
 
     @classmethod
     def from_config(cls, section: Any, url: str | None = None, on_event=None, **overrides: Any) -> ArmLink:
@@ -292,6 +296,61 @@ class ArmLink:
         """
         pulses = tuple(int(p) for p in pulses_by_channel)
         protocol.SetTargets(pulses, move_ms)  # validates: 6 channels, u16 values
+        self._cancel_stream()  # a direct command overrides a planned motion in progress
+        self._queue_setpoint(pulses, move_ms)
+
+    @property
+    def direct_streaming(self) -> bool:
+        """``stream()`` writes frames from its own thread, independent of the loop (the binary board).
+
+        The SSC-32 path keeps its loop-side sender (it paces lines by the wire and polls for confirmation),
+        so a stream there still works but each frame goes through the loop, as ``send_targets`` does.
+        """
+        return self.board == "binary"
+
+    def stream(self, pulses_per_frame: np.ndarray, frame_s: float, move_ms: int | np.ndarray,
+               on_frame: OnFrame | None = None, *, times_s: np.ndarray | None = None,
+               start_at: float | None = None) -> StreamHandle:
+        """Send a precomputed trajectory from a thread: frame i at ``start_at + times_s[i]`` (default i*frame_s).
+
+        ``pulses_per_frame`` is (frames, 6) by channel; ``move_ms`` one value or one per frame. On the binary
+        board each frame is written in the streamer's thread with its SEQ, tracked and retried like any frame
+        (ACKs are handled on the loop), so a busy event loop cannot delay it. When the frame cannot be written
+        at once (no session, the window is full) it falls back to the loop's latest-wins setpoint. A new stream,
+        ``send_targets``, ``stop()`` and ``limp()`` cancel the running one first. ``on_frame(i, pulses, t)``
+        runs on the loop after frame i was handed over. Call on the event loop's thread.
+        """
+        self._cancel_stream()
+        pulses = np.asarray(pulses_per_frame)
+        if pulses.ndim != 2 or pulses.shape[1] != CHANNELS:
+            raise ValueError(f"pulses_per_frame must be (frames, {CHANNELS}), got shape {pulses.shape}")
+        handle = start_stream(self._stream_send, pulses, frame_s, move_ms, times_s=times_s, start_at=start_at,
+                              on_frame=on_frame, name="armlink-stream")
+        self._stream = handle
+        return handle
+
+    def _cancel_stream(self) -> None:
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            stream.cancel()
+
+    def _stream_send(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int) -> None:
+        """In the streamer's thread, under the handle's lock (so never after the stream was cancelled)."""
+        self.current_targets = list(pulses)
+        self.current_move_ms = move_ms
+        self._last_motion = "targets"
+        session = self._session
+        if isinstance(session, _BinarySession) and session.send_now(protocol.SetTargets(pulses, move_ms)):
+            return
+        if self._loop is not None:  # not writable now: the loop's latest-wins setpoint takes it
+            self._loop.call_soon_threadsafe(self._queue_streamed, handle, pulses, move_ms)
+
+    def _queue_streamed(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int) -> None:
+        if handle.cancelled:
+            return  # a stop (or a newer command) came after: this frame must not move the arm
+        self._queue_setpoint(pulses, move_ms)
+
+    def _queue_setpoint(self, pulses: tuple[int, ...], move_ms: int) -> None:
         if self._setpoint is not None:
             self.stats.coalesced += 1
         self._setpoint = (pulses, int(move_ms), time.monotonic())
@@ -302,6 +361,7 @@ class ArmLink:
 
     def stop(self) -> None:
         """Hold every servo where it is, before anything else queued; unsent setpoints are dropped."""
+        self._cancel_stream()
         self._setpoint = None
         self.current_targets = None
         self._last_motion = "stop"
@@ -311,6 +371,7 @@ class ArmLink:
 
     def limp(self) -> None:
         """Turn every servo output off, before anything else queued."""
+        self._cancel_stream()
         self._setpoint = None
         self.current_targets = None
         self._last_motion = "limp"
@@ -408,6 +469,7 @@ class ArmLink:
 
     async def close(self) -> None:
         """Stop the link; the port is closed and ``run()`` returns."""
+        self._cancel_stream()
         self._closed = True
         if self._close_event is not None:
             self._close_event.set()
@@ -537,6 +599,10 @@ class _Session:
         self._stop_reading = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="armlink-read", daemon=True)
         self._wire_free_at = 0.0  # when the bytes already written will have left at the baud rate
+        # The streamer thread writes frames too: ``write_lock`` keeps whole frames from interleaving on the
+        # port, ``lock`` guards the bookkeeping both threads change (outstanding frames, SEQ, counters).
+        self.write_lock = threading.Lock()
+        self.lock = threading.RLock()
         self._reader.start()
 
     # --- threads --------------------------------------------------------------------------------------
@@ -572,13 +638,18 @@ class _Session:
         except Exception as exc:
             self._on_lost(f"write failed: {exc}")
             return False
-        self.stats.bytes_out += len(data)
-        now = time.monotonic()
-        self._wire_free_at = max(self._wire_free_at, now) + self.wire_time(len(data))
+        self._count_written(len(data))
         return True
 
+    def _count_written(self, nbytes: int) -> None:
+        with self.lock:
+            self.stats.bytes_out += nbytes
+            now = time.monotonic()
+            self._wire_free_at = max(self._wire_free_at, now) + self.wire_time(nbytes)
+
     def _write_all(self, data: bytes) -> None:
-        self.port.write(data)
+        with self.write_lock:
+            self.port.write(data)
 
     def wire_time(self, nbytes: int) -> float:
         """Seconds ``nbytes`` take on the wire: 10 bits a byte (start, 8 data, stop)."""
@@ -697,7 +768,8 @@ class _BinarySession(_Session):
         if isinstance(message, (protocol.Ack, protocol.Status)):
             if isinstance(message, protocol.Ack):
                 self.stats.acks += 1
-            pending = self.outstanding.pop(frame.seq, None)
+            with self.lock:
+                pending = self.outstanding.pop(frame.seq, None)
             asked_at = pending.first_sent if pending is not None else None
             self.link._answered()
             if pending is None:
@@ -726,13 +798,15 @@ class _BinarySession(_Session):
             pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
         else:
             # TYPE / PAYLOAD: the board will never take this frame; resending is pointless.
-            del self.outstanding[seq]
+            with self.lock:
+                self.outstanding.pop(seq, None)
             self.link._emit("fault", kind="refused", detail=f"{type(pending.message).__name__}: {nak.reason_name}")
 
     # sending
 
     def next_deadline(self, now: float) -> float:
-        deadlines = [p.deadline for p in self.outstanding.values()]
+        with self.lock:
+            deadlines = [p.deadline for p in self.outstanding.values()]
         if self.decoder.partial:
             deadlines.append(self._last_rx + self._idle_limit())
         if not self.link.heartbeats_paused:
@@ -754,10 +828,42 @@ class _BinarySession(_Session):
                 return
 
     def _in_flight_bytes(self) -> int:
-        return sum(len(p.wire) for p in self.outstanding.values())
+        with self.lock:
+            return sum(len(p.wire) for p in self.outstanding.values())
 
     def _motion_outstanding(self) -> bool:
-        return any(p.message.TYPE in protocol.MOTION_TYPES for p in self.outstanding.values())
+        with self.lock:
+            return any(p.message.TYPE in protocol.MOTION_TYPES for p in self.outstanding.values())
+
+    def send_now(self, message: protocol.Message) -> bool:
+        """Write a frame from the calling thread (the streamer's), tracked like every other; False: not now.
+
+        The frame is registered (SEQ, ACK deadline, newest motion) and written while holding ``write_lock``, so
+        no other frame can come between its registration and its bytes. Refused, leaving it to the loop's
+        sender, when the port is lost or the window of unacknowledged frames is full.
+        """
+        link = self.link
+        with self.write_lock:
+            with self.lock:
+                if self.lost is not None or link._closed or len(self.outstanding) >= link.window:
+                    return False
+                entry = self._register(message, time.monotonic())
+            try:
+                self.port.write(entry.wire)
+            except Exception as exc:
+                with self.lock:
+                    self.outstanding.pop(entry.seq, None)
+                self.loop.call_soon_threadsafe(self._on_lost, f"write failed: {exc}")
+                return False
+        self._count_written(len(entry.wire))
+        with self.lock:
+            self.stats.frames_out += 1
+            self._last_write = time.monotonic()
+        if isinstance(message, protocol.SetTargets):
+            link.setpoint_latency_ms.append((time.monotonic() - entry.first_sent) * 1000)
+        self._note_sent(message)
+        link._kick()  # the loop's sender learns the new ACK deadline
+        return True
 
     def _next_message(self, now: float) -> protocol.Message | None:
         """Pick what to write next, most important first; None when nothing may go now."""
@@ -782,7 +888,9 @@ class _BinarySession(_Session):
         if self.want_status or (
             not link.heartbeats_paused and now - self._last_poll >= link.status_poll_s
         ):
-            if not any(isinstance(p.message, protocol.StatusRequest) for p in self.outstanding.values()):
+            with self.lock:
+                asking = any(isinstance(p.message, protocol.StatusRequest) for p in self.outstanding.values())
+            if not asking:
                 self.want_status = False
                 self._last_poll = now
                 return protocol.StatusRequest()
@@ -809,25 +917,32 @@ class _BinarySession(_Session):
         return protocol.OVERHEAD
 
     def _deadline(self, now: float, message: protocol.Message) -> float:
-        ahead = sum(len(p.wire) for p in self.outstanding.values())
-        replies = sum(self._reply_size(p.message) for p in self.outstanding.values())
+        with self.lock:
+            ahead = sum(len(p.wire) for p in self.outstanding.values())
+            replies = sum(self._reply_size(p.message) for p in self.outstanding.values())
         wire = self.wire_time(ahead + protocol.frame_size(message) + replies + self._reply_size(message))
         return now + self.link.ack_timeout_s + wire
 
-    async def _send(self, message: protocol.Message) -> bool:
+    def _register(self, message: protocol.Message, now: float) -> _Outstanding:
+        """Give a frame its SEQ and ACK deadline and count it as the newest written (caller holds ``lock``)."""
         seq = self._allocate_seq()
         wire = protocol.encode(message, seq)
-        now = time.monotonic()
         self._order += 1
         entry = _Outstanding(seq, message, wire, now, now, self._deadline(now, message), self._order)
         self.outstanding[seq] = entry
         if message.TYPE in protocol.MOTION_TYPES:
             self._newest_motion = self._order
-        if not await self.write(wire):
+        return entry
+
+    async def _send(self, message: protocol.Message) -> bool:
+        with self.lock:
+            entry = self._register(message, time.monotonic())
+        if not await self.write(entry.wire):
             self._requeue(entry)
             return False
-        self.stats.frames_out += 1
-        self._last_write = time.monotonic()
+        with self.lock:
+            self.stats.frames_out += 1
+            self._last_write = time.monotonic()
         self._note_sent(message)
         return True
 
@@ -848,7 +963,9 @@ class _BinarySession(_Session):
             return False
 
     async def _expire(self, now: float) -> None:
-        overdue = [e for e in self.outstanding.values() if 0 < e.deadline <= now]
+        with self.lock:
+            entries = sorted(self.outstanding.values(), key=lambda e: e.order)
+        overdue = [e for e in entries if 0 < e.deadline <= now]
         if overdue and self._input_waiting():
             # The answer may be sitting in the kernel's buffer: give the reader a moment (a few times at
             # most) rather than count a timeout and resend.
@@ -856,20 +973,23 @@ class _BinarySession(_Session):
                 if entry.grace < MAX_GRACE:
                     entry.grace += 1
                     entry.deadline = now + GRACE_S
-        if any(e.deadline <= now for e in self.outstanding.values()):
+        if any(e.deadline <= now for e in entries):
             # An answer is overdue and a partial frame has stalled: it may be a reply whose length byte was
             # corrupted upward, waiting for bytes that are not coming and hiding the answers behind it (every
             # resend's ACK too). A frame really still arriving gets a byte every byte time, so a short
             # silence is enough to tell.
             self._expire_partial(now, limit=0.005 + self.wire_time(4))
-        for entry in sorted(self.outstanding.values(), key=lambda e: e.order):
-            if entry.deadline > now or entry.seq not in self.outstanding:
+        for entry in entries:
+            if entry.deadline > now or self.outstanding.get(entry.seq) is not entry:
                 continue
             if entry.deadline > 0:
                 self.stats.timeouts += 1
-            if self._on_expired(entry, now) and await self.write(entry.wire):
-                self.stats.frames_out += 1
-                self._last_write = time.monotonic()
+            with self.lock:
+                resend = self._on_expired(entry, now)
+            if resend and await self.write(entry.wire):
+                with self.lock:
+                    self.stats.frames_out += 1
+                    self._last_write = time.monotonic()
 
     def _on_expired(self, entry: _Outstanding, now: float) -> bool:
         """Decide the fate of a frame whose ACK is overdue; True means: write it again now."""

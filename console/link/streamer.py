@@ -1,0 +1,200 @@
+"""A thread that sends precomputed setpoints on absolute monotonic deadlines, whatever the event loop is doing.
+
+Why a thread: the console's asyncio loop also renders the TUI, and Textual's slowest renders take longer than a
+20 ms servo frame. A setpoint timed by the loop waits for the render to finish (measured: jitter p99 11-22 ms
+with the TUI up). A planned motion is known in advance, so nothing about sending it needs the loop: this thread
+sleeps until frame i's deadline (``start_at + times_s[i]``) and hands the frame straight to the wire through
+the ``send`` callable its owner gives it (``ArmLink`` writes the serial frame in this very thread).
+
+Rules it keeps:
+
+- Absolute deadlines, so scheduling error never accumulates into a slower motion. A frame more than
+  ``LATE_SHIFT_FRAMES`` late (the machine stalled) shifts the rest of the schedule instead of catching up,
+  which would bunch setpoints into one servo frame and break the speed limit (``late_frames`` counts them).
+- ``cancel()`` is final and synchronous: the send of each frame happens under the handle's lock after checking
+  the cancel flag, so once ``cancel()`` returns no frame of this stream is being or will be sent. This is what
+  lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame on the wire.
+- The loop hears about frames afterwards (``on_frame`` via ``call_soon_threadsafe``): reporting may lag when
+  the loop is busy, sending does not.
+- While a stream runs, the interpreter's GIL switch interval is lowered (``SWITCH_INTERVAL_S``): a waking
+  thread otherwise waits up to 5 ms for a busy loop thread to let go of the GIL, which alone would spend the
+  3 ms jitter budget. It is restored when the last stream ends.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+#: A frame later than this (in frames) shifts the rest of the schedule rather than catching up.
+LATE_SHIFT_FRAMES = 0.5
+#: GIL switch interval while a stream runs (Python's default is 5 ms).
+SWITCH_INTERVAL_S = 0.0005
+
+#: ``send(handle, pulses_by_channel, move_ms)``: hand one setpoint to the wire; runs in the streamer's thread.
+Send = Callable[["StreamHandle", tuple[int, ...], int], None]
+#: ``on_frame(index, pulses_by_channel, sent_at)``: called on the event loop after frame ``index`` was sent.
+OnFrame = Callable[[int, tuple[int, ...], float], None]
+
+
+class StreamHandle:
+    """One running stream: what was sent when, and the way to end it.
+
+    ``send_times[i]`` and ``deadlines[i]`` are ``time.monotonic()`` (the clock asyncio's ``loop.time()`` uses)
+    of frame i's hand-over to the wire and of its (possibly shifted) deadline.
+    """
+
+    def __init__(self, pulses: np.ndarray, times_s: np.ndarray, move_ms: np.ndarray, start_at: float,
+                 frame_s: float, loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None) -> None:
+        self.pulses = pulses
+        self.times_s = times_s
+        self.move_ms = move_ms
+        self.start_at = start_at
+        self.frame_s = frame_s
+        self.send_times: list[float] = []
+        self.deadlines: list[float] = []
+        self.late_frames = 0
+        self.shift_s = 0.0  # how far late frames pushed the schedule back
+        self.done = threading.Event()  # set when the thread has finished (all sent, cancelled or failed)
+        self.error: BaseException | None = None
+        self.lock = threading.Lock()  # held while a frame is being sent; cancel() takes it too
+        self._cancelled = False
+        self._wake = threading.Event()
+        self._loop = loop
+        self._on_frame = on_frame
+        self._finished: asyncio.Future[bool] | None = loop.create_future() if loop is not None else None
+
+    def __len__(self) -> int:
+        return len(self.pulses)
+
+    @property
+    def frames_sent(self) -> int:
+        return len(self.send_times)
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancelled
+
+    @property
+    def completed(self) -> bool:
+        """Every frame was sent (not cancelled, no error)."""
+        return self.done.is_set() and self.frames_sent == len(self) and self.error is None
+
+    @property
+    def end_at(self) -> float:
+        """The deadline of the last frame, after any shift: where a following stream should start counting."""
+        return self.start_at + self.shift_s + (float(self.times_s[-1]) if len(self) else 0.0)
+
+    def cancel(self) -> None:
+        """No frame of this stream is sent after this returns (waits for a send in progress, ~0.1 ms)."""
+        with self.lock:
+            self._cancelled = True
+        self._wake.set()
+
+    async def wait(self) -> bool:
+        """Wait on the loop until the thread has finished; True when every frame was sent."""
+        if self._finished is not None:
+            return await self._finished
+        await asyncio.get_running_loop().run_in_executor(None, self.done.wait)
+        return self.completed
+
+    # --- the thread ---------------------------------------------------------------------------------------
+
+    def _run(self, send: Send) -> None:
+        _raise_switch_rate()
+        try:
+            for i in range(len(self)):
+                deadline = self.start_at + self.shift_s + float(self.times_s[i])
+                while not self._cancelled:
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        break
+                    self._wake.wait(left)
+                now = time.monotonic()
+                if now - deadline > LATE_SHIFT_FRAMES * self.frame_s:
+                    self.shift_s += now - deadline
+                    self.late_frames += 1
+                    deadline = now
+                pulses = tuple(int(p) for p in self.pulses[i])
+                with self.lock:
+                    if self._cancelled:
+                        return
+                    send(self, pulses, int(self.move_ms[i]))
+                    sent_at = time.monotonic()
+                    self.send_times.append(sent_at)
+                    self.deadlines.append(deadline)
+                if self._on_frame is not None and self._loop is not None:
+                    self._call_on_loop(self._on_frame, i, pulses, sent_at)
+        except BaseException as exc:  # the port died under us: the owner's loop sees it through _finished
+            self.error = exc
+        finally:
+            _restore_switch_rate()
+            self.done.set()
+            if self._finished is not None:
+                self._call_on_loop(self._resolve)
+
+    def _resolve(self) -> None:
+        if self._finished is not None and not self._finished.done():
+            self._finished.set_result(self.completed)
+
+    def _call_on_loop(self, fn: Callable[..., None], *args: object) -> None:
+        assert self._loop is not None
+        try:
+            self._loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:  # the loop was closed: nobody is listening any more
+            pass
+
+
+def start_stream(send: Send, pulses_per_frame: np.ndarray, frame_s: float, move_ms: int | np.ndarray, *,
+                 times_s: np.ndarray | None = None, start_at: float | None = None,
+                 on_frame: OnFrame | None = None, name: str = "setpoint-stream") -> StreamHandle:
+    """Validate the frames and start the thread; frame i leaves at ``start_at + times_s[i]`` (default i*frame_s).
+
+    Call it on the event loop that should hear ``on_frame`` (or from no loop at all: then no callbacks).
+    """
+    pulses = np.asarray(pulses_per_frame)
+    if pulses.ndim != 2 or pulses.shape[1] == 0:
+        raise ValueError(f"pulses_per_frame must be (frames, channels), got shape {pulses.shape}")
+    if np.any(pulses < 0) or np.any(pulses > 0xFFFF):
+        raise ValueError("pulses must be 0..65535 us")
+    n = len(pulses)
+    times = np.arange(n) * frame_s if times_s is None else np.asarray(times_s, dtype=float)
+    if times.shape != (n,) or (n > 1 and np.any(np.diff(times) < 0)):
+        raise ValueError("times_s must give one non-decreasing time per frame")
+    moves = np.broadcast_to(np.asarray(move_ms, dtype=int), (n,))
+    try:
+        loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
+    except RuntimeError:
+        loop = None
+    handle = StreamHandle(pulses.astype(int), times, moves, time.monotonic() if start_at is None else start_at,
+                          frame_s, loop, on_frame)
+    threading.Thread(target=handle._run, args=(send,), name=name, daemon=True).start()
+    return handle
+
+
+# The switch interval is process-wide: count the running streams and restore the old value after the last.
+_switch_lock = threading.Lock()
+_switch_users = 0
+_switch_saved = 0.005
+
+
+def _raise_switch_rate() -> None:
+    global _switch_users, _switch_saved
+    with _switch_lock:
+        if _switch_users == 0:
+            _switch_saved = sys.getswitchinterval()
+            sys.setswitchinterval(min(_switch_saved, SWITCH_INTERVAL_S))
+        _switch_users += 1
+
+
+def _restore_switch_rate() -> None:
+    global _switch_users
+    with _switch_lock:
+        _switch_users -= 1
+        if _switch_users == 0:
+            sys.setswitchinterval(_switch_saved)

@@ -1,0 +1,139 @@
+"""ArmLink.stream(): a precomputed trajectory sent from the streamer thread, on the real simulated arm.
+
+The arm is the firmware's C core behind a pty (firmware/build/armsim); what reached the servos is read from
+its ``--debug`` trace and STATUS replies. The point of the streamer is that frame timing no longer needs the
+event loop: the decoupling test blocks the loop on purpose (``time.sleep`` inside a coroutine, as a long
+Textual render would) and checks from the streamer's own send timestamps that frames kept going out. The
+bounds are generous on purpose (a shared, loaded machine): this is a behavioural test, not a benchmark.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+import pytest
+
+from console.arm import servo
+from console.arm.model import ArmModel
+from console.link.serial_link import ArmLink
+from tests.test_execution_sim import by_joint, connected, flushed, power_up_at_home, settled, trace
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
+
+MODEL = ArmModel.lynx6()
+FRAME_S = 0.02
+BASE = MODEL.joint("base").channel
+
+
+def base_ramp(frames: int, step_us: int = 4) -> np.ndarray:
+    """(frames, 6) pulses by channel: home, with the base moving ``step_us`` a frame."""
+    home = np.array(servo.joints_to_pulses(MODEL, MODEL.home), dtype=int)
+    rows = np.tile(home, (frames, 1))
+    rows[:, BASE] += step_us * (np.arange(frames) + 1)
+    return rows
+
+
+async def block_loop(seconds: float) -> tuple[float, float]:
+    """Hold the event loop (no await) for ``seconds``, like a long render; returns (start, end)."""
+    start = time.monotonic()
+    time.sleep(seconds)
+    return start, time.monotonic()
+
+
+async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        skip = await power_up_at_home(link, arm)
+        frames_out, acks = link.stats.frames_out, link.stats.acks
+        ramp = base_ramp(50)
+        seen: list[int] = []
+        handle = link.stream(ramp, FRAME_S, 40, on_frame=lambda i, pulses, t: seen.append(i))
+        assert await handle.wait() is True, (handle.error, handle.frames_sent, handle.cancelled)
+        assert handle.frames_sent == 50 and seen == list(range(50))  # every frame, in order, reported
+        assert link.wire_pulses == list(ramp[-1]) and link.current_targets == list(ramp[-1])
+        # On absolute deadlines: frame i never leaves before start + i frames.
+        assert np.all(np.array(handle.send_times) - handle.start_at >= np.arange(50) * FRAME_S - 1e-4)
+        await link.wait_idle()
+        status = await settled(link)
+        assert list(status.pulses) == list(ramp[-1])
+        # Framed, acknowledged frames like any other: one frame out per setpoint, each ACKed.
+        assert link.stats.frames_out - frames_out >= 50
+        assert link.stats.acks - acks >= 50
+        assert link.in_flight == 0
+        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+    base = by_joint(pulses)[:, 0]
+    assert len(base) >= 40  # the servo followed frame by frame, it did not jump to the end
+    assert np.all(np.diff(base) >= 0) and base[-1] == ramp[-1, BASE]
+
+
+async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        await power_up_at_home(link, arm)
+        ramp = base_ramp(200, step_us=2)
+        handle = link.stream(ramp, FRAME_S, 40)
+        await asyncio.sleep(0.6)
+        link.stop()
+        sent_at_stop = handle.frames_sent
+        stopped_at = time.monotonic()
+        assert await handle.wait() is False
+        assert handle.cancelled and handle.frames_sent == sent_at_stop  # nothing after stop() returned
+        assert 10 < sent_at_stop < 100  # a stop in mid-stream
+        assert handle.send_times[-1] <= stopped_at
+        await link.wait_idle()
+        held = await link.request_status()
+        await asyncio.sleep(0.3)
+        later = await link.request_status()
+        assert not later.moving and later.pulses == held.pulses  # the arm holds still
+        # It stopped where it was: at most the interpolation lead (two frames) behind the last frame sent.
+        last = ramp[sent_at_stop - 1]
+        assert abs(held.pulses[BASE] - last[BASE]) <= 3 * 2 + 2
+        assert link.current_targets is None
+
+
+async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    async with connected(arm.path) as link:
+        skip = await power_up_at_home(link, arm)
+        ramp = base_ramp(60)
+        handle = link.stream(ramp, FRAME_S, 40)
+        await asyncio.sleep(0.3)
+        start, end = await block_loop(0.08)  # four frames with the loop frozen
+        assert await handle.wait() is True
+        sent = np.array(handle.send_times)
+        during = sent[(sent > start) & (sent < end)]
+        assert len(during) >= 2, f"only {len(during)} frames left while the loop was blocked for 80 ms"
+        around = sent[(sent > start - 2 * FRAME_S) & (sent < end + 2 * FRAME_S)]
+        assert np.max(np.diff(around)) < 3 * FRAME_S  # no gap of three frames while blocked for four
+        assert handle.late_frames <= 2
+        await link.wait_idle()
+        status = await settled(link)
+        assert list(status.pulses) == list(ramp[-1])
+        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+    assert np.all(np.diff(by_joint(pulses)[:, 0]) >= 0)  # the ACKs handled late upset nothing on the wire
+
+
+async def test_a_new_command_cancels_the_stream(sim_arm_factory):
+    arm = sim_arm_factory()
+    async with connected(arm.path) as link:
+        await power_up_at_home(link, arm)
+        handle = link.stream(base_ramp(100), FRAME_S, 40)
+        await asyncio.sleep(0.2)
+        home = servo.joints_to_pulses(MODEL, MODEL.home)
+        link.send_targets(home, 200)  # e.g. a jog key: it overrides the planned motion
+        sent = handle.frames_sent
+        assert await handle.wait() is False and handle.frames_sent == sent
+        await link.wait_idle()
+        assert list((await settled(link)).pulses) == home
+
+
+def test_stream_refuses_frames_it_cannot_send():
+    link = ArmLink("loop://", 115200)  # never run: the frames are checked before any thread starts
+    with pytest.raises(ValueError, match="frames, 6"):
+        link.stream(np.zeros((5, 4), dtype=int), FRAME_S, 40)
+    with pytest.raises(ValueError, match="0..65535"):
+        link.stream(np.full((5, 6), 70000), FRAME_S, 40)
+    with pytest.raises(ValueError, match="non-decreasing"):
+        link.stream(np.full((3, 6), 1500), FRAME_S, 40, times_s=np.array([0.0, 0.04, 0.02]))
