@@ -41,12 +41,11 @@ from console.arm.planner import plan as plan_intent
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
 from console.engine.jog import JogTracker, TipTracker
+from console.engine.link_supervisor import LinkSupervisor
 from console.engine.recording import RecordingError, SequenceRecording
 from console.errors import UserError
 from console.events import Event, EventBus
 from console.execution import Executor, Progress
-from console.link.serial_link import ArmLink, LinkEvent
-from console.link.virtual import start_sim
 from console.state import JOINTS, ArmState, TipState
 from console.voice import intents
 from console.voice.grammar import load_grammar
@@ -56,8 +55,6 @@ log = logging.getLogger(__name__)
 __all__ = ["ArmState", "Engine", "Event", "Refused"]
 
 STATE_EVENT_PERIOD_S = 0.1  # `state` events are coalesced to 10 Hz during motion (frames go out at 50 Hz)
-LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled
-LINK_EVENT_PERIOD_S = 1.0  # `link` events: at once on a state change, else stats once a second
 CONFIRM_TIMEOUT_S = 10.0  # a plan that needs confirmation is cancelled after this long without an answer
 COMMAND_QUEUE_LIMIT = 8  # queued voice/script commands; more than this and the operator is told "busy"
 
@@ -125,7 +122,6 @@ class Engine:
         # listens); headless runs pass "off" unless --listen says otherwise (a script on a server must not
         # open a microphone or obey room noise). See docs/engine.md.
         self._listen_mode = listen if listen is not None else self.config.voice.listen
-        self._sim_options = dict(sim_options or {})  # e.g. {"debug": True}: tests read armsim's own pulses
         self._interactive = interactive  # False in headless runs: no spoken replies on "auto"
         self._bus = EventBus()
         self._state = ArmState()
@@ -139,10 +135,11 @@ class Engine:
         self.grammar: Any = None
         self._poses: Any = None
         self._recording: SequenceRecording | None = None
-        self._link: Any = None
-        self._link_task: asyncio.Task[Any] | None = None
-        self._sim_arm: Any = None
-        self._executor: Any = None
+        self._links = LinkSupervisor(
+            self.config, self._state, emit=self.emit, fail=self._fail, on_frame=self._on_frame,
+            on_lost=self._on_link_lost, sim_options=sim_options,
+        )
+        self._executor: Executor | None = None
         self._voice: Any = None
         self._speaker: Any = None
 
@@ -152,11 +149,8 @@ class Engine:
         self._motion_source: str | None = None  # "voice" | "script" | "keyboard" | "jog" | "jog_tip"
         self._jog_tracker: Any = None
         self._jog_waiters: list[asyncio.Future[bool]] = []
-        self._tapped: _TappedLink | None = None
         self._pending: _Pending | None = None
         self._state_flush: asyncio.TimerHandle | None = None
-        self._last_link_view: tuple[Any, ...] = ()
-        self._last_link_event_t = 0.0
         self.confirm_timeout_s = CONFIRM_TIMEOUT_S  # a plan waiting for yes/cancel is cancelled after this
 
     # ------------------------------------------------------------------ listeners and state
@@ -176,12 +170,12 @@ class Engine:
 
     @property
     def link(self) -> Any:
-        return self._link
+        return self._links.link
 
     @property
     def sim_arm(self) -> Any:
         """The running SimArm when simulating (tests compare its report with our state), else None."""
-        return self._sim_arm
+        return self._links.sim_arm
 
     def emit(self, type_: str, **data: Any) -> Event:
         event = Event(type_, time.monotonic(), data)
@@ -200,7 +194,7 @@ class Engine:
         self._build_core()
         self._started = True
         self._tasks.append(asyncio.create_task(self._command_worker(), name="engine-commands"))
-        self._tasks.append(asyncio.create_task(self._link_monitor(), name="engine-link-monitor"))
+        self._tasks.append(asyncio.create_task(self._links.monitor(), name="engine-link-monitor"))
         await self.connect(self.port)
         self._start_speaker()
         await self.set_listening(self._listen_mode)
@@ -297,40 +291,12 @@ class Engine:
         Returns True when the link runs (it is up, or keeps trying to reconnect by itself); False when the
         port could not be opened at all. Failures are ``error`` events with the reason.
         """
-        if self._link is not None:
-            await self._close_link(limp=False)
-        url = port or self.port
-        simulated = False
-        if url is None:
-            if not self.sim:
-                self._fail("no serial port configured: pass --port PORT or use the simulated arm (--sim)")
-                return False
-            try:
-                baud = self.config.link.baud
-                self._sim_arm = await asyncio.to_thread(start_sim, None, baud, **self._sim_options)
-            except Exception as err:  # noqa: BLE001 - UserError or a missing build: tell the operator
-                self._fail(f"cannot start the simulated arm: {err}")
-                return False
-            url = str(self._sim_arm.path)
-            simulated = True
-        try:
-            self._link = _make_link(url, self.config, self._on_link_event)
-        except Exception as err:  # noqa: BLE001
-            self._fail(f"cannot open the link to {url}: {err}")
-            await self._close_sim()
+        self._executor = None
+        if not await self._links.open(port or self.port, simulate=self.sim):
             return False
-        info = self._state.link
-        info.port, info.baud, info.board, info.simulated = url, self._link.baud, self._link.board, simulated
-        self._link_task = asyncio.create_task(self._link.run(), name="engine-link")
-        self._tapped = _TappedLink(self._link, self._on_frame)
-        self._executor = self._make_executor()
-        await self._wait_link_up(self.config.link.connect_timeout_s)
-        if self._link_task.done():  # the port could not be opened at all (the reason is an `error` event)
-            await self._close_link(limp=False)
-            self._poll_link(force=True)
-            return False
-        self._poll_link(force=True)
-        if self._link_state() in ("up", "degraded"):
+        assert self._links.tapped is not None
+        self._executor = Executor(self._links.tapped, self.model, frame_s=self._frame_s())
+        if self._links.up:
             await self._adopt_board_pose()
         return True
 
@@ -338,7 +304,7 @@ class Engine:
         """After a stop the board holds where its interpolation was, a little short of the last setpoint:
         read that back so the state (and the next motion's start) is where the arm really is."""
         await asyncio.sleep(0.05)
-        if self._link is None or self._state.moving or self._stopping:
+        if self._links.link is None or self._state.moving or self._stopping:
             return
         await self._adopt_board_pose()
         self._publish_state(now=True)
@@ -349,12 +315,8 @@ class Engine:
         A board whose outputs are off (0 us: limp, never started) tells nothing: then the model's home
         pose is assumed and the first motion starts from it.
         """
-        try:
-            status = await self._link.request_status(timeout=1.0)
-        except Exception:  # noqa: BLE001 - no status: keep the assumed home pose
-            return
-        pulses = list(status.pulses)
-        if len(pulses) != len(JOINTS) or not all(pulses):
+        pulses = await self._links.board_pulses(timeout=1.0)
+        if pulses is None or len(pulses) != len(JOINTS) or not all(pulses):
             return
         joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
         if self._state.moving:
@@ -372,98 +334,15 @@ class Engine:
         self._drop_queued("disconnected")
         await self._halt_motion()
         await self._close_link(limp=False)
-        self._poll_link(force=True)
-
-    async def _wait_link_up(self, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self._link_state() in ("up", "degraded"):
-                return
-            if self._link_task is not None and self._link_task.done():
-                break
-            await asyncio.sleep(0.02)
-        if self._link_task is not None and self._link_task.done() and not self._link_task.cancelled():
-            err = self._link_task.exception()
-            if err is not None:
-                self._fail(f"link to {self._state.link.port} failed: {err}")
+        self._links.poll(force=True)
 
     async def _close_link(self, *, limp: bool) -> None:
-        link, task = self._link, self._link_task
         self._executor = None
-        self._tapped = None
-        if link is not None:
-            with contextlib.suppress(Exception):
-                link.stop()
-            if limp:
-                with contextlib.suppress(Exception):
-                    link.limp()
-            await asyncio.sleep(0.1)  # let the stop/limp frames reach the wire before the port closes
-            with contextlib.suppress(Exception):
-                await link.close()
-        if task is not None:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
-        self._link, self._link_task = None, None
-        await self._close_sim()
-        self._state.link.state = "disconnected"
+        await self._links.close(limp=limp)
 
-    async def _close_sim(self) -> None:
-        if self._sim_arm is not None:
-            sim, self._sim_arm = self._sim_arm, None
-            with contextlib.suppress(Exception):
-                await asyncio.to_thread(sim.stop)
-
-    def _make_executor(self) -> Executor:
-        return Executor(self._tapped, self.model, frame_s=self._frame_s())
-
-    def _link_state(self) -> str:
-        if self._link is None:
-            return "disconnected"
-        return self._link.state.value
-
-    def _on_link_event(self, event: LinkEvent) -> None:
-        """ArmLink's callback (a LinkEvent: state, status, confirmed, fault): faults are logged, all resample."""
-        if self._loop is None or self._loop.is_closed():
-            return
-        with contextlib.suppress(RuntimeError):
-            if event.type == "fault":
-                self._loop.call_soon_threadsafe(self._on_link_fault, dict(event.data))
-            self._loop.call_soon_threadsafe(self._poll_link)
-
-    def _on_link_fault(self, data: dict[str, Any]) -> None:
-        """A wire fault (timeout, NAK, CRC): worth a line in the log, not an `error` (the link retries)."""
-        message = f"link {data.get('kind', 'fault')}: {data.get('detail', '')}".strip()
-        self._state.errors.append({"t": time.monotonic(), "message": message})
-        self.emit("link_fault", **{k: str(v) for k, v in data.items()})
-
-    async def _link_monitor(self) -> None:
-        while True:
-            await asyncio.sleep(LINK_POLL_PERIOD_S)
-            try:
-                self._poll_link()
-            except Exception:  # noqa: BLE001 - the monitor must outlive one bad sample
-                log.exception("link poll failed")
-
-    def _poll_link(self, force: bool = False) -> None:
-        info = self._state.link
-        was_up = info.up
-        info.state = self._link_state()
-        stats = self._link.stats.to_dict() if self._link is not None else {}
-        info.stats = stats
-        history = stats.get("rtt_history_ms")
-        if isinstance(history, list):
-            info.rtt_ms.clear()
-            info.rtt_ms.extend(float(v) for v in history[-info.rtt_ms.maxlen :] if v is not None)
-        status = self._link.last_status if self._link is not None else None
-        info.last_status = status.to_json() if status is not None else None
-        now = time.monotonic()
-        changed = info.state != self._last_link_view[0] if self._last_link_view else True
-        if force or changed or now - self._last_link_event_t >= LINK_EVENT_PERIOD_S:
-            self._last_link_view = (info.state,)
-            self._last_link_event_t = now
-            self.emit("link", state=info.state, stats=stats, port=info.port, board=info.board)
-        if was_up and not info.up and self._motion is not None and not self._motion.done():
+    def _on_link_lost(self) -> None:
+        """The link went down: a motion in progress cannot go on (the firmware's watchdog holds the arm)."""
+        if self._motion is not None and not self._motion.done():
             self._fail("link lost: the motion in progress was stopped")
             self._drop_queued("link lost")
             self._spawn(self._halt_motion())
@@ -628,9 +507,9 @@ class Engine:
         if self._executor is not None:
             with contextlib.suppress(Exception):
                 self._executor.stop()
-        if hold and self._link is not None:
+        if hold and self._links.link is not None:
             with contextlib.suppress(Exception):
-                self._link.stop()
+                self._links.link.stop()
         if self._motion is not None and not self._motion.done():
             self._motion.cancel()
 
@@ -657,10 +536,10 @@ class Engine:
         """Why motion cannot be accepted now, or None."""
         if self._state.estopped:
             return "emergency-stopped: say or press resume first"
-        if self._link is None:
+        if self._links.link is None:
             return "the link is down: connect to the arm first"
-        if self._link_state() not in ("up", "degraded"):
-            return f"the link is {self._link_state()}: motion waits for it to come up"
+        if not self._links.up:
+            return f"the link is {self._links.state_name}: motion waits for it to come up"
         return None
 
     # ------------------------------------------------------------------ keyboard actions
@@ -736,10 +615,10 @@ class Engine:
 
     def _send_joints(self, joints: Any) -> None:
         """One setpoint of a streamed jog, through the tapped link (so it is a `frame` like any other)."""
-        if self._tapped is None:
+        if self._links.tapped is None or self._links.link is None:
             raise asyncio.CancelledError  # the link went away under the jog
         pulses = servo.joints_to_pulses(self.model, list(joints))
-        self._link.send_targets(pulses, int(round(self._frame_s() * 1000)))
+        self._links.link.send_targets(pulses, int(round(self._frame_s() * 1000)))
         self._on_frame(pulses, joints)  # the exact angles, not the 1 us-rounded ones
 
     def _joint_problems(self, joints: Any) -> list[str]:
@@ -1105,17 +984,8 @@ class Engine:
                 self._state.recording = self._recording.view()  # a live recording takes the motion's end
 
     async def _settle_wire(self) -> None:
-        """After a motion: wait for the link to write what it was asked, then show exactly the wire's pulses.
-
-        The link coalesces setpoints (latest wins), so the last frame handed over is what was last written
-        once the link is idle; reading ``wire_pulses`` makes the final `state` event exact regardless.
-        """
-        link = self._link
-        if link is None:
-            return
-        with contextlib.suppress(Exception):  # a timeout: show what was written so far
-            await link.wait_idle(timeout=0.5)
-        wire = link.wire_pulses
+        """After a motion: show exactly the pulses the wire carried last (see LinkSupervisor.settled_wire)."""
+        wire = await self._links.settled_wire()
         if wire:
             self._state.pulses_us = servo.pulses_by_joint(self.model, list(wire))
 
@@ -1369,31 +1239,7 @@ class Engine:
         )
 
 
-# ---------------------------------------------------------------------- adapters to the other layers
-
-
-class _TappedLink:
-    """The link as the executor sees it: every setpoint is also reported to the engine (the `frame` event).
-
-    Everything else is the real ArmLink, so the executor's stop()/limp() go straight to it.
-    """
-
-    def __init__(self, link: Any, on_frame: Callable[[list[int]], None]) -> None:
-        self._link = link
-        self._on_frame = on_frame
-
-    def send_targets(self, pulses_by_channel: Any, move_ms: Any = None, *args: Any, **kwargs: Any) -> Any:
-        result = self._link.send_targets(pulses_by_channel, move_ms, *args, **kwargs)
-        self._on_frame(list(pulses_by_channel))
-        return result
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._link, name)
-
-
-def _make_link(url: str, config: Config, on_event: Callable[..., None]) -> ArmLink:
-    """ArmLink from the config's [link] section: its watchdog_ms arms the firmware watchdog at connect."""
-    return ArmLink.from_config(config.link, url=url, on_event=on_event)
+# ---------------------------------------------------------------------- small helpers
 
 
 def _final_joints(plan: Plan) -> list[float] | None:
