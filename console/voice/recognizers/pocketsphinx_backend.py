@@ -16,7 +16,8 @@ A final is accepted when the two word decoders agree on the intent and the gramm
 within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md). Anything
 else comes back as a final with ``rejected`` set. Stop words are different: "stop" heard by either word
 decoder, in a partial or a final, is reported as a partial at once, because stopping wrongly is the safe
-error and a safety word must not depend on one fragile path.
+error and a safety word must not depend on one fragile path; from the n-gram decoder only when its whole
+hypothesis is a stop command (it wandered through "stop" inside other sentences: 6 of 9 false stops).
 """
 
 from __future__ import annotations
@@ -35,17 +36,18 @@ from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, Spee
 
 GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
 
-DEFAULT_MAX_PHONE_GAP = 0.15
+DEFAULT_MAX_PHONE_GAP = 0.2
 """Accept a final only if log(phone-loop score) - log(grammar score) is at most this.
 
 In-grammar speech scores about as well under the grammar as under free phones (gap <= 0.1); other speech
-fits the grammar worse (gap 0.1-0.6). Tuned on the benchmark corpus: docs/voice.md has the trade-off curve.
+fits the grammar worse (gap 0.1-0.6). Alone it cut false accepts on out-of-grammar speech from 72 % to 39 %;
+with the disagreement limit below it mostly guards against noise. Curve: docs/voice.md.
 """
 
-DEFAULT_MAX_DISAGREEMENT = 0.5
+DEFAULT_MAX_DISAGREEMENT = 0.34
 """Accept a final only if the n-gram decoder's words differ from the grammar's by at most this word error
-rate (or mean the same intent). Exact agreement rejected a third of correct commands from espeak voices;
-half the words still separates commands from other speech."""
+rate (or mean the same intent). On the benchmark corpus: exact agreement 85.2 % clean accuracy / 0.4 % false
+accepts; 0.34 -> 88.3 % / 0.8 %; 0.5 -> 89.5 % / 4.8 %; no limit 92 % / 39 %."""
 
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
@@ -250,12 +252,18 @@ class PocketsphinxRecognizer:
         for name in (GRAMMAR, NGRAM):
             text = self._hyp_text(name)
             word = self._stop_word(text) if text else None
+            if word is not None and name == NGRAM and not self._is_stop_command(text):
+                word = None  # the n-gram wanders through "stop" inside other sentences: only a whole stop counts
             if word is not None:
                 self._stop_reported = word
                 if name == GRAMMAR and text == self._last_partial and not final:
                     return None  # the grammar partial just emitted already carries it
                 return SpeechResult("partial", text, 0.5, audio_time, details={"decoder": name})
         return None
+
+    def _is_stop_command(self, text: str) -> bool:
+        parsed = self._parse(text) if self._parse is not None else None
+        return getattr(parsed, "name", None) in ("stop", "emergency_stop")
 
     def _final(self, event: SpeechEnd) -> list[SpeechResult]:
         for decoder in self.decoders.values():
