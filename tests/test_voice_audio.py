@@ -3,7 +3,6 @@ errors when PortAudio or a device is missing."""
 
 from __future__ import annotations
 
-import asyncio
 import io
 import subprocess
 import sys

@@ -20,7 +20,6 @@ import os
 import sys
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
