@@ -5,6 +5,7 @@
 | module | what it holds |
 | --- | --- |
 | ``core.py`` | ``Engine``: the facade and its life cycle, stop / e-stop / resume, keyboard actions |
+| ``commands.py`` | the control intents that act at once (stop, resume, yes/cancel, speed, ...): one table |
 | ``link_supervisor.py`` | the arm's link: connect (starting the simulated arm), monitor, close |
 | ``jog.py`` | hold-to-jog trackers: one streamed motion toward a target that grows while a key is held |
 | ``recording.py`` | recording a sequence step by step or live |

@@ -36,10 +36,11 @@ from typing import Any
 
 from console.arm import kinematics, motion, safety, servo
 from console.arm.model import ArmModel
-from console.arm.planner import Plan, PlanContext, apply_speed
+from console.arm.planner import Plan, PlanContext
 from console.arm.planner import plan as plan_intent
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
+from console.engine.commands import IMMEDIATE_INTENTS, act_now
 from console.engine.jog import JogTracker, TipTracker
 from console.engine.link_supervisor import LinkSupervisor
 from console.engine.recording import RecordingError, SequenceRecording
@@ -58,12 +59,6 @@ STATE_EVENT_PERIOD_S = 0.1  # `state` events are coalesced to 10 Hz during motio
 CONFIRM_TIMEOUT_S = 10.0  # a plan that needs confirmation is cancelled after this long without an answer
 COMMAND_QUEUE_LIMIT = 8  # queued voice/script commands; more than this and the operator is told "busy"
 
-# Intents that act at once, never waiting behind a motion (they control the motion itself).
-IMMEDIATE_INTENTS = frozenset(
-    {"stop", "emergency_stop", "resume", "listen", "status", "speed", "confirm", "yes", "cancel", "no"}
-)
-CONFIRM_WORDS = frozenset({"confirm", "yes"})
-CANCEL_WORDS = frozenset({"cancel", "no"})
 LISTEN_MODES = ("on", "off", "push_to_talk")
 
 
@@ -385,7 +380,7 @@ class Engine:
         }
         self.emit("intent", **self._state.last_intent)
         if intent.name in IMMEDIATE_INTENTS:
-            ok = self._act_now(intent, source, text)
+            ok = act_now(self, intent, source, text)
             done.set_result(ok)
             return done
         refusal = self._motion_refusal()
@@ -418,39 +413,6 @@ class Engine:
 
     def _stop_word(self, text: str) -> str | None:
         return intents.stop_word(text, self.grammar)
-
-    def _act_now(self, intent: Any, source: str, text: str) -> bool:
-        name, slots = intent.name, dict(intent.slots)
-        if name == "emergency_stop":
-            self.emergency_stop(source)
-            return True
-        if name == "stop":
-            self.halt(source)
-            return True
-        if name == "resume":
-            return self.resume(source)
-        if name in CANCEL_WORDS and self._pending is None and self._state.moving:
-            self.halt(source)  # "cancel that" during a motion: the everyday stop
-            return True
-        if name in CONFIRM_WORDS or name in CANCEL_WORDS:
-            if self._pending is None:
-                self._reject(text, "there is nothing waiting for a yes or cancel", source)
-                return False
-            (self.confirm if name in CONFIRM_WORDS else self.cancel)()
-            return True
-        if name == "listen":
-            mode = slots.get("mode") or slots.get("state") or ("on" if slots.get("on", True) else "off")
-            self._spawn(self.set_listening(str(mode)))
-            return True
-        if name == "speed":
-            return self._speak_speed(intent, source, text)
-        if name == "status":
-            tip = self._state.tip
-            self.emit("status", **self._state.to_json())
-            self._say(f"the fingertip is at x {tip.x:.0f}, y {tip.y:.0f}, z {tip.z:.0f} millimeters")
-            return True
-        self._reject(text, f"{name!r} cannot act immediately", source)
-        return False
 
     # ------------------------------------------------------------------ stop, e-stop, resume, confirm
 
@@ -705,16 +667,6 @@ class Engine:
         self.emit("speed", percent=self._state.speed_percent)
         self._publish_state()
         return True
-
-    def _speak_speed(self, intent: Any, source: str, text: str) -> bool:
-        """A spoken speed change: the planner's ladder (faster/slower) and bounds, then set_speed."""
-        result = apply_speed(self.limits, intent)
-        if isinstance(result, intents.Rejection):
-            self._reject(text, result.reason, source)
-            return False
-        limits, reply = result
-        self._say(reply)
-        return self.set_speed(int(round(limits.speed_scale * 100)))
 
     def _key_intent(self, text: str, name: str, slots: dict[str, Any]) -> asyncio.Future[bool]:
         done = self._future()
