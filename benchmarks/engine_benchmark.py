@@ -3,14 +3,18 @@
 Runs the real engine on the real simulated arm (firmware/build/armsim on a pty, paced at the configured
 115200 baud) and prints, from one run:
 
-* setpoint stream jitter: the deviation of each interval between two setpoints handed to the link from the
-  20 ms frame period (p50 / p99 / max), for a planned motion (the executor) and for a held jog (the jog
-  tracker), with the recognizer decoding live-paced audio at the same time (the worst realistic case);
+* setpoint stream jitter (p50 / p99 / max), for a planned motion (the executor) and for a held jog (the jog
+  tracker), with the recognizer decoding live-paced audio at the same time (the worst realistic case).
+  Planned motions are measured where the setpoints are handed to the wire: the link's streamer thread
+  records each frame's write time (``ArmLink.recent_streams``), and the jitter is the deviation of each
+  interval from its scheduled interval. ``--timing loop`` measures the old path instead (the executor timing
+  setpoints on the event loop; jitter of the `frame` events' intervals from 20 ms), ``--timing both`` runs
+  the planned motions both ways in one run. The held jog is still timed by the loop (`frame` events);
 * the link's own asked -> written latency of setpoints (p50 / p99), i.e. how late they reach the wire;
 * CPU use of the console process (all its threads) and of armsim, in % of one core: idle (link
   heartbeats only), and idle-listening (the recognizer fed live-paced room noise, as from a microphone).
 
-    python benchmarks/engine_benchmark.py [--seconds 8]
+    python benchmarks/engine_benchmark.py [--seconds 8] [--timing thread|loop|both]
 
 Goals (issue 7): jitter p99 <= 3 ms, idle-listening CPU <= 15 % of one core. The TUI benchmark adds the UI
 frame time on top of the same figures.
@@ -153,6 +157,76 @@ class FrameClock:
         return out
 
 
+class WireClock:
+    """Write times of the frames the link's streamer thread sent, one segment per stream (per plan pass).
+
+    Each interval is compared with its scheduled one (the plan's sample times), so a short last sample of a
+    step is not counted as jitter; ``lateness_ms`` is each frame's write time minus its deadline.
+    """
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self._known = {id(h) for h in link.recent_streams}
+        self.handles: list = []
+
+    def collect(self) -> None:
+        for handle in list(self.link.recent_streams):
+            if id(handle) not in self._known:
+                self._known.add(id(handle))
+                self.handles.append(handle)
+
+    @property
+    def frames(self) -> int:
+        return sum(h.frames_sent for h in self.handles)
+
+    def jitter_ms(self) -> list[float]:
+        out: list[float] = []
+        for h in self.handles:
+            n = h.frames_sent
+            sent = np.array(h.send_times)
+            planned = np.asarray(h.times_s[:n])
+            out.extend(np.abs(np.diff(sent) - np.diff(planned)) * 1000.0)
+        return out
+
+    def lateness_ms(self) -> list[float]:
+        return [(s - d) * 1000.0 for h in self.handles for s, d in zip(h.send_times, h.deadlines)]
+
+
+def use_timing(timing: str) -> str:
+    """Make the engine's executor time planned setpoints on the link's thread ("thread") or the loop ("loop").
+
+    The engine hands the executor a tapping wrapper of the link (``TappedLink``: every setpoint is also a
+    `frame` event). Until that wrapper forwards ``stream`` itself the executor keeps the loop path for it;
+    "thread" installs exactly the forwarding method docs/engine.md proposes for the engine, "loop" removes
+    it again. Returns what the engine now uses.
+    """
+    import importlib
+
+    tapped = None
+    for module, name in (("console.engine.link_supervisor", "TappedLink"), ("console.engine.core", "_TappedLink"),
+                         ("console.engine", "_TappedLink")):
+        with contextlib.suppress(ImportError):
+            tapped = tapped or getattr(importlib.import_module(module), name, None)
+    if tapped is None:
+        return "unknown (no TappedLink in the engine)"
+    native = "stream" in vars(tapped) and not getattr(tapped.stream, "benchmark_patch", False)
+    if native:
+        return "thread (the engine forwards stream itself)" if timing == "thread" else "thread (engine's own; --timing loop cannot undo it)"
+    if timing == "thread":
+        def stream(self, pulses_per_frame, frame_s, move_ms, on_frame=None, **kwargs):
+            def tapped_frame(i, pulses, sent_at):
+                self._on_frame(list(pulses))
+                if on_frame is not None:
+                    on_frame(i, pulses, sent_at)
+            return self._link.stream(pulses_per_frame, frame_s, move_ms, tapped_frame, **kwargs)
+        stream.benchmark_patch = True
+        tapped.stream = stream
+        return "thread (benchmark installs the proposed TappedLink.stream)"
+    if "stream" in vars(tapped):
+        del tapped.stream
+    return "loop"
+
+
 def console_pids(engine: Engine) -> list[int]:
     """The console: this process and, once voice is up, its recognizer process."""
     voice = getattr(engine, "_voice", None)
@@ -169,7 +243,7 @@ async def measure_cpu(engine: Engine, seconds: float) -> tuple[float, float]:
     return 100.0 * (c1 - c0) / wall, 100.0 * (s1 - s0) / wall
 
 
-def report_jitter(name: str, clock: FrameClock) -> None:
+def report_jitter(name: str, clock) -> None:
     j = clock.jitter_ms()
     print(f"  {name:<34} frames {clock.frames:5d}  jitter p50 {percentile(j, 0.5):5.2f} ms  "
           f"p99 {percentile(j, 0.99):5.2f} ms  max {max(j) if j else float('nan'):5.2f} ms")
@@ -219,16 +293,25 @@ async def estop_latency(engine: Engine, clip: Path, runs: int = 3) -> list[tuple
     return out
 
 
-async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock, FrameClock]:
-    """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long."""
-    planned = FrameClock()
-    unsubscribe = engine.subscribe(planned)
+async def planned_phase(engine: Engine, seconds: float) -> FrameClock | WireClock:
+    """Planned back-and-forth turns for ``seconds``: timed at the wire when the executor streams on the
+    link's thread, else from the `frame` events."""
+    wire = WireClock(engine.link)
+    events = FrameClock()
+    unsubscribe = engine.subscribe(events)
     t0 = time.monotonic()
     while time.monotonic() - t0 < seconds:
         for text in ("turn left 40 degrees", "turn right 40 degrees"):
             if not await engine.execute(text, "script"):
                 raise SystemExit(f"benchmark motion {text!r} was refused: {engine.state.last_rejection}")
     unsubscribe()
+    wire.collect()
+    return wire if wire.handles else events
+
+
+async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock | WireClock, FrameClock]:
+    """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long."""
+    planned = await planned_phase(engine, seconds)
     held = FrameClock()
     unsubscribe = engine.subscribe(held)
     t0 = time.monotonic()
@@ -247,7 +330,16 @@ async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock, Fram
     return planned, held
 
 
-async def main(seconds: float) -> None:
+def report_planned(label: str, clock: FrameClock | WireClock) -> None:
+    where = "at the wire, streamer thread" if isinstance(clock, WireClock) else "frame events, loop-timed"
+    report_jitter(f"{label} ({where})", clock)
+    if isinstance(clock, WireClock) and clock.handles:
+        late = clock.lateness_ms()
+        print(f"  {'':<34} lateness after deadline p50 {percentile(late, 0.5):5.2f} ms  "
+              f"p99 {percentile(late, 0.99):5.2f} ms  max {max(late):5.2f} ms")
+
+
+async def main(seconds: float, timing: str = "thread") -> None:
     config = Config()
     config.voice.listen = "off"
     with tempfile.TemporaryDirectory() as tmp:
@@ -292,6 +384,11 @@ async def main(seconds: float) -> None:
 
             talking = asyncio.create_task(talk())
             assert engine.set_speed(25)
+            before = None
+            if timing == "both":
+                print(f"  planned motions timed by: {use_timing('loop')} (before)")
+                before = await planned_phase(engine, seconds)
+            print(f"  planned motions timed by: {use_timing('loop' if timing == 'loop' else 'thread')}")
             busy = await stream_phase(engine, seconds)
             talking.cancel()
             await asyncio.sleep(0.5)
@@ -304,7 +401,9 @@ async def main(seconds: float) -> None:
             print("setpoint stream at 50 Hz, deviation of each interval from 20 ms:")
             for label, (planned, held) in (("someone talking (recognizer decoding speech)", busy), ("quiet", quiet)):
                 print(f" {label}:")
-                report_jitter("planned motions (executor)", planned)
+                if before is not None and label.startswith("someone"):
+                    report_planned("planned, before", before)
+                report_planned("planned motions", planned)
                 report_jitter("held jog key (jog tracker)", held)
             latency = list(engine.link.setpoint_latency_ms)
             if latency:
@@ -327,7 +426,9 @@ async def main(seconds: float) -> None:
             worst = max(listen_console, mic_console or 0.0)
             jitter = [j for clock in (*busy, *quiet) for j in clock.jitter_ms()]
             p99 = percentile(jitter, 0.99)
-            print(f"goals: jitter p99 {p99:.2f} ms (<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
+            planned_p99 = percentile(busy[0].jitter_ms() + quiet[0].jitter_ms(), 0.99)
+            print(f"goals: jitter p99 {p99:.2f} ms, planned motions only {planned_p99:.2f} ms "
+                  f"(<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
                   f"idle-listening CPU {worst:.1f} % (<= 15 %: {'met' if worst <= 15 else 'NOT met'})")
             if statistics.mean(jitter) > 5:
                 print("note: the machine is loaded (2 cores shared); rerun on a quiet machine for clean figures")
@@ -338,5 +439,8 @@ async def main(seconds: float) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each measurement")
+    parser.add_argument("--timing", choices=("thread", "loop", "both"), default="thread",
+                        help="planned setpoints timed by the link's streamer thread (default), by the event "
+                             "loop (before), or both in one run")
     args = parser.parse_args()
-    asyncio.run(main(args.seconds))
+    asyncio.run(main(args.seconds, args.timing))

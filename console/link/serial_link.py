@@ -11,7 +11,14 @@ What the engine sees is three calls and some read-only state:
 - ``send_targets(pulses_by_channel, move_ms)``: never blocks, never queues up: the latest setpoint wins;
 - ``stop()`` / ``limp()``: jump every queue; a stop also throws away setpoints not yet sent. A stop asked for
   while the port is gone is sent first when it comes back: it is never lost;
-- ``state``, ``stats``, ``last_status``, ``current_targets``, ``wire_pulses`` and ``on_event`` callbacks.
+- ``state``, ``stats``, ``last_status``, ``current_targets``, ``wire_pulses`` and ``on_event`` callbacks;
+- ``stream(pulses_per_frame, frame_s, move_ms, on_frame)``: a precomputed trajectory sent by a thread of its
+  own (``console/link/streamer.py``) on absolute deadlines, each frame written straight to the port from that
+  thread (binary board), so a busy event loop cannot delay it. ``send_targets``, ``stop()`` and ``limp()``
+  cancel a running stream first; ``stop()`` returns only once no streamed frame is being written, so the
+  stop follows every streamed frame on the wire. Frames and their bookkeeping (SEQ, outstanding ACKs, counters)
+  are shared between that thread and the loop under ``_Session.lock``; ``_Session.write_lock`` keeps whole
+  frames from interleaving on the port.
 
 Two boards are spoken (``board=``):
 
@@ -71,6 +78,7 @@ MIN_IN_FLIGHT = 3  # frames always allowed in flight, whatever the baud rate
 RESEND_MAX_S = 1.0  # slowest resend of a frame the board keeps not answering
 GRACE_S = 0.005  # an overdue ACK with unread input waiting gets this much longer ...
 MAX_GRACE = 4  # ... this many times
+RECENT_STREAMS = 256  # streams kept in ArmLink.recent_streams
 
 
 class LinkState(str, Enum):
@@ -271,6 +279,9 @@ class ArmLink:
         self._status_waiters: list[tuple[float, asyncio.Future]] = []  # (asked at, future)
         self._session: _Session | None = None
         self._stream: StreamHandle | None = None  # the planned motion the streamer thread is sending
+        # The latest streams, newest last: their send_times are when each frame was handed to the wire
+        # (what benchmarks/engine_benchmark.py measures the setpoint jitter from).
+        self.recent_streams: deque[StreamHandle] = deque(maxlen=RECENT_STREAMS)
 
     @classmethod
     def from_config(cls, section: Any, url: str | None = None, on_event=None, **overrides: Any) -> ArmLink:
@@ -327,6 +338,7 @@ class ArmLink:
         handle = start_stream(self._stream_send, pulses, frame_s, move_ms, times_s=times_s, start_at=start_at,
                               on_frame=on_frame, name="armlink-stream")
         self._stream = handle
+        self.recent_streams.append(handle)
         return handle
 
     def _cancel_stream(self) -> None:

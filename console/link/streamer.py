@@ -18,12 +18,25 @@ Rules it keeps:
   the loop is busy, sending does not.
 - While a stream runs, the interpreter's GIL switch interval is lowered (``SWITCH_INTERVAL_S``): a waking
   thread otherwise waits up to 5 ms for a busy loop thread to let go of the GIL, which alone would spend the
-  3 ms jitter budget. It is restored when the last stream ends.
+  3 ms jitter budget (measured here with a busy loop thread: lateness p50 5.3 ms at the default 5 ms, 0.4 ms
+  at 0.1 ms). It is restored when the last stream ends.
+- Python's cyclic garbage collector stops every thread while it runs, and a full collection in the running
+  console takes tens of milliseconds (measured in the TUI benchmark: 22, 38 and 63 ms). While a stream runs,
+  automatic collection is switched off and the streamer thread runs the young-generation collections
+  itself, right after sending a frame, when the next deadline is a frame away; full collections wait until
+  the stream ends (a motion lasts seconds; reference counting still frees everything not in a cycle).
+- The thread asks the kernel for a higher priority (nice ``THREAD_NICE``, this thread only) so that on a
+  loaded machine it is scheduled soon after its timer fires. That needs CAP_SYS_NICE (root, or a raised
+  RLIMIT_NICE); without it the thread silently keeps the normal priority. Not SCHED_FIFO: a real-time
+  thread in a terminal program is more than a console should ask for.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import gc
+import os
 import sys
 import threading
 import time
@@ -34,7 +47,9 @@ import numpy as np
 #: A frame later than this (in frames) shifts the rest of the schedule rather than catching up.
 LATE_SHIFT_FRAMES = 0.5
 #: GIL switch interval while a stream runs (Python's default is 5 ms).
-SWITCH_INTERVAL_S = 0.0005
+SWITCH_INTERVAL_S = 0.0002
+#: Nice value asked for the streamer thread (best effort, see the module docstring).
+THREAD_NICE = -10
 
 #: ``send(handle, pulses_by_channel, move_ms)``: hand one setpoint to the wire; runs in the streamer's thread.
 Send = Callable[["StreamHandle", tuple[int, ...], int], None]
@@ -106,7 +121,9 @@ class StreamHandle:
     # --- the thread ---------------------------------------------------------------------------------------
 
     def _run(self, send: Send) -> None:
+        _raise_thread_priority()
         _raise_switch_rate()
+        _hold_gc()
         try:
             for i in range(len(self)):
                 deadline = self.start_at + self.shift_s + float(self.times_s[i])
@@ -130,9 +147,11 @@ class StreamHandle:
                     self.deadlines.append(deadline)
                 if self._on_frame is not None and self._loop is not None:
                     self._call_on_loop(self._on_frame, i, pulses, sent_at)
+                _collect_young()
         except BaseException as exc:  # the port died under us: the owner's loop sees it through _finished
             self.error = exc
         finally:
+            _release_gc()
             _restore_switch_rate()
             self.done.set()
             if self._finished is not None:
@@ -177,6 +196,11 @@ def start_stream(send: Send, pulses_per_frame: np.ndarray, frame_s: float, move_
     return handle
 
 
+def _raise_thread_priority() -> None:
+    with contextlib.suppress(OSError, AttributeError):  # no privilege, or not Linux: normal priority
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), THREAD_NICE)
+
+
 # The switch interval is process-wide: count the running streams and restore the old value after the last.
 _switch_lock = threading.Lock()
 _switch_users = 0
@@ -198,3 +222,35 @@ def _restore_switch_rate() -> None:
         _switch_users -= 1
         if _switch_users == 0:
             sys.setswitchinterval(_switch_saved)
+
+
+# Garbage collection: off while any stream runs (if it was on), young generations collected in the gaps.
+_gc_users = 0
+_gc_was_enabled = False
+
+
+def _hold_gc() -> None:
+    global _gc_users, _gc_was_enabled
+    with _switch_lock:
+        if _gc_users == 0:
+            _gc_was_enabled = gc.isenabled()
+            gc.disable()
+        _gc_users += 1
+
+
+def _release_gc() -> None:
+    global _gc_users
+    with _switch_lock:
+        _gc_users -= 1
+        if _gc_users == 0 and _gc_was_enabled:
+            gc.enable()
+
+
+def _collect_young() -> None:
+    """What the automatic collector would do now, short of a full collection (a few ms at most)."""
+    if not _gc_was_enabled:
+        return  # the program turned collection off itself: leave it so
+    threshold0, threshold1, _ = gc.get_threshold()
+    count0, count1, _ = gc.get_count()
+    if threshold0 and count0 > threshold0:
+        gc.collect(1 if count1 >= threshold1 else 0)
