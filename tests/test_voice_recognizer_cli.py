@@ -84,3 +84,23 @@ def test_models_download_offline_fails_with_a_clear_message(tmp_path):
     err = out.stderr.decode()
     assert "cannot download" in err and "--model" in err and "Traceback" not in err
     assert not (tmp_path / "models").exists()
+
+
+def _verdicts(lines, name):
+    return [(x["type"], x.get("text"), x.get("name"), x.get("slots"), x.get("reason"))
+            for x in lines if x["file"] == name and x["type"] in ("final", "intent", "rejected")]
+
+
+def test_listen_gives_each_file_the_verdict_it_gets_alone(clips):
+    """Acceptance F3: one model for many files must not make a file's verdict depend on the files before it."""
+    files = [str(clips.clean(text, "espeak:en-us")) for text in
+             ("turn the base left thirty degrees", "go to pose one", "the weather is lovely in spring")]
+    together = armconsole("listen", *files, "--json")
+    assert together.returncode == 0, together.stderr.decode()
+    batch = [json.loads(line) for line in together.stdout.decode().splitlines()]
+    for name in files:
+        alone = armconsole("listen", name, "--json")
+        assert alone.returncode == 0, alone.stderr.decode()
+        single = [json.loads(line) for line in alone.stdout.decode().splitlines()]
+        assert _verdicts(batch, name) == _verdicts(single, name) != []
+    assert not [x for x in batch if x["file"] == files[-1] and x["type"] == "intent"]

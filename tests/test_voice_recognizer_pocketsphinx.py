@@ -208,3 +208,37 @@ async def test_the_async_pipeline_decodes_a_file_in_a_worker_thread(clips, recog
     rejected = [e for e in strict if e.type == "rejected"]
     assert rejected and "min_confidence" in rejected[0].reason
     assert not [e for e in strict if e.type == "intent"]
+
+
+def _verdicts(events):
+    """Everything a clip's decoding decided: finals with their scores' outcome, intents and rejections."""
+    return [(e.type, e.text, getattr(e, "name", None), getattr(e, "slots", None), getattr(e, "reason", None))
+            for e in events if e.type in ("final", "intent", "rejected")]
+
+
+def test_a_verdict_does_not_depend_on_the_utterances_decoded_before_it(clips, grammar):
+    """Acceptance F3: "the weather is lovely in spring" was rejected alone but accepted as `status` after ten
+    commands, because the decoders' live cepstral mean carried over. Now every utterance starts from the same
+    mean, so the same clip gets the same words and verdict, fresh or after a run of commands."""
+    junk = clips.clean("the weather is lovely in spring", "espeak:en-us")
+    commands = [clips.clean(text, voice) for text in ("open the gripper", "turn the base left thirty degrees",
+                                                      "go to pose one", "move up two centimeters", "status")
+                for voice in ("espeak:en-us", "flite:rms")]
+    fresh = recognizers.create("pocketsphinx", grammar)
+    alone = _verdicts(decode(fresh, grammar, junk))
+    assert alone and not [v for v in alone if v[0] == "intent"]
+    used = recognizers.create("pocketsphinx", grammar)
+    first_pass = [_verdicts(decode(used, grammar, path)) for path in commands]
+    assert _verdicts(decode(used, grammar, junk)) == alone
+    # ... and the commands too: decoded again after the junk and each other, they get the same verdicts
+    assert [_verdicts(decode(used, grammar, path)) for path in commands] == first_pass
+
+
+def test_without_the_cmn_prior_history_changes_the_decoding(clips, grammar):
+    """The test above must be able to fail: with the per-utterance reset off, the decoder's cepstral mean after
+    a run of commands differs from a fresh one (what made the verdicts drift)."""
+    drifting = recognizers.create("pocketsphinx", grammar, cmn_prior=None)
+    start = drifting.decoders["grammar"].get_cmn()
+    for text in ("open the gripper", "turn the base left thirty degrees", "go to pose one"):
+        decode(drifting, grammar, clips.clean(text, "espeak:en-us"))
+    assert drifting.decoders["grammar"].get_cmn() != start

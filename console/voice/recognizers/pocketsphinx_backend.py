@@ -49,6 +49,20 @@ DEFAULT_MAX_DISAGREEMENT = 0.34
 rate (or mean the same intent). On the benchmark corpus: exact agreement 85.2 % clean accuracy / 0.4 % false
 accepts; 0.34 -> 88.3 % / 0.8 %; 0.5 -> 89.5 % / 4.8 %; no limit 92 % / 39 %."""
 
+CMN_PRIOR = "50.76,0.78,3.13,17.22,-2.32,0.53,1.90,-8.62,-2.26,-5.09,4.08,-0.22,0.86"
+"""Cepstral mean every utterance starts from, so no utterance depends on the ones before it.
+
+pocketsphinx normalises features by a *live* cepstral mean that it updates from what it has heard and
+carries from one utterance to the next, and only after about 500 frames (5 s) inside one: a command is in
+practice decoded with the mean left by the previous utterances. That made verdicts depend on history: an
+out-of-grammar sentence rejected alone was accepted as ``status`` after ten commands (acceptance F3), and a
+fresh recognizer refused commands it accepted later. ``reset()`` cannot undo it, so every decoder's mean is
+set to this prior at the start of every utterance. The value is the mean the decoders converged to on 20
+clean commands x 5 synthetic voices (flite slt/rms/awb/kal16, espeak-ng; commands 50-70 of the corpus, not
+the tuning subset); the model's own initial value (40,3,-1,0,...) fits none of them. A whole-utterance
+(batch) mean would adapt to each speaker but means decoding every utterance twice (0.9 s for three decoders
+here), too slow for the latency goal."""
+
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
 
@@ -131,8 +145,9 @@ class PocketsphinxRecognizer:
                  max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP,
                  max_disagreement: float | None = DEFAULT_MAX_DISAGREEMENT,
                  vad_mode: int = 2, vad_window: float = VAD_WINDOW_S, partial_every: int = 1,
-                 decoder_options: dict[str, Any] | None = None) -> None:
+                 decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR) -> None:
         self.grammar = grammar
+        self.cmn_prior = cmn_prior
         self.decoder_options = dict(decoder_options or {})
         self.max_phone_gap = max_phone_gap
         self.max_disagreement = max_disagreement
@@ -212,6 +227,8 @@ class PocketsphinxRecognizer:
     def _handle(self, event) -> list[SpeechResult]:
         if isinstance(event, SpeechStart):
             for decoder in self.decoders.values():
+                if self.cmn_prior is not None:
+                    decoder.set_cmn(self.cmn_prior)  # no memory of earlier utterances: see CMN_PRIOR
                 decoder.start_utt()
             self._frames = 0
             self._last_partial = ""
