@@ -93,9 +93,12 @@ def test_results_are_json_shaped_and_timed_in_the_stream(recognizer, korean):
 
 def test_part_of_a_phrase_is_rejected(korean_model_dir, korean):
     # "집게" (tongs) only exists inside the phrase "집게 열어": saying it alone cannot be a command
+    # Depending on the exact samples vosk either closes the utterance with a partial word (which must be
+    # rejected) or never closes it at all; what must never happen is a command made of part of a phrase.
     r = recognizers.create("vosk", ["집게 열어", "정지"], model_path=korean_model_dir)
-    finals = [x for x in run(r, read_wav(korean("집게"))) if x.kind == "final"]
-    assert finals, "something must come out of the speech"
+    results = run(r, read_wav(korean("집게")))
+    assert any(x.kind == "partial" and x.text for x in results), "the speech was heard"
+    finals = [x for x in results if x.kind == "final"]
     assert all(f.rejected for f in finals if f.text != "집게 열어")
 
 
