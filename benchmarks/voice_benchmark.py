@@ -88,6 +88,18 @@ def true_speech_end(samples: np.ndarray) -> float:
     return float((active[-1] + 1) * 160 / 16000) if active.size else 0.0
 
 
+def _parse(text: str):
+    """intents.parse with the default grammar, memoised: rescoring parses the same finals many times."""
+    if text not in _PARSED:
+        from console.voice import intents
+
+        _PARSED[text] = intents.parse(text)
+    return _PARSED[text]
+
+
+_PARSED: dict = {}
+
+
 def key_of(intent) -> tuple:
     return (intent.name, tuple(sorted((k, str(v)) for k, v in intent.slots.items())))
 
@@ -183,13 +195,14 @@ def decode(clip: Clip) -> dict:
 @dataclass
 class Policy:
     """How a pocketsphinx final is judged: n-gram disagreement (word error rate) and phone-loop gap limits
-    (None: that check is off)."""
+    (None: that check is off), and whether amounts must agree too (``amount_disagreement``)."""
 
     max_dis: float | None = None
     max_gap: float | None = None
+    amounts: bool = False
 
     def accepts(self, final: dict, parse_same) -> bool:
-        from console.voice.recognizers.pocketsphinx_backend import word_error_rate
+        from console.voice.recognizers.pocketsphinx_backend import amount_disagreement, word_error_rate
 
         d = final["details"]
         if not final["text"]:
@@ -199,6 +212,8 @@ class Policy:
         other = d.get("ngram_text") or ""
         if (self.max_dis is not None and word_error_rate(final["text"], other) > self.max_dis
                 and not parse_same(final["text"], other)):
+            return False
+        if self.amounts and self.max_dis is not None and amount_disagreement(final["text"], other, _parse):
             return False
         gap = d.get("phone_gap")
         return not (self.max_gap is not None and gap is not None and gap > self.max_gap)
@@ -258,7 +273,8 @@ def quantile(values: list[float], q: float) -> float:
 
 def report(backend: str, clips: list[Clip], outputs: list[dict], grammar, policy: Policy) -> None:
     table = score(clips, outputs, policy, grammar)
-    print(f"\n== {backend}: max_disagreement={policy.max_dis} max_phone_gap={policy.max_gap}")
+    print(f"\n== {backend}: max_disagreement={policy.max_dis} max_phone_gap={policy.max_gap} "
+          f"amounts_agree={policy.amounts}")
     print(f"{'condition':18} {'n':>5} {'accuracy':>9} {'wrong':>7} {'rejected':>9} {'p50 ms':>7} {'p95 ms':>7}")
     for name in sorted(table):
         s = table[name]
@@ -293,19 +309,21 @@ def report(backend: str, clips: list[Clip], outputs: list[dict], grammar, policy
 
 def tradeoff(clips: list[Clip], outputs: list[dict], grammar) -> None:
     """Accuracy (clean, 10 dB) against false accepts (out-of-grammar, noise) for each rejection policy."""
-    print("\n== pocketsphinx trade-off: n-gram disagreement limit x phone-loop gap limit")
-    print(f"{'max_dis':>7} {'max_gap':>8} {'clean acc':>9} {'clean wrong':>11} {'20dB acc':>8} {'10dB acc':>8} "
-          f"{'oog FA':>7} {'noise FA':>8}")
-    for dis in (None, 1.0, 0.67, 0.5, 0.34, 0.0):
-        for gap in (None, 0.3, 0.2, 0.15, 0.1, 0.05):
-            t = score(clips, outputs, Policy(dis, gap), grammar)
+    print("\n== pocketsphinx trade-off: n-gram disagreement limit x phone-loop gap limit x amounts must agree")
+    print(f"{'amounts':>7} {'max_dis':>7} {'max_gap':>8} {'clean acc':>9} {'clean wrong':>11} {'20dB acc':>8} "
+          f"{'10dB acc':>8} {'oog FA':>7} {'noise FA':>8}")
+    policies = [Policy(d, g, a) for a in (False, True) for d in (None, 1.0, 0.67, 0.5, 0.34, 0.0)
+                for g in (None, 0.3, 0.2, 0.15, 0.1, 0.05) if d is not None or not a]
+    for policy in policies:
+        t = score(clips, outputs, policy, grammar)
 
-            def col(name, attr):
-                s = t.get(name)
-                return pct(getattr(s, attr), s.n) if s else "   - "
-            print(f"{str(dis):>7} {str(gap):>8} {col('command:clean', 'correct'):>9} "
-                  f"{col('command:clean', 'wrong'):>11} {col('command:20dB', 'correct'):>8} "
-                  f"{col('command:10dB', 'correct'):>8} {col('oog', 'wrong'):>7} {col('noise', 'wrong'):>8}")
+        def col(name, attr):
+            s = t.get(name)
+            return pct(getattr(s, attr), s.n) if s else "   - "
+        print(f"{str(policy.amounts):>7} {str(policy.max_dis):>7} {str(policy.max_gap):>8} "
+              f"{col('command:clean', 'correct'):>9} {col('command:clean', 'wrong'):>11} "
+              f"{col('command:20dB', 'correct'):>8} {col('command:10dB', 'correct'):>8} "
+              f"{col('oog', 'wrong'):>7} {col('noise', 'wrong'):>8}")
 
 
 def run_backend(backend: str, model: str | None, clips: list[Clip], jobs: int, options: dict) -> list[dict]:
@@ -367,6 +385,9 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--vad-window", type=float, default=None, help="endpointer window (s) to try")
     parser.add_argument("--vad-mode", type=int, default=None, help="endpointer aggressiveness 0-3 to try")
+    parser.add_argument("--cmn-prior", metavar="MEAN",
+                        help="pocketsphinx: the cepstral mean each utterance starts from (comma-separated), or "
+                             "'carry' for the old behaviour (carried over from the utterances before)")
     parser.add_argument("--rescore", metavar="FILE", help="score a --dump file again (new policy) without decoding")
     parser.add_argument("--dump", metavar="FILE", help="pickle the clips and raw outputs, for analysis")
     parser.add_argument("--quick", action="store_true", help="2 voices, 1 speed, 30 commands, 20 oog: for tuning")
@@ -385,7 +406,7 @@ def main() -> int:
         with open(args.rescore, "rb") as dump:
             clips, outputs = pickle.load(dump)
         report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP))
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True))
         tradeoff(clips, outputs, g)
         return 0
     clips = build_corpus(args, g)
@@ -396,6 +417,8 @@ def main() -> int:
             options["vad_window"] = args.vad_window
         if args.vad_mode is not None:
             options["vad_mode"] = args.vad_mode
+        if args.cmn_prior:
+            options["cmn_prior"] = None if args.cmn_prior == "carry" else args.cmn_prior
         outputs = run_backend("pocketsphinx", None, clips, args.jobs, options)
         if args.dump:
             import pickle
@@ -403,7 +426,7 @@ def main() -> int:
             with open(args.dump, "wb") as out:
                 pickle.dump((clips, outputs), out)
         report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP))
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True))
         tradeoff(clips, outputs, g)
     if args.backend in ("vosk", "all"):
         if not args.model:

@@ -242,3 +242,43 @@ def test_without_the_cmn_prior_history_changes_the_decoding(clips, grammar):
     for text in ("open the gripper", "turn the base left thirty degrees", "go to pose one"):
         decode(drifting, grammar, clips.clean(text, "espeak:en-us"))
     assert drifting.decoders["grammar"].get_cmn() != start
+
+
+def test_an_amount_the_second_opinion_heard_differently_is_rejected_naming_both_readings():
+    from console.voice import intents
+    from console.voice.recognizers.pocketsphinx_backend import amount_disagreement
+
+    reason = amount_disagreement("raise the shoulder fifty two degrees", "raise the shoulder fifteen degrees",
+                                 intents.parse)
+    assert reason is not None and "'fifty two' or 'fifteen'" in reason
+    assert "'centimeters' or 'millimeters'" in amount_disagreement(
+        "move up two centimeters", "move up two millimeters", intents.parse)
+    assert "'left' or 'right'" in amount_disagreement(
+        "turn the base left thirty degrees", "turn the base right thirty degrees", intents.parse)
+    # the same command in other words, or other words around the same amount: no objection
+    assert amount_disagreement("raise the shoulder fifteen degrees", "bring the shoulder up fifteen degrees",
+                               intents.parse) is None
+    assert amount_disagreement("turn the base right forty five degrees", "to the base right forty five degrees",
+                               intents.parse) is None
+    # commands without an amount are left to the word-error-rate agreement
+    assert amount_disagreement("open the gripper", "open a gripper", intents.parse) is None
+
+
+AMOUNT_CLIPS = [  # espeak-ng en-us at 140 words/min: the acceptance check's voice (F1)
+    ("raise the shoulder fifteen degrees", ("jog", {"joint": "shoulder", "direction": "up", "degrees": 15})),
+    pytest.param("lower the elbow twenty degrees", ("jog", {"joint": "elbow", "direction": "down", "degrees": 20}),
+                 marks=pytest.mark.xfail(strict=True, reason="known residual: both decoders hear 'twenty three', "
+                                         "so agreement cannot catch it; narrowing the spoken amounts would")),
+    ("move left three centimeters", ("move", {"direction": "left", "mm": 30})),
+    ("turn the base right forty five degrees", ("jog", {"joint": "base", "direction": "right", "degrees": 45})),
+]
+
+
+@pytest.mark.parametrize("sentence,expected", AMOUNT_CLIPS)
+def test_the_arm_is_never_told_an_amount_that_was_not_said(clips, recognizer, grammar, sentence, expected):
+    """Acceptance F1: "fifteen" came out as "fifty two" with confidence 0.92 and the shoulder moved 52 degrees.
+    Rejection is allowed (the user repeats); another motion is not. Stop words from partials are the safe
+    error and are not motions."""
+    events = decode(recognizer, grammar, clips.clean(sentence, "espeak:en-us", 140 / 165))
+    motions = [i for i in intents_of(events) if i[0] not in ("stop", "emergency_stop")]
+    assert all(m == expected for m in motions), (motions, [e.to_json() for e in events if e.type != "partial"])

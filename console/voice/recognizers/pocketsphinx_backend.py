@@ -63,6 +63,16 @@ the tuning subset); the model's own initial value (40,3,-1,0,...) fits none of t
 (batch) mean would adapt to each speaker but means decoding every utterance twice (0.9 s for three decoders
 here), too slow for the latency goal."""
 
+AMOUNT_SLOTS = frozenset({"degrees", "mm", "percent", "x", "y", "z"})
+"""Slots that say how far or how fast the arm moves. A command carrying one is accepted only when the n-gram
+decoder heard the same amount, not just a similar sentence: misheard numbers ("fifteen" as "fifty two") were
+most of the wrong intents, and the word-error-rate agreement let them through (one word in five differs).
+On the full benchmark dump: clean wrong intents 2.7 % -> 1.5 %, accuracy 88.3 % -> 85.7 %. Pose names are not
+included: the same rule on them cost 1.7 points at 20 dB SNR and removed no wrong intent on that corpus."""
+
+AMOUNT_UNITS = ("degree", "milli", "centi", "percent", "inch")
+"""Word beginnings of the units an amount is spoken in ("two centimeters" is not "two millimeters")."""
+
 N_EXAMPLES = 4000
 """Command sentences the n-gram LM is estimated from (sampled from the grammar; all of them when fewer)."""
 
@@ -321,6 +331,9 @@ class PocketsphinxRecognizer:
             details["disagreement"] = disagreement
             if disagreement > self.max_disagreement and not _same_command(text, other, self._parse):
                 return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
+            amount = amount_disagreement(text, other, self._parse)
+            if amount is not None:
+                return amount
         gap = details.get("phone_gap")
         if self.max_phone_gap is not None and gap is not None and gap > self.max_phone_gap:
             return f"the sound fits no command well (phone-loop gap {gap:.2f} > {self.max_phone_gap:.2f})"
@@ -344,6 +357,44 @@ def word_error_rate(reference: str, hypothesis: str) -> float:
         for j, other in enumerate(hyp, 1):
             diagonal, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, diagonal + (word != other))
     return row[len(hyp)] / max(1, len(ref))
+
+
+def amount_disagreement(text: str, other: str, parse) -> str | None:
+    """Why ``text`` must not move the arm although its wording is close to the second opinion ``other``:
+    it carries an amount (``AMOUNT_SLOTS``) and the second opinion is a different command, or, where it is no
+    command at all, differs from it in the number or unit words. The reason names both readings ("did you
+    say 'fifty two' or 'fifteen'?") so the user knows what to repeat. None: no objection."""
+    if parse is None or text == other:
+        return None
+    slots = getattr(parse(text), "slots", None)
+    if not slots or not AMOUNT_SLOTS & set(slots) or _same_command(text, other, parse):
+        return None
+    if not other:
+        return "unsure of the amount: no second opinion"
+    ours, theirs = _differing_words(text, other)
+    if getattr(parse(other), "name", None) is None and not _amount_words(ours + " " + theirs):
+        return None  # "turn" heard as "to": the words around the amount differ, the amount does not
+    return f"unsure: did you say {ours!r} or {theirs!r}? (heard {text!r} and {other!r})"
+
+
+def _amount_words(text: str) -> bool:
+    """Whether ``text`` has a word that is part of an amount: a number (not the glue "a"/"and") or a unit."""
+    from console.voice.numbers import NUMBER_WORDS
+
+    return any((word in NUMBER_WORDS and word not in ("a", "and")) or word.startswith(AMOUNT_UNITS)
+               for word in text.split())
+
+
+def _differing_words(a: str, b: str) -> tuple[str, str]:
+    """The stretch of words where two readings part, e.g. ("fifty two", "fifteen")."""
+    import difflib
+
+    wa, wb = a.split(), b.split()
+    blocks = [op for op in difflib.SequenceMatcher(a=wa, b=wb, autojunk=False).get_opcodes() if op[0] != "equal"]
+    if not blocks:
+        return a, b
+    first, last = blocks[0], blocks[-1]
+    return " ".join(wa[first[1]:last[2]]) or "nothing", " ".join(wb[first[3]:last[4]]) or "nothing"
 
 
 def _same_command(a: str, b: str, parse) -> bool:
