@@ -11,9 +11,10 @@ Rules it keeps:
 - Absolute deadlines, so scheduling error never accumulates into a slower motion. A frame more than
   ``LATE_SHIFT_FRAMES`` late (the machine stalled) shifts the rest of the schedule instead of catching up,
   which would bunch setpoints into one servo frame and break the speed limit (``late_frames`` counts them).
-- ``cancel()`` is final and synchronous: the send of each frame happens under the handle's lock after checking
-  the cancel flag, so once ``cancel()`` returns no frame of this stream is being or will be sent. This is what
-  lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame on the wire.
+- ``cancel()`` is final: each frame is sent under the handle's lock after checking the cancel flag, and
+  ``cancel()`` waits (briefly) for a send in progress, so once it returns no frame of this stream is being or
+  will be sent. This is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame
+  on the wire.
 - The loop hears about frames afterwards (``on_frame`` via ``call_soon_threadsafe``): reporting may lag when
   the loop is busy, sending does not.
 - While a stream runs, the interpreter's GIL switch interval is lowered (``SWITCH_INTERVAL_S``): a waking
@@ -48,6 +49,8 @@ import numpy as np
 LATE_SHIFT_FRAMES = 0.5
 #: GIL switch interval while a stream runs (Python's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0002
+#: Longest ``cancel()`` waits for a frame being written to finish.
+CANCEL_WAIT_S = 0.02
 #: Nice value asked for the streamer thread (best effort, see the module docstring).
 THREAD_NICE = -10
 
@@ -106,10 +109,16 @@ class StreamHandle:
         return self.start_at + self.shift_s + (float(self.times_s[-1]) if len(self) else 0.0)
 
     def cancel(self) -> None:
-        """No frame of this stream is sent after this returns (waits for a send in progress, ~0.1 ms)."""
-        with self.lock:
-            self._cancelled = True
+        """No new frame of this stream starts after this; a send in progress (~0.1 ms) is waited for.
+
+        The wait is bounded (``CANCEL_WAIT_S``): a port that stopped draining must not freeze the caller, the
+        event loop, which is about to send a stop. Even then the order on the wire holds, because the stop's
+        write waits for the port's write lock, which the frame in progress holds.
+        """
+        self._cancelled = True  # checked under the lock before every send
         self._wake.set()
+        if self.lock.acquire(timeout=CANCEL_WAIT_S):
+            self.lock.release()
 
     async def wait(self) -> bool:
         """Wait on the loop until the thread has finished; True when every frame was sent."""
