@@ -137,3 +137,34 @@ def test_stream_refuses_frames_it_cannot_send():
         link.stream(np.full((5, 6), 70000), FRAME_S, 40)
     with pytest.raises(ValueError, match="non-decreasing"):
         link.stream(np.full((3, 6), 1500), FRAME_S, 40, times_s=np.array([0.0, 0.04, 0.02]))
+
+
+async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_arm_factory, tmp_path):
+    """The fault relay (tests/fixtures/faultproxy.py) between the link and armsim drops, corrupts, duplicates and
+    delays frames both ways while the streamer thread writes: its frames are retried under the same rules
+    as the loop's (the arm ends at the last frame, every channel only ever moves up: nothing reordered)."""
+    from tests.fixtures.faultproxy import TO_BOARD, TO_HOST, FaultProxy
+    from tests.test_link_faults import quiet_status, running
+
+    arm = sim_arm_factory(debug=True)
+    proxy = FaultProxy(arm.path, tmp_path / "ttyPROXY", seed=4321)
+    try:
+        async with running(str(proxy.link_path)) as link:
+            start = [1000, 1100, 1200, 1300, 1400, 1500]
+            link.send_targets(start, 0)
+            await link.wait_idle()
+            await asyncio.sleep(0.1)
+            proxy.set_rates(TO_BOARD, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
+            proxy.set_rates(TO_HOST, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
+            ramp = np.array(start) + 4 * np.arange(1, 151)[:, None]
+            handle = link.stream(ramp, FRAME_S, 0)
+            assert await handle.wait() is True
+            status = await quiet_status(link, proxy)
+            stats = link.stats
+        assert list(status.pulses) == list(ramp[-1])
+        assert proxy.total_injected() >= 20 and stats.retries + stats.superseded > 0
+        lines = [[int(v) for v in line.split("pulses=")[1].split(",")] for line in arm.debug_lines()]
+        moved = np.array(lines[lines.index(start):], dtype=int)
+        assert np.all(np.diff(moved, axis=0) >= 0), "a frame was applied out of order or twice"
+    finally:
+        proxy.close()
