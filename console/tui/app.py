@@ -18,6 +18,7 @@ before the loop ends, which stops the motion, holds, and closes the link.
 from __future__ import annotations
 
 import contextlib
+import gc
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
@@ -144,6 +145,10 @@ class ArmConsoleApp(App):
         self.engine_started = True
         self._dirty = True
         self.refresh_bindings()
+        # Everything built so far (Textual's widgets, numpy, the grammar) lives for the whole session: move it
+        # out of the collector's sight, so a full collection no longer stalls the 50 Hz setpoint stream for
+        # tens of milliseconds (measured: 22-63 ms pauses, the largest part of the jitter tail; docs/engine.md).
+        gc.freeze()
         # A microphone that fails reports it a moment after start(): decide about the demo a little later.
         self.set_timer(DEMO_DECISION_DELAY_S, self._maybe_autoplay_demo)
 
