@@ -8,9 +8,7 @@ wrapper records which setpoints the executor handed to the real link, as the eng
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import re
-from collections.abc import AsyncIterator
 
 import numpy as np
 import pytest
@@ -19,8 +17,9 @@ from console.arm import actions, motion, planner, servo
 from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import LEAD_FRAMES, Executor, UnsafePlan
-from console.link.serial_link import ArmLink, LinkState
+from console.link.serial_link import ArmLink
 from console.voice.intents import Intent, Rejection
+from tests.link_helpers import running_link
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -52,18 +51,6 @@ class Tap:
 
     def stop(self):
         self.link.stop()
-
-
-@contextlib.asynccontextmanager
-async def connected(path: str) -> AsyncIterator[ArmLink]:
-    link = ArmLink(path, 115200)
-    task = asyncio.create_task(link.run())
-    try:
-        await link.wait_state(LinkState.UP, timeout=10)
-        yield link
-    finally:
-        await link.close()
-        await task
 
 
 async def settled(link: ArmLink, timeout: float = 10.0):
@@ -139,7 +126,7 @@ def assert_setpoints_within_limits(sent: list[list[int]]) -> None:
 
 async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         skip = await power_up_at_home(link, arm)
@@ -177,7 +164,7 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
 
 async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         ex = Executor(Tap(link), MODEL)
         skip = await power_up_at_home(link, arm)
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
@@ -196,7 +183,7 @@ async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
 
 async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         await power_up_at_home(link, arm)
@@ -228,7 +215,7 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
 
 async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         skip = await power_up_at_home(link, arm)

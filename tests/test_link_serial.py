@@ -11,30 +11,18 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import AsyncIterator
 
 import pytest
 
 from console.errors import UserError
 from console.link import protocol
 from console.link.serial_link import ArmLink, LinkState
+from tests.link_helpers import running_link as running
 
 pytestmark = pytest.mark.timeout(60)
 
 A = [1000, 1200, 1400, 1600, 1800, 2000]
 B = [2000, 1800, 1600, 1400, 1200, 1000]
-
-
-@contextlib.asynccontextmanager
-async def running(url: str, **options) -> AsyncIterator[ArmLink]:
-    link = ArmLink(url, options.pop("baud", 115200), **options)
-    task = asyncio.create_task(link.run())
-    try:
-        await link.wait_state(LinkState.UP, timeout=5)
-        yield link
-    finally:
-        await link.close()
-        await task
 
 
 async def settled_status(link: ArmLink, timeout: float = 5.0) -> protocol.Status:

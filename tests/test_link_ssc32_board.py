@@ -7,11 +7,11 @@ for a stock Lynxmotion SSC-32 here: the console sends only ASCII lines and reads
 from __future__ import annotations
 
 import asyncio
-import contextlib
 
 import pytest
 
 from console.link.serial_link import ArmLink, LinkEvent, LinkState, Ssc32Status
+from tests.link_helpers import running_link
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -19,16 +19,8 @@ A = [1000, 1200, 1400, 1600, 1800, 2000]
 B = [1500, 1500, 1500, 1500, 1500, 1500]
 
 
-@contextlib.asynccontextmanager
-async def running(url: str, events: list[LinkEvent], **options):
-    link = ArmLink(url, 115200, board="ssc32", on_event=events.append, status_poll_ms=50, **options)
-    task = asyncio.create_task(link.run())
-    try:
-        await link.wait_state(LinkState.UP, timeout=5)
-        yield link
-    finally:
-        await link.close()
-        await task
+def running(url: str, events: list[LinkEvent], **options):
+    return running_link(url, board="ssc32", on_event=events.append, status_poll_ms=50, **options)
 
 
 async def confirmed(events: list[LinkEvent], count: int, timeout: float = 5.0) -> list[int]:
