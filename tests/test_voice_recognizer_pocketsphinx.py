@@ -266,9 +266,7 @@ def test_an_amount_the_second_opinion_heard_differently_is_rejected_naming_both_
 
 AMOUNT_CLIPS = [  # espeak-ng en-us at 140 words/min: the acceptance check's voice (F1)
     ("raise the shoulder fifteen degrees", ("jog", {"joint": "shoulder", "direction": "up", "degrees": 15})),
-    pytest.param("lower the elbow twenty degrees", ("jog", {"joint": "elbow", "direction": "down", "degrees": 20}),
-                 marks=pytest.mark.xfail(strict=True, reason="known residual: both decoders hear 'twenty three', "
-                                         "so agreement cannot catch it; narrowing the spoken amounts would")),
+    ("lower the elbow twenty degrees", ("jog", {"joint": "elbow", "direction": "down", "degrees": 20})),
     ("move left three centimeters", ("move", {"direction": "left", "mm": 30})),
     ("turn the base right forty five degrees", ("jog", {"joint": "base", "direction": "right", "degrees": 45})),
 ]

@@ -49,7 +49,7 @@ DEFAULT_MAX_DISAGREEMENT = 0.34
 rate (or mean the same intent). On the benchmark corpus: exact agreement 85.2 % clean accuracy / 0.4 % false
 accepts; 0.34 -> 88.3 % / 0.8 %; 0.5 -> 89.5 % / 4.8 %; no limit 92 % / 39 %."""
 
-CMN_PRIOR = "50.76,0.78,3.13,17.22,-2.32,0.53,1.90,-8.62,-2.26,-5.09,4.08,-0.22,0.86"
+CMN_PRIOR = "57.30,-1.67,3.20,10.17,-2.66,-0.33,0.17,-4.37,-2.17,-3.34,2.18,0.64,0.31"
 """Cepstral mean every utterance starts from, so no utterance depends on the ones before it.
 
 pocketsphinx normalises features by a *live* cepstral mean that it updates from what it has heard and
@@ -57,11 +57,12 @@ carries from one utterance to the next, and only after about 500 frames (5 s) in
 practice decoded with the mean left by the previous utterances. That made verdicts depend on history: an
 out-of-grammar sentence rejected alone was accepted as ``status`` after ten commands (acceptance F3), and a
 fresh recognizer refused commands it accepted later. ``reset()`` cannot undo it, so every decoder's mean is
-set to this prior at the start of every utterance. The value is the mean the decoders converged to on 20
-clean commands x 5 synthetic voices (flite slt/rms/awb/kal16, espeak-ng; commands 50-70 of the corpus, not
-the tuning subset); the model's own initial value (40,3,-1,0,...) fits none of them. A whole-utterance
-(batch) mean would adapt to each speaker but means decoding every utterance twice (0.9 s for three decoders
-here), too slow for the latency goal."""
+set to this prior at the start of every utterance. The value is the mean the decoders converged to on
+12 commands x 5 synthetic voices (flite slt/rms/awb/kal16, espeak-ng) x clean, 20 and 10 dB SNR (commands
+50-62 of the corpus, not the tuning subset); the model's own initial value (40,3,-1,0,...) fits none of them,
+and the clean-only mean (C0 49.7 against 58.7 at 20 dB) cost 10 points at 20 dB on the tuning subset. A
+whole-utterance (batch) mean would adapt to each speaker and room but means decoding every utterance twice
+(0.9 s for three decoders here), too slow for the latency goal."""
 
 AMOUNT_SLOTS = frozenset({"degrees", "mm", "percent", "x", "y", "z"})
 """Slots that say how far or how fast the arm moves. A command carrying one is accepted only when the n-gram
