@@ -360,7 +360,7 @@ class _Frames:
 
 def _flatten(model: ArmModel, steps: Sequence[PlanStep], first: bool, frame_s: float, lead_frames: int) -> _Frames:
     """The setpoints of one pass, as ``_play`` would send them: sample 0 of later steps is not sent again."""
-    pulses, times, moves, joints, step_of, sample_of, edge = [], [], [], [], [], [], []
+    times, moves, joints, step_of, sample_of, edge = [], [], [], [], [], []
     starts, t0 = [], 0.0
     prev_t: float | None = None if first else 0.0  # a loop pass continues from the previous pass's goal
     for n, step in enumerate(steps):

@@ -6,6 +6,7 @@ pytest_plugins = [
         "tests.fixtures.sim_arm",
         "tests.fixtures.audio",
         "tests.fixtures.app",
+        "tests.fixtures.engine",
     )
     if __import__("importlib.util").util.find_spec(name) is not None
 ]

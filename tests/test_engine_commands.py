@@ -11,7 +11,6 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import make_engine  # noqa: F401 - fixture
 
 pytestmark = pytest.mark.timeout(60)
 

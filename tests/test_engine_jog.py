@@ -11,7 +11,7 @@ import asyncio
 import pytest
 
 from console.arm import servo
-from tests.fixtures.engine import board_pulses, make_engine  # noqa: F401 - fixture
+from tests.fixtures.engine import board_pulses
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -9,7 +9,6 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import make_engine, pulse_microphone  # noqa: F401 - fixtures
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -17,7 +17,7 @@ import pytest
 from console.arm import kinematics, safety, servo
 from console.arm.poses import SequenceStep
 from console.config import Config
-from tests.fixtures.engine import board_pulses, engine_config, make_engine  # noqa: F401 - fixture
+from tests.fixtures.engine import board_pulses, engine_config
 
 pytestmark = pytest.mark.timeout(90)
 

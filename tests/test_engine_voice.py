@@ -8,7 +8,7 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import board_pulses, make_engine  # noqa: F401 - fixture
+from tests.fixtures.engine import board_pulses
 from tests.helpers import require_tool
 
 pytestmark = pytest.mark.timeout(120)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from console.arm import actions, kinematics, motion
+from console.arm import actions, kinematics
 from console.arm.actions import Plan, PlanStep, Spot, Waypoint
 from console.arm.kinematics import Rejected
 from console.arm.model import JOINTS, ArmModel
