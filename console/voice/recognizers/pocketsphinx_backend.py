@@ -36,13 +36,16 @@ from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, Spee
 
 GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
 
-DEFAULT_MAX_PHONE_GAP = 0.2
+DEFAULT_MAX_PHONE_GAP = 0.15
 """Accept a final only if log(phone-loop score) - log(grammar score) is at most this.
 
 In-grammar speech scores about as well under the grammar as under free phones (gap <= 0.1); other speech
 fits the grammar worse (gap 0.1-0.6). Alone it cut false accepts on out-of-grammar speech from 72 % to 39 %;
-with the disagreement limit below it mostly guards against noise. Curve: docs/voice.md.
+with the disagreement limit below it mostly guards against noise. 0.2 until every utterance started from the
+same cepstral mean (``CMN_PRIOR``); since then 0.2 let 3 % of out-of-grammar sentences through and 0.15 2 %,
+at the same accuracy (5 voices x 30 commands, clean and 20 dB). Curve: docs/voice.md.
 """
+
 
 DEFAULT_MAX_DISAGREEMENT = 0.34
 """Accept a final only if the n-gram decoder's words differ from the grammar's by at most this word error
