@@ -230,7 +230,7 @@ class Score:
 
 def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar) -> dict[str, Score]:
     from console.voice import intents
-    from console.voice.recognizers.pocketsphinx_backend import _same_command, word_error_rate
+    from console.voice.recognizers.pocketsphinx_backend import _same_command
 
     def parse(text):
         return intents.parse(text, grammar)
