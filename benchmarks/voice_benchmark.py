@@ -314,16 +314,16 @@ def tradeoff(clips: list[Clip], outputs: list[dict], grammar) -> None:
           f"{'10dB acc':>8} {'oog FA':>7} {'noise FA':>8}")
     policies = [Policy(d, g, a) for a in (False, True) for d in (None, 1.0, 0.67, 0.5, 0.34, 0.0)
                 for g in (None, 0.3, 0.2, 0.15, 0.1, 0.05) if d is not None or not a]
+    def col(table: dict[str, Score], name: str, attr: str) -> str:
+        s = table.get(name)
+        return pct(getattr(s, attr), s.n) if s else "   - "
+
     for policy in policies:
         t = score(clips, outputs, policy, grammar)
-
-        def col(name, attr):
-            s = t.get(name)
-            return pct(getattr(s, attr), s.n) if s else "   - "
         print(f"{str(policy.amounts):>7} {str(policy.max_dis):>7} {str(policy.max_gap):>8} "
-              f"{col('command:clean', 'correct'):>9} {col('command:clean', 'wrong'):>11} "
-              f"{col('command:20dB', 'correct'):>8} {col('command:10dB', 'correct'):>8} "
-              f"{col('oog', 'wrong'):>7} {col('noise', 'wrong'):>8}")
+              f"{col(t, 'command:clean', 'correct'):>9} {col(t, 'command:clean', 'wrong'):>11} "
+              f"{col(t, 'command:20dB', 'correct'):>8} {col(t, 'command:10dB', 'correct'):>8} "
+              f"{col(t, 'oog', 'wrong'):>7} {col(t, 'noise', 'wrong'):>8}")
 
 
 def run_backend(backend: str, model: str | None, clips: list[Clip], jobs: int, options: dict) -> list[dict]:

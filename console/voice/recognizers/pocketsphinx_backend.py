@@ -13,8 +13,10 @@ time and the three together use about 60 MB):
   much worse the grammar's best path scores per frame is a measure of how badly the audio fits any command.
 
 A final is accepted when the two word decoders agree on the intent and the grammar's score per frame is
-within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md). Anything
-else comes back as a final with ``rejected`` set. Stop words are different: "stop" heard by either word
+within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md); a command
+with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
+else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
+(``CMN_PRIOR``), so no verdict depends on what was decoded before. Stop words are different: "stop" heard by either word
 decoder, in a partial or a final, is reported as a partial at once, because stopping wrongly is the safe
 error and a safety word must not depend on one fragile path; from the n-gram decoder only when its whole
 hypothesis is a stop command (it wandered through "stop" inside other sentences: 6 of 9 false stops).
