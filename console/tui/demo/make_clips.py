@@ -32,14 +32,16 @@ RATE = 16000
 #: running normalisation settle, after which espeak commands are accepted far more often.
 INTRODUCTION = "hello, this is the arm console demo. here are a few spoken commands for the robot arm"
 
-#: (file stem, the command it must become ("" = none), espeak-ng voice, words per minute)
+#: (file stem, the command it must become ("" = none), espeak-ng voice, words per minute). Each voice and
+#: rate was picked where its neighbours (the same voice at 140 and 160 wpm) decode to the command too, so a
+#: small change in the recognizer does not silently break the demo.
 CLIPS = (
     ("00-hello", "", "en-us", 160),  # the introduction below: not a command, so nothing may move
-    ("01-turn-the-base-left", "turn the base left", "en-us", 160),
-    ("02-hand-open", "hand open", "en-us", 160),
-    ("03-swing-right", "swing right", "en-us+m3", 150),
-    ("04-raise-the-wrist", "raise the wrist", "en-us", 160),
-    ("05-go-home", "go home", "en-us", 140),
+    ("01-turn-the-base-left", "turn the base left", "en-us+f2", 150),
+    ("02-open-the-gripper", "open the gripper", "en-us+m3", 150),
+    ("03-swing-right", "swing right", "en-us", 150),
+    ("04-raise-the-wrist", "raise the wrist", "en-us", 150),
+    ("05-go-to-the-home-position", "go to the home position", "en-us+m3", 150),
 )
 
 
@@ -48,7 +50,7 @@ def synthesize(text: str, voice: str, wpm: int, out: Path) -> None:
         raw = Path(tmp) / "raw.wav"
         subprocess.run(["espeak-ng", "-v", voice, "-s", str(wpm), "-w", str(raw), text], check=True)
         padded = Path(tmp) / "padded.wav"
-        subprocess.run(["sox", str(raw), "-r", str(RATE), "-c", "1", "-b", "16", str(padded), "pad", "0.4", "0.8"],
+        subprocess.run(["sox", "-R", str(raw), "-r", str(RATE), "-c", "1", "-b", "16", str(padded), "pad", "0.4", "0.8"],
                        check=True)
         with wave.open(str(padded)) as w:
             samples = np.frombuffer(w.readframes(w.getnframes()), np.int16).astype(np.float64)
