@@ -20,11 +20,11 @@ from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import Executor, Progress, UnsafePlan
 from console.link.serial_link import ArmLink
+from tests.link_helpers import running_link
 from tests.test_execution_sim import (
     MAX_STEP_US,
     Tap,
     assert_trace_within_limits,
-    connected,
     flushed,
     power_up_at_home,
     settled,
@@ -66,7 +66,7 @@ def test_the_executor_streams_on_the_thread_only_with_the_real_link():
 
 async def test_a_plan_streams_every_setpoint_and_reaches_its_goal(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         ex = Executor(link, MODEL)
         skip = await power_up_at_home(link, arm)
         plan = actions.nod(MODEL, LIMITS, np.array(MODEL.home))
@@ -89,7 +89,7 @@ async def test_a_plan_streams_every_setpoint_and_reaches_its_goal(sim_arm_factor
 
 async def test_stop_halts_a_threaded_plan_within_one_frame(sim_arm_factory):
     arm = sim_arm_factory()
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         ex = Executor(link, MODEL)
         await power_up_at_home(link, arm)
         plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
@@ -111,7 +111,7 @@ async def test_stop_halts_a_threaded_plan_within_one_frame(sim_arm_factory):
 
 async def test_a_looping_plan_runs_pass_after_pass_until_stopped(sim_arm_factory):
     arm = sim_arm_factory()
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         ex = Executor(link, MODEL)
         await power_up_at_home(link, arm)
         wps = [actions.Waypoint("a", (10.0, 90.0, -90.0, 0.0, 0.0, 30.0)),
@@ -132,7 +132,7 @@ async def test_a_looping_plan_runs_pass_after_pass_until_stopped(sim_arm_factory
 
 async def test_a_blocked_loop_does_not_delay_threaded_frames_but_does_delay_the_loop_path(sim_arm_factory):
     arm = sim_arm_factory()
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         home = np.array(MODEL.home)
         threaded = Executor(link, MODEL)
@@ -147,7 +147,7 @@ async def test_a_blocked_loop_does_not_delay_threaded_frames_but_does_delay_the_
 
 async def test_an_unsafe_plan_sends_nothing_on_the_threaded_path(sim_arm_factory):
     arm = sim_arm_factory()
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         ex = Executor(link, MODEL)
         await power_up_at_home(link, arm)
         before = await settled(link)

@@ -18,7 +18,8 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
-from tests.test_execution_sim import by_joint, connected, flushed, power_up_at_home, settled, trace
+from tests.link_helpers import running_link
+from tests.test_execution_sim import by_joint, flushed, power_up_at_home, settled, trace
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -44,7 +45,7 @@ async def block_loop(seconds: float) -> tuple[float, float]:
 
 async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         frames_out, acks = link.stats.frames_out, link.stats.acks
         ramp = base_ramp(50)
@@ -70,7 +71,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
 
 async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         ramp = base_ramp(200, step_us=2)
         handle = link.stream(ramp, FRAME_S, 40)
@@ -95,7 +96,7 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
 
 async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         ramp = base_ramp(60)
         handle = link.stream(ramp, FRAME_S, 40)
@@ -117,7 +118,7 @@ async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
 
 async def test_a_new_command_cancels_the_stream(sim_arm_factory):
     arm = sim_arm_factory()
-    async with connected(arm.path) as link:
+    async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         handle = link.stream(base_ramp(100), FRAME_S, 40)
         await asyncio.sleep(0.2)
