@@ -32,7 +32,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import wave
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +42,7 @@ sys.path.insert(0, str(REPO))
 from console.config import Config  # noqa: E402
 from console.engine import Engine  # noqa: E402
 from console.events import Event  # noqa: E402
+from console.voice.audio import write_wav  # noqa: E402
 
 FRAME_MS = 20.0
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
@@ -70,12 +70,7 @@ def room_noise_wav(path: Path, seconds: float, level_dbfs: float = -50.0, seed: 
     f[0] = 1
     noise = np.fft.irfft(spectrum / np.sqrt(f), n)
     noise = noise / (np.sqrt(np.mean(noise**2)) + 1e-12) * 32768 * 10 ** (level_dbfs / 20)
-    with wave.open(str(path), "wb") as wav:
-        wav.setnchannels(1)
-        wav.setsampwidth(2)
-        wav.setframerate(16000)
-        wav.writeframes(np.clip(noise, -32768, 32767).astype(np.int16).tobytes())
-    return path
+    return write_wav(path, noise)
 
 
 @contextlib.contextmanager

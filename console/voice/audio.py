@@ -146,6 +146,17 @@ def _chunks(samples: np.ndarray, block: int, start_time: float = 0.0):
         yield chunk, start_time + (start + chunk.size) / RATE
 
 
+def write_wav(path: str | Path, samples: np.ndarray, rate: int = RATE) -> Path:
+    """Write mono samples as a 16-bit WAV, clipping to the int16 range (the counterpart of ``read_wav``)."""
+    path = Path(path)
+    with wave.open(str(path), "wb") as wav:
+        wav.setnchannels(1)
+        wav.setsampwidth(2)
+        wav.setframerate(rate)
+        wav.writeframes(np.clip(np.asarray(samples), -32768, 32767).astype(np.int16).tobytes())
+    return path
+
+
 def read_wav(path: str | Path) -> np.ndarray:
     """Load a WAV file of any rate, width and channel count as 16 kHz mono int16."""
     path = Path(path)

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from console.voice.audio import write_wav
+
 HERE = Path(__file__).resolve().parent
 RATE = 16000
 
@@ -55,11 +57,7 @@ def synthesize(text: str, voice: str, wpm: int, out: Path) -> None:
         with wave.open(str(padded)) as w:
             samples = np.frombuffer(w.readframes(w.getnframes()), np.int16).astype(np.float64)
     floor = np.random.default_rng(7).normal(0.0, 32767 * 10 ** (-40 / 20), samples.size)
-    with wave.open(str(out), "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(RATE)
-        w.writeframes(np.clip(samples + floor, -32768, 32767).astype(np.int16).tobytes())
+    write_wav(out, samples + floor, RATE)
 
 
 async def check_through_the_engine(paths: list[Path]) -> list[tuple[Path, list[str]]]:
