@@ -224,7 +224,7 @@ def use_timing(timing: str) -> str:
 
 def console_pids(engine: Engine) -> list[int]:
     """The console: this process and, once voice is up, its recognizer process."""
-    voice = getattr(engine, "_voice", None)
+    voice = engine.voice
     pid = voice.recognizer_pid if voice is not None else None
     return [os.getpid()] + ([pid] if pid else [])
 
@@ -428,7 +428,7 @@ async def main(seconds: float, timing: str = "thread") -> None:
             if statistics.mean(jitter) > 5:
                 print("note: the machine is loaded (2 cores shared); rerun on a quiet machine for clean figures")
         finally:
-            await engine.stop()
+            await engine.shutdown()
 
 
 if __name__ == "__main__":

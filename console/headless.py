@@ -163,7 +163,7 @@ async def run_headless(
         for signum in SIGNAL_EXIT:
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.remove_signal_handler(signum)
-        await engine.stop()
+        await engine.shutdown()
     if caught and status == EXIT_OK:
         status = SIGNAL_EXIT.get(caught[0], 130)
     engine.emit("summary", executed=tally.executed, failed=tally.failed, failures=tally.failures, exit=status)

@@ -17,8 +17,8 @@ def test_an_engine_without_a_config_uses_the_defaults_not_the_users_file(tmp_pat
     monkeypatch.setenv("ARMCONSOLE_CONFIG", str(user))  # a user's file that Engine() must not read
     engine = Engine()
     assert engine.config == Config()
-    assert engine._listen_mode == "on"  # the config's [voice] listen default
-    assert Engine(Config(), listen="off")._listen_mode == "off"
+    assert engine.listen_mode == "on"  # the config's [voice] listen default
+    assert Engine(Config(), listen="off").listen_mode == "off"
 
 
 def test_actions_spots_are_configurable_and_checked() -> None:

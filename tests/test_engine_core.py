@@ -69,7 +69,7 @@ def test_script_reader_skips_blank_lines_and_comments(tmp_path) -> None:
 
 def test_the_engine_imports_no_ui_and_no_audio_device_library() -> None:
     code = (
-        "import sys, console.engine, console.engine.core, console.engine.voice, console.engine.jog, console.headless;"
+        "import sys, console.engine, console.engine.core, console.engine.voice, console.headless;"
         "bad = [m for m in ('textual', 'sounddevice', 'vosk') if m in sys.modules];"
         "print(','.join(bad))"
     )

@@ -130,7 +130,7 @@ async def test_stop_holds_and_limps_when_configured(make_engine, tmp_path) -> No
     await rec.wait_for(lambda e: e.type == "frame")
     await asyncio.sleep(0.3)  # well under way
     assert sim.last_pulses() is not None and all(sim.last_pulses())
-    await engine.stop()
+    await engine.shutdown()
     assert await motion is False
     assert any(e.type == "stopped" and e.data["source"] == "shutdown" for e in rec.events)
     assert sim.last_pulses() == [0] * 6  # the firmware turned every output off
@@ -144,5 +144,5 @@ async def test_stop_without_limp_holds_the_last_pose(make_engine) -> None:
     await asyncio.sleep(0.1)
     held = sim.last_pulses()
     assert held is not None and all(held)
-    await engine.stop()
+    await engine.shutdown()
     assert sim.last_pulses() == held  # the default: hold where it is, outputs stay on

@@ -82,11 +82,11 @@ async def test_a_recognizer_that_dies_is_reported_and_restarted_on_the_next_use(
 
     engine, rec = await make_engine()
     assert await engine.play_wav(clips.silence(0.2), realtime=False)
-    pid = engine._voice.recognizer_pid
+    pid = engine.voice.recognizer_pid
     os.kill(pid, signal.SIGKILL)
     await rec.wait_for(lambda e: e.type == "error" and "recognizer stopped" in e.data["message"])
     assert not engine.state.voice_available
     assert await engine.play_wav(clips.clip("open the gripper"), realtime=False)
-    assert engine._voice.recognizer_pid != pid
+    assert engine.voice.recognizer_pid != pid
     assert engine.state.voice_available
     assert any(e.data["kind"] == "final" for e in rec.of("transcript"))

@@ -2,7 +2,7 @@
 
 What reached the servos is read from armsim's ``--debug`` trace (the pulse of every channel at every 20 ms
 servo frame where something changed) and from the board's STATUS reply. Nothing here is mocked; the only
-wrapper records which setpoints the executor handed to the real link, as the engine's tap does.
+wrapper keeps the real link's stream handles, to read which setpoints its streamer thread wrote.
 """
 
 from __future__ import annotations
@@ -38,16 +38,22 @@ WINDOW_FACTOR = 1.0 + LEAD_FRAMES / WINDOW
 
 
 class Tap:
-    """The real link, with a note of every setpoint handed to it (what the engine's tap also does)."""
+    """The real link, keeping the handle of every stream it runs: their ``sent`` lists are the setpoints
+    the streamer thread wrote, final once a stream was cancelled (cancel waits for a write in progress)."""
 
     def __init__(self, link: ArmLink) -> None:
         self.link = link
-        self.sent: list[list[int]] = []
+        self.handles: list = []
         self.baud = link.baud
 
-    def send_targets(self, pulses, move_ms):
-        self.sent.append(list(pulses))
-        self.link.send_targets(pulses, move_ms)
+    def stream(self, source, frame_s, on_frame=None, *, start_at=None):
+        handle = self.link.stream(source, frame_s, on_frame, start_at=start_at)
+        self.handles.append(handle)
+        return handle
+
+    @property
+    def sent(self) -> list[list[int]]:
+        return [list(setpoint.pulses) for handle in self.handles for setpoint in handle.sent]
 
     def stop(self):
         self.link.stop()

@@ -1,8 +1,9 @@
 """The executor's scheduling contract, observed on an in-process recording link.
 
-The recording link is a test double on purpose: the real ArmLink coalesces setpoints (latest wins) and sends
-them from its own task, so it cannot show *which* setpoints the executor handed over and *when*. What the
-real link and the simulated firmware make of them is tested in test_execution_sim.py.
+The recording link is a test double on purpose, but only its wire is: it streams through the real streamer
+thread (``console.link.streamer.start_stream``) and records each setpoint where ArmLink would write it, so the
+test sees exactly *which* setpoints the scheduler sent and *when*. What the real link and the simulated
+firmware make of them is tested in test_execution_sim.py.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from console.arm import actions, motion, servo
 from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import Executor, Progress, UnsafePlan
+from console.link.streamer import start_stream
 
 MODEL = ArmModel.lynx6()
 HOME = np.array(MODEL.home)
@@ -24,16 +26,27 @@ LIMITS = motion.MotionLimits()
 
 
 class RecordingLink:
+    """The executor's Link, with the real streamer thread and a wire that records (time, pulses, move_ms)."""
+
     def __init__(self, baud: int = 115200) -> None:
         self.baud = baud
         self.sent: list[tuple[float, list[int], int]] = []
         self.stops: list[float] = []
+        self.stream_handle = None
 
-    def send_targets(self, pulses, move_ms):
-        self.sent.append((asyncio.get_running_loop().time(), list(pulses), move_ms))
+    def stream(self, source, frame_s, on_frame=None, *, start_at=None):
+        if self.stream_handle is not None:
+            self.stream_handle.cancel()
+        self.stream_handle = start_stream(self._write, source, frame_s, start_at=start_at, on_frame=on_frame)
+        return self.stream_handle
+
+    def _write(self, handle, pulses, move_ms):
+        self.sent.append((time.monotonic(), list(pulses), move_ms))
 
     def stop(self):
-        self.stops.append(asyncio.get_running_loop().time())
+        if self.stream_handle is not None:
+            self.stream_handle.cancel()
+        self.stops.append(time.monotonic())
 
 
 def sent_pulses(link: RecordingLink) -> np.ndarray:
@@ -51,7 +64,7 @@ async def test_every_sample_goes_out_once_in_order_never_early():
     plan = actions.nod(MODEL, LIMITS, HOME)
     link = RecordingLink()
     ex = Executor(link, MODEL)
-    started = asyncio.get_running_loop().time()
+    started = time.monotonic()
     assert await ex.run(plan) is True
     np.testing.assert_array_equal(sent_pulses(link), expected_pulses(plan))
     assert {ms for _, _, ms in link.sent} == {40}  # two frames: see LEAD_FRAMES

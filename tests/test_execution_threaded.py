@@ -1,10 +1,10 @@
-"""The executor on the link's streamer thread: the real ArmLink (no tap) on the simulated arm.
+"""The executor on the link's streamer thread: the real ArmLink on the simulated arm.
 
-Handed the ArmLink itself, the executor sends each pass of a plan through ``link.stream`` (timed by a thread,
-written straight to the wire) instead of timing setpoints on the event loop. Same contract as the loop path
-(tests/test_execution_sim.py): every setpoint out, the arm reaches the goal, stop within a frame, nothing
-moves on an unsafe plan; plus the reason for it: a blocked loop does not hold frames back. The loop path is
-run under the same block as a contrast, which shows the test can tell the difference.
+Every motion goes through ``link.stream`` (timed by a thread, written straight to the wire): each pass of a
+plan, and a held jog key's tracker. Contract: every setpoint out, the arm reaches the goal, stop within a
+frame, nothing moves on an unsafe plan; plus the reason for the thread: a blocked loop does not hold frames
+back. A loop-timed ticker runs under the same block as a contrast, which shows the test can tell the
+difference.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ import pytest
 
 from console.arm import actions, motion, servo
 from console.arm.actions import Plan, PlanStep
+from console.arm.jog import JogTracker
 from console.arm.model import ArmModel
 from console.execution import Executor, Progress, UnsafePlan
 from console.link.serial_link import ArmLink
 from tests.link_helpers import running_link
 from tests.test_execution_sim import (
     MAX_STEP_US,
-    Tap,
     assert_trace_within_limits,
     flushed,
     power_up_at_home,
@@ -46,22 +46,34 @@ def max_gap_while(send_times: list[float], start: float, end: float) -> float:
     return float(np.max(np.diff(np.sort(edges))))
 
 
-async def run_with_blocked_loop(ex: Executor, plan: Plan, block_s: float = 0.08) -> tuple[float, float]:
-    task = asyncio.create_task(ex.run(plan))
+async def loop_ticks(until: asyncio.Future) -> list[float]:
+    """A sender timed on the event loop (what every motion was before the streamer): its tick times."""
+    loop = asyncio.get_running_loop()
+    ticks, deadline = [], loop.time()
+    while not until.done():
+        deadline += FRAME_S
+        await asyncio.sleep(max(0.0, deadline - loop.time()))
+        ticks.append(time.monotonic())
+    return ticks
+
+
+async def run_with_blocked_loop(motion, block_s: float = 0.08) -> tuple[float, float, list[float]]:
+    """Run ``motion`` (a coroutine); block the loop for ``block_s`` in its middle, as a long Textual render
+    would. Returns the block's start and end, and a loop-timed ticker's ticks over the same time."""
+    task = asyncio.ensure_future(motion)
+    ticker = asyncio.create_task(loop_ticks(task))
     await asyncio.sleep(0.4)
     start = time.monotonic()
-    time.sleep(block_s)  # the loop is frozen, as during a long Textual render
+    time.sleep(block_s)  # the loop is frozen
     end = time.monotonic()
     assert await task is True
-    return start, end
+    return start, end, await ticker
 
 
-def test_the_executor_streams_on_the_thread_only_with_the_real_link():
-    link = ArmLink("loop://", 115200)
-    assert Executor(link, MODEL).threaded
-    assert not Executor(Tap(link), MODEL).threaded  # a tapping wrapper keeps every frame on the loop
-    assert not Executor(ArmLink("loop://", 115200, board="ssc32"), MODEL).threaded
-    assert not Executor(ArmLink("loop://", 9600), MODEL).threaded  # slow link: timed segments
+def test_slow_links_stream_timed_segments():
+    assert Executor(ArmLink("loop://", 115200), MODEL).streaming
+    assert Executor(ArmLink("loop://", 115200, board="ssc32"), MODEL).streaming
+    assert not Executor(ArmLink("loop://", 9600), MODEL).streaming  # 9600 baud: timed segments
 
 
 async def test_a_plan_streams_every_setpoint_and_reaches_its_goal(sim_arm_factory):
@@ -130,19 +142,53 @@ async def test_a_looping_plan_runs_pass_after_pass_until_stopped(sim_arm_factory
         assert np.max(np.diff(ex.send_times)) < 4 * FRAME_S
 
 
-async def test_a_blocked_loop_does_not_delay_threaded_frames_but_does_delay_the_loop_path(sim_arm_factory):
+async def test_a_blocked_loop_does_not_delay_plan_frames(sim_arm_factory):
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
+        ex = Executor(link, MODEL)
+        plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "left", 40)
+        start, end, ticks = await run_with_blocked_loop(ex.run(plan))
+        assert max_gap_while(ex.send_times, start, end) < 3 * FRAME_S  # blocked for four frames
+        assert max_gap_while(ticks, start, end) >= end - start - 0.005  # the block shows on the loop
+
+
+async def test_a_held_jog_streams_on_the_thread_and_arrives_exactly(sim_arm_factory):
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        ex = Executor(link, MODEL)
         home = np.array(MODEL.home)
-        threaded = Executor(link, MODEL)
-        start, end = await run_with_blocked_loop(threaded, actions.turn(MODEL, LIMITS, home, "left", 40))
-        assert max_gap_while(threaded.send_times, start, end) < 3 * FRAME_S  # blocked for four frames
+        goal = home + [30, 0, 0, 0, 0, 0]
+        tracker = JogTracker(MODEL, home, goal, LIMITS.speed, LIMITS.accel, FRAME_S)
+        start, end, ticks = await run_with_blocked_loop(ex.follow(tracker))
+        assert max_gap_while(ex.send_times, start, end) < 3 * FRAME_S
+        assert max_gap_while(ticks, start, end) >= end - start - 0.005
+        np.testing.assert_allclose(ex.last_joints, goal)
         await link.wait_idle()
-        q = threaded.last_joints
-        on_loop = Executor(Tap(link), MODEL)
-        start, end = await run_with_blocked_loop(on_loop, actions.turn(MODEL, LIMITS, q, "right", 40))
-        assert max_gap_while(on_loop.send_times, start, end) >= end - start - 0.005  # the block shows
+        status = await settled(link)
+        assert list(status.pulses) == servo.joints_to_pulses(MODEL, goal)
+
+
+async def test_a_held_jog_follows_a_new_target_and_stops_within_a_frame(sim_arm_factory):
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        ex = Executor(link, MODEL)
+        home = np.array(MODEL.home)
+        tracker = JogTracker(MODEL, home, home + [5, 0, 0, 0, 0, 0], LIMITS.speed, LIMITS.accel, FRAME_S)
+        task = asyncio.create_task(ex.follow(tracker))
+        while ex.frames_sent < 5:  # a press every frame or so, as a terminal's autorepeat gives
+            await asyncio.sleep(FRAME_S)
+        tracker.retarget(home + [60, 0, 0, 0, 0, 0])
+        while ex.last_joints is None or ex.last_joints[0] < home[0] + 20:
+            assert not task.done(), "the jog ended before reaching the new target's way"
+            await asyncio.sleep(FRAME_S)
+        ex.stop()
+        stopped_at = time.monotonic()
+        assert await task is False
+        assert ex.send_times[-1] <= stopped_at  # nothing after stop()
+        assert ex.last_joints[0] < home[0] + 60  # stopped on the way, not at the end
 
 
 async def test_an_unsafe_plan_sends_nothing_on_the_threaded_path(sim_arm_factory):

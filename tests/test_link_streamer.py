@@ -1,4 +1,4 @@
-"""ArmLink.stream(): a precomputed trajectory sent from the streamer thread, on the real simulated arm.
+"""ArmLink.stream(): setpoints sent from the streamer thread, on the real simulated arm.
 
 The arm is the firmware's C core behind a pty (firmware/build/armsim); what reached the servos is read from
 its ``--debug`` trace and STATUS replies. The point of the streamer is that frame timing no longer needs the
@@ -18,6 +18,7 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
+from console.link.streamer import PlannedSetpoints
 from tests.link_helpers import running_link
 from tests.test_execution_sim import by_joint, flushed, power_up_at_home, settled, trace
 
@@ -36,6 +37,11 @@ def base_ramp(frames: int, step_us: int = 4) -> np.ndarray:
     return rows
 
 
+def planned(pulses: np.ndarray, move_ms: int, times_s: np.ndarray | None = None) -> PlannedSetpoints:
+    """Raw frames as a setpoint source: frame i at ``times_s[i]`` (default i frames)."""
+    return PlannedSetpoints.from_pulses(pulses, FRAME_S, move_ms, times_s=times_s)
+
+
 async def block_loop(seconds: float) -> tuple[float, float]:
     """Hold the event loop (no await) for ``seconds``, like a long render; returns (start, end)."""
     start = time.monotonic()
@@ -50,7 +56,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
         frames_out, acks = link.stats.frames_out, link.stats.acks
         ramp = base_ramp(50)
         seen: list[int] = []
-        handle = link.stream(ramp, FRAME_S, 40, on_frame=lambda i, pulses, t: seen.append(i))
+        handle = link.stream(planned(ramp, 40), FRAME_S, on_frame=lambda frame: seen.append(frame.index))
         assert await handle.wait() is True, (handle.error, handle.frames_sent, handle.cancelled)
         assert handle.frames_sent == 50 and seen == list(range(50))  # every frame, in order, reported
         assert link.wire_pulses == list(ramp[-1]) and link.current_targets == list(ramp[-1])
@@ -74,7 +80,7 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         ramp = base_ramp(200, step_us=2)
-        handle = link.stream(ramp, FRAME_S, 40)
+        handle = link.stream(planned(ramp, 40), FRAME_S)
         await asyncio.sleep(0.6)
         link.stop()
         sent_at_stop = handle.frames_sent
@@ -99,7 +105,7 @@ async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         ramp = base_ramp(60)
-        handle = link.stream(ramp, FRAME_S, 40)
+        handle = link.stream(planned(ramp, 40), FRAME_S)
         await asyncio.sleep(0.3)
         start, end = await block_loop(0.08)  # four frames with the loop frozen
         assert await handle.wait() is True
@@ -120,7 +126,7 @@ async def test_a_new_command_cancels_the_stream(sim_arm_factory):
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
-        handle = link.stream(base_ramp(100), FRAME_S, 40)
+        handle = link.stream(planned(base_ramp(100), 40), FRAME_S)
         await asyncio.sleep(0.2)
         home = servo.joints_to_pulses(MODEL, MODEL.home)
         link.send_targets(home, 200)  # e.g. a jog key: it overrides the planned motion
@@ -132,12 +138,12 @@ async def test_a_new_command_cancels_the_stream(sim_arm_factory):
 
 def test_stream_refuses_frames_it_cannot_send():
     link = ArmLink("loop://", 115200)  # never run: the frames are checked before any thread starts
-    with pytest.raises(ValueError, match="frames, 6"):
-        link.stream(np.zeros((5, 4), dtype=int), FRAME_S, 40)
+    with pytest.raises(ValueError, match="6 channels"):
+        link.stream(planned(np.zeros((5, 4), dtype=int), 40), FRAME_S)
     with pytest.raises(ValueError, match="0..65535"):
-        link.stream(np.full((5, 6), 70000), FRAME_S, 40)
+        planned(np.full((5, 6), 70000), 40)
     with pytest.raises(ValueError, match="non-decreasing"):
-        link.stream(np.full((3, 6), 1500), FRAME_S, 40, times_s=np.array([0.0, 0.04, 0.02]))
+        planned(np.full((3, 6), 1500), 40, times_s=np.array([0.0, 0.04, 0.02]))
 
 
 async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_arm_factory, tmp_path):
@@ -158,7 +164,7 @@ async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_
             proxy.set_rates(TO_BOARD, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
             proxy.set_rates(TO_HOST, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
             ramp = np.array(start) + 4 * np.arange(1, 151)[:, None]
-            handle = link.stream(ramp, FRAME_S, 0)
+            handle = link.stream(planned(ramp, 0), FRAME_S)
             assert await handle.wait() is True
             status = await quiet_status(link, proxy)
             stats = link.stats

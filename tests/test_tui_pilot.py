@@ -147,7 +147,8 @@ async def test_the_estop_key_stops_a_move_in_progress_even_from_the_command_line
         await pilot.press("q")
         await pilot.pause(0.2)
         assert engine.state.joints[0] == stopped_at
-        assert any("E-STOP is latched" in n.message for n in app._notifications)
+        refusal = engine.motion_refusal()
+        assert refusal and any(refusal in n.message for n in app._notifications)  # the engine's own words
         # ctrl+r resumes; the key works again.
         await pilot.press("ctrl+r")
         await wait_until(pilot, lambda: not engine.state.estopped, 2, "resume")

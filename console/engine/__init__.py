@@ -5,9 +5,12 @@
 | module | what it holds |
 | --- | --- |
 | ``core.py`` | ``Engine``: the facade and its life cycle, stop / e-stop / resume, keyboard actions |
+| ``api.py`` | ``EngineAPI``: the interface the TUI and the headless runner use, and nothing more |
+| ``reporting.py`` | events, refusals, errors, spoken replies, the ArmState (``StatePublisher``) |
+| ``dispatch.py`` | the command queue, key take-over, confirmations, planning, recording (``Dispatcher``) |
+| ``motion_control.py`` | the one motion at a time, stops, where the arm is afterwards (``MotionControl``) |
 | ``commands.py`` | the control intents that act at once (stop, resume, yes/cancel, speed, ...): one table |
 | ``link_supervisor.py`` | the arm's link: connect (starting the simulated arm), monitor, close |
-| ``jog.py`` | hold-to-jog trackers: one streamed motion toward a target that grows while a key is held |
 | ``recording.py`` | recording a sequence step by step or live |
 | ``voice.py`` | the voice pipeline: audio sources -> the recognizer process -> the engine |
 | ``recognizer_process.py`` | the recognizer's child process and its pipe protocol |

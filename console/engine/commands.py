@@ -5,8 +5,8 @@ they must not wait in the queue behind it ("stop" queued behind the move it shou
 Every other intent is a motion (or a recording command) and waits its turn in the engine's queue. Adding
 a control intent is one function and one row in ``CONTROL``.
 
-Each handler is ``handler(engine, intent, source, text) -> bool`` (True: it acted). They are part of the
-engine package and use its internals (``_pending``, ``_reject``, ``_say``, ...) on purpose.
+Each handler is ``handler(engine, intent, source, text) -> bool`` (True: it acted). They use the engine's
+public methods only, the same interface the TUI and scripts have.
 """
 
 from __future__ import annotations
@@ -45,18 +45,18 @@ def _resume(engine: Engine, intent: Intent, source: str, text: str) -> bool:
 def _answer(engine: Engine, intent: Intent, source: str, text: str) -> bool:
     """Yes or cancel to the pending question; "cancel" with no question during a motion is a stop."""
     no = intent.name in CANCEL_WORDS
-    if no and engine._pending is None and engine.state.moving:
+    if no and not engine.awaiting_answer and engine.state.moving:
         engine.halt(source)  # "cancel that" during a motion: the everyday stop
         return True
-    if engine._pending is None:
-        engine._reject(text, "there is nothing waiting for a yes or cancel", source)
+    if not engine.awaiting_answer:
+        engine.reject(text, "there is nothing waiting for a yes or cancel", source)
         return False
     (engine.cancel if no else engine.confirm)()
     return True
 
 
 def _listen(engine: Engine, intent: Intent, source: str, text: str) -> bool:
-    engine._spawn(engine.set_listening(str(intent.slots["state"])))
+    engine.spawn(engine.set_listening(str(intent.slots["state"])))
     return True
 
 
@@ -64,17 +64,17 @@ def _speed(engine: Engine, intent: Intent, source: str, text: str) -> bool:
     """A spoken speed change: the planner's ladder (faster/slower) and bounds, then set_speed."""
     result = apply_speed(engine.limits, intent)
     if isinstance(result, Rejection):
-        engine._reject(text, result.reason, source)
+        engine.reject(text, result.reason, source)
         return False
     limits, reply = result
-    engine._say(reply)
-    return engine.set_speed(int(round(limits.speed_scale * 100)))
+    engine.say(reply)
+    return engine.set_speed(int(round(limits.speed_scale * 100)), source)
 
 
 def _status(engine: Engine, intent: Intent, source: str, text: str) -> bool:
     tip = engine.state.tip
     engine.emit("status", **engine.state.to_json())
-    engine._say(f"the fingertip is at x {tip.x:.0f}, y {tip.y:.0f}, z {tip.z:.0f} millimeters")
+    engine.say(f"the fingertip is at x {tip.x:.0f}, y {tip.y:.0f}, z {tip.z:.0f} millimeters")
     return True
 
 
@@ -99,6 +99,6 @@ def act_now(engine: Engine, intent: Intent, source: str, text: str) -> bool:
     """Run a control intent; anything else is refused (it would have to wait its turn)."""
     handler = CONTROL.get(intent.name)
     if handler is None:
-        engine._reject(text, f"{intent.name!r} cannot act immediately", source)
+        engine.reject(text, f"{intent.name!r} cannot act immediately", source)
         return False
     return handler(engine, intent, source, text)

@@ -23,7 +23,7 @@ from console.state import ArmState
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LINK_EVENT_PERIOD_S", "LINK_POLL_PERIOD_S", "LinkSupervisor", "TappedLink"]
+__all__ = ["LINK_EVENT_PERIOD_S", "LINK_POLL_PERIOD_S", "LinkSupervisor"]
 
 LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled
 LINK_EVENT_PERIOD_S = 1.0  # `link` events: at once on a state change, else stats once a second
@@ -32,45 +32,23 @@ CLOSE_GRACE_S = 0.1  # time for the stop/limp frames to reach the wire before th
 Emit = Callable[..., Any]
 
 
-class TappedLink:
-    """The link as the executor sees it: every setpoint is also reported to the engine (the `frame` event).
-
-    Everything else is the real ArmLink, so the executor's stop()/limp() go straight to it.
-    """
-
-    def __init__(self, link: ArmLink, on_frame: Callable[[list[int]], None]) -> None:
-        self._link = link
-        self._on_frame = on_frame
-
-    def send_targets(self, pulses_by_channel: Any, move_ms: Any = None, *args: Any, **kwargs: Any) -> Any:
-        result = self._link.send_targets(pulses_by_channel, move_ms, *args, **kwargs)
-        self._on_frame(list(pulses_by_channel))
-        return result
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._link, name)
-
-
 class LinkSupervisor:
     """Owns the ArmLink, its task and the simulated arm; keeps ``state.link`` current.
 
-    ``emit(type, **data)`` publishes events, ``fail(message)`` reports errors, ``on_frame`` sees every
-    setpoint the executor sends, ``on_lost()`` is called when a link that was up goes down.
+    ``emit(type, **data)`` publishes events, ``fail(message)`` reports errors, ``on_lost()`` is called when
+    a link that was up goes down.
     """
 
     def __init__(self, config: Config, state: ArmState, *, emit: Emit, fail: Callable[[str], None],
-                 on_frame: Callable[[list[int]], None], on_lost: Callable[[], None],
-                 sim_options: dict[str, Any] | None = None) -> None:
+                 on_lost: Callable[[], None], sim_options: dict[str, Any] | None = None) -> None:
         self._config = config
         self._state = state
         self._emit = emit
         self._fail = fail
-        self._on_frame = on_frame
         self._on_lost = on_lost
         self._sim_options = dict(sim_options or {})
         self._loop: asyncio.AbstractEventLoop | None = None
         self.link: ArmLink | None = None
-        self.tapped: TappedLink | None = None
         self.sim_arm: SimArm | None = None
         self._task: asyncio.Task[Any] | None = None
         self._last_state: str | None = None
@@ -108,7 +86,6 @@ class LinkSupervisor:
         info = self._state.link
         info.port, info.baud, info.board, info.simulated = url, self.link.baud, self.link.board, simulated
         self._task = asyncio.create_task(self.link.run(), name="engine-link")
-        self.tapped = TappedLink(self.link, self._on_frame)
         await self._wait_up(self._config.link.connect_timeout_s)
         if self._task.done():  # the port could not be opened at all (the reason is an `error` event)
             await self.close(limp=False)
@@ -139,7 +116,6 @@ class LinkSupervisor:
     async def close(self, *, limp: bool) -> None:
         """Hold (and limp if asked), give those frames time to go out, close the port and the sim."""
         link, task = self.link, self._task
-        self.tapped = None
         if link is not None:
             with contextlib.suppress(Exception):
                 link.stop()

@@ -12,9 +12,9 @@ What the engine sees is three calls and some read-only state:
 - ``stop()`` / ``limp()``: jump every queue; a stop also throws away setpoints not yet sent. A stop asked for
   while the port is gone is sent first when it comes back: it is never lost;
 - ``state``, ``stats``, ``last_status``, ``current_targets``, ``wire_pulses`` and ``on_event`` callbacks;
-- ``stream(pulses_per_frame, frame_s, move_ms, on_frame)``: a precomputed trajectory sent by a thread of its
-  own (``console/link/streamer.py``) on absolute deadlines, each frame written straight to the port from that
-  thread (binary board), so a busy event loop cannot delay it. ``send_targets``, ``stop()`` and ``limp()``
+- ``stream(source, frame_s, on_frame)``: setpoints sent by a thread of its own (``console/link/streamer.py``)
+  on absolute deadlines, each frame written straight to the port from that thread (binary board), so a busy
+  event loop cannot delay it: every motion (plans, held jog keys) goes this way. ``send_targets``, ``stop()`` and ``limp()``
   cancel a running stream first; ``stop()`` returns only once no streamed frame is being written, so the
   stop follows every streamed frame on the wire. Frames and their bookkeeping (SEQ, outstanding ACKs, counters)
   are shared between that thread and the loop under ``_Session.lock``; ``_Session.write_lock`` keeps whole
@@ -59,11 +59,9 @@ from typing import Any
 
 import serial
 
-import numpy as np
-
 from console.errors import UserError
 from console.link import protocol, ssc32
-from console.link.streamer import OnFrame, StreamHandle, start_stream
+from console.link.streamer import OnFrame, PlannedSetpoints, SetpointSource, StreamHandle, start_stream
 
 log = logging.getLogger(__name__)
 
@@ -310,33 +308,23 @@ class ArmLink:
         self._cancel_stream()  # a direct command overrides a planned motion in progress
         self._queue_setpoint(pulses, move_ms)
 
-    @property
-    def direct_streaming(self) -> bool:
-        """``stream()`` writes frames from its own thread, independent of the loop (the binary board).
-
-        The SSC-32 path keeps its loop-side sender (it paces lines by the wire and polls for confirmation),
-        so a stream there still works but each frame goes through the loop, as ``send_targets`` does.
-        """
-        return self.board == "binary"
-
-    def stream(self, pulses_per_frame: np.ndarray, frame_s: float, move_ms: int | np.ndarray,
-               on_frame: OnFrame | None = None, *, times_s: np.ndarray | None = None,
+    def stream(self, source: SetpointSource, frame_s: float, on_frame: OnFrame | None = None, *,
                start_at: float | None = None) -> StreamHandle:
-        """Send a precomputed trajectory from a thread: frame i at ``start_at + times_s[i]`` (default i*frame_s).
+        """Send a setpoint source from the streamer thread: frame i at ``start_at + source.due(i)``.
 
-        ``pulses_per_frame`` is (frames, 6) by channel; ``move_ms`` one value or one per frame. On the binary
-        board each frame is written in the streamer's thread with its SEQ, tracked and retried like any frame
-        (ACKs are handled on the loop), so a busy event loop cannot delay it. When the frame cannot be written
-        at once (no session, the window is full) it falls back to the loop's latest-wins setpoint. A new stream,
-        ``send_targets``, ``stop()`` and ``limp()`` cancel the running one first. ``on_frame(i, pulses, t)``
-        runs on the loop after frame i was handed over. Call on the event loop's thread.
+        The one way motion reaches the wire (plans, held jog keys, playback; see console/link/streamer.py). On
+        the binary board each frame is written in the streamer's thread with its SEQ, tracked and retried like
+        any frame (ACKs are handled on the loop), so a busy event loop cannot delay it. When the frame cannot
+        be written at once (no session, the window is full, or the SSC-32 board, whose sender paces lines by
+        the wire on the loop) it goes to the loop's latest-wins setpoint. A new stream, ``send_targets``,
+        ``stop()`` and ``limp()`` cancel the running one first. ``on_frame(SentFrame)`` runs on the loop after
+        each frame was handed over. Call on the event loop's thread.
         """
         self._cancel_stream()
-        pulses = np.asarray(pulses_per_frame)
-        if pulses.ndim != 2 or pulses.shape[1] != CHANNELS:
-            raise ValueError(f"pulses_per_frame must be (frames, {CHANNELS}), got shape {pulses.shape}")
-        handle = start_stream(self._stream_send, pulses, frame_s, move_ms, times_s=times_s, start_at=start_at,
-                              on_frame=on_frame, name="armlink-stream")
+        if isinstance(source, PlannedSetpoints) and len(source) and source.pulses.shape[1] != CHANNELS:
+            raise ValueError(f"setpoints must have {CHANNELS} channels, got {source.pulses.shape[1]}")
+        handle = start_stream(self._stream_send, source, frame_s, start_at=start_at, on_frame=on_frame,
+                              name="armlink-stream")
         self._stream = handle
         self.recent_streams.append(handle)
         return handle

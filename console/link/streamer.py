@@ -1,10 +1,14 @@
-"""A thread that sends precomputed setpoints on absolute monotonic deadlines, whatever the event loop is doing.
+"""The one scheduler for every setpoint stream: a thread that sends setpoints on absolute monotonic deadlines.
 
 Why a thread: the console's asyncio loop also renders the TUI, and Textual's slowest renders take longer than a
 20 ms servo frame. A setpoint timed by the loop waits for the render to finish (measured: jitter p99 11-22 ms
-with the TUI up). A planned motion is known in advance, so nothing about sending it needs the loop: this thread
-sleeps until frame i's deadline (``start_at + times_s[i]``) and hands the frame straight to the wire through
+with the TUI up, 7.2 ms for a held jog key). This thread sleeps until frame i's deadline
+(``start_at + source.due(i)``), asks the source for the frame *then*, and hands it straight to the wire through
 the ``send`` callable its owner gives it (``ArmLink`` writes the serial frame in this very thread).
+
+What is streamed is a ``SetpointSource``: a planned motion's precomputed pass (``PlannedSetpoints``) or a live
+source that computes each frame when it is due (a held jog key's tracker: ``console.execution``). Plans,
+hold-to-jog, fingertip jog and sequence playback all go through here: one schedule, one lateness rule.
 
 Rules it keeps:
 
@@ -15,8 +19,8 @@ Rules it keeps:
   ``cancel()`` waits (briefly) for a send in progress, so once it returns no frame of this stream is being or
   will be sent. This is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame
   on the wire.
-- The loop hears about frames afterwards (``on_frame`` via ``call_soon_threadsafe``): reporting may lag when
-  the loop is busy, sending does not.
+- The loop hears about frames afterwards (``on_frame(SentFrame)`` via ``call_soon_threadsafe``, with the
+  joints, the pulses and the time each was written): reporting may lag when the loop is busy, sending does not.
 - While a stream runs, the interpreter's GIL switch interval is lowered (``SWITCH_INTERVAL_S``): a waking
   thread otherwise waits up to 5 ms for a busy loop thread to let go of the GIL, which alone would spend the
   3 ms jitter budget (measured here with a busy loop thread: lateness p50 5.3 ms at the default 5 ms, 0.4 ms
@@ -42,6 +46,8 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -54,30 +60,104 @@ CANCEL_WAIT_S = 0.02
 #: Nice value asked for the streamer thread (best effort, see the module docstring).
 THREAD_NICE = -10
 
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """One frame for the wire: pulses by channel reached in ``move_ms``, and the joint angles behind them.
+
+    ``joints`` are the exact angles (degrees, JOINTS order) the pulses were computed from, so whoever hears
+    about the frame never has to turn 1 us-rounded pulses back into angles. Empty when unknown (raw pulses).
+    """
+
+    pulses: tuple[int, ...]
+    move_ms: int
+    joints: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class SentFrame:
+    """A frame the streamer handed to the wire: which one, what, when it was written and when it was due."""
+
+    index: int
+    setpoint: Setpoint
+    sent_at: float  # time.monotonic()
+    deadline: float
+
+
+class SetpointSource(Protocol):
+    """What the streamer streams. Both methods run in the streamer's thread."""
+
+    def due(self, index: int) -> float | None:
+        """Seconds after the stream's start when frame ``index`` is due; None: there is no such frame."""
+
+    def take(self, index: int) -> Setpoint | None:
+        """Frame ``index``, asked at its deadline (a live source computes it now); None: the source ended."""
+
+
+class PlannedSetpoints:
+    """A precomputed pass: frame i is ``pulses[i]`` at ``times_s[i]`` with ``move_ms[i]`` (and ``joints[i]``)."""
+
+    def __init__(self, pulses: np.ndarray, times_s: np.ndarray, move_ms: np.ndarray,
+                 joints: np.ndarray | None = None) -> None:
+        self.pulses, self.times_s, self.move_ms, self.joints = pulses, times_s, move_ms, joints
+
+    @classmethod
+    def from_pulses(cls, pulses_per_frame: np.ndarray, frame_s: float, move_ms: int | np.ndarray, *,
+                    times_s: np.ndarray | None = None, joints: np.ndarray | None = None) -> PlannedSetpoints:
+        """Validate raw frames: (frames, channels) pulses 0..65535, non-decreasing times (default i*frame_s)."""
+        pulses = np.asarray(pulses_per_frame)
+        if pulses.ndim != 2 or pulses.shape[1] == 0:
+            raise ValueError(f"pulses_per_frame must be (frames, channels), got shape {pulses.shape}")
+        if np.any(pulses < 0) or np.any(pulses > 0xFFFF):
+            raise ValueError("pulses must be 0..65535 us")
+        n = len(pulses)
+        times = np.arange(n) * frame_s if times_s is None else np.asarray(times_s, dtype=float)
+        if times.shape != (n,) or (n > 1 and np.any(np.diff(times) < 0)):
+            raise ValueError("times_s must give one non-decreasing time per frame")
+        moves = np.broadcast_to(np.asarray(move_ms, dtype=int), (n,))
+        return cls(pulses.astype(int), times, moves, joints)
+
+    def __len__(self) -> int:
+        return len(self.pulses)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times_s[-1]) if len(self) else 0.0
+
+    def due(self, index: int) -> float | None:
+        return float(self.times_s[index]) if index < len(self) else None
+
+    def take(self, index: int) -> Setpoint:
+        joints = tuple(float(v) for v in self.joints[index]) if self.joints is not None else ()
+        return Setpoint(tuple(int(p) for p in self.pulses[index]), int(self.move_ms[index]), joints)
+
+
 #: ``send(handle, pulses_by_channel, move_ms)``: hand one setpoint to the wire; runs in the streamer's thread.
 Send = Callable[["StreamHandle", tuple[int, ...], int], None]
-#: ``on_frame(index, pulses_by_channel, sent_at)``: called on the event loop after frame ``index`` was sent.
-OnFrame = Callable[[int, tuple[int, ...], float], None]
+#: ``on_frame(frame)``: called on the event loop after a frame was sent.
+OnFrame = Callable[[SentFrame], None]
 
 
 class StreamHandle:
     """One running stream: what was sent when, and the way to end it.
 
     ``send_times[i]`` and ``deadlines[i]`` are ``time.monotonic()`` (the clock asyncio's ``loop.time()`` uses)
-    of frame i's hand-over to the wire and of its (possibly shifted) deadline.
+    of frame i's hand-over to the wire and of its (possibly shifted) deadline. ``sent[i]`` is the setpoint.
     """
 
-    def __init__(self, pulses: np.ndarray, times_s: np.ndarray, move_ms: np.ndarray, start_at: float,
-                 frame_s: float, loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None) -> None:
-        self.pulses = pulses
-        self.times_s = times_s
-        self.move_ms = move_ms
+    def __init__(self, source: SetpointSource, start_at: float, frame_s: float,
+                 loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None) -> None:
+        self.source = source
         self.start_at = start_at
         self.frame_s = frame_s
         self.send_times: list[float] = []
         self.deadlines: list[float] = []
+        self.sent: list[Setpoint] = []
         self.late_frames = 0
         self.shift_s = 0.0  # how far late frames pushed the schedule back
+        self.last_due = 0.0  # the schedule time (s from start) of the last frame sent
+        self.exhausted = False  # the source said it has no more frames (as opposed to cancelled or failed)
         self.done = threading.Event()  # set when the thread has finished (all sent, cancelled or failed)
         self.error: BaseException | None = None
         self.lock = threading.Lock()  # held while a frame is being sent; cancel() takes it too
@@ -86,9 +166,6 @@ class StreamHandle:
         self._loop = loop
         self._on_frame = on_frame
         self._finished: asyncio.Future[bool] | None = loop.create_future() if loop is not None else None
-
-    def __len__(self) -> int:
-        return len(self.pulses)
 
     @property
     def frames_sent(self) -> int:
@@ -100,13 +177,13 @@ class StreamHandle:
 
     @property
     def completed(self) -> bool:
-        """Every frame was sent (not cancelled, no error)."""
-        return self.done.is_set() and self.frames_sent == len(self) and self.error is None
+        """The source ran out of frames and every one was sent (not cancelled, no error)."""
+        return self.done.is_set() and self.exhausted and not self._cancelled and self.error is None
 
     @property
     def end_at(self) -> float:
-        """The deadline of the last frame, after any shift: where a following stream should start counting."""
-        return self.start_at + self.shift_s + (float(self.times_s[-1]) if len(self) else 0.0)
+        """The deadline of the last frame sent, after any shift: where a following stream starts counting."""
+        return self.start_at + self.shift_s + self.last_due
 
     def cancel(self) -> None:
         """No new frame of this stream starts after this; a send in progress (~0.1 ms) is waited for.
@@ -121,7 +198,7 @@ class StreamHandle:
             self.lock.release()
 
     async def wait(self) -> bool:
-        """Wait on the loop until the thread has finished; True when every frame was sent."""
+        """Wait on the loop until the thread has finished; True when the stream completed."""
         if self._finished is not None:
             return await self._finished
         await asyncio.get_running_loop().run_in_executor(None, self.done.wait)
@@ -134,29 +211,9 @@ class StreamHandle:
         _raise_switch_rate()
         _hold_gc()
         try:
-            for i in range(len(self)):
-                deadline = self.start_at + self.shift_s + float(self.times_s[i])
-                while not self._cancelled:
-                    left = deadline - time.monotonic()
-                    if left <= 0:
-                        break
-                    self._wake.wait(left)
-                now = time.monotonic()
-                if now - deadline > LATE_SHIFT_FRAMES * self.frame_s:
-                    self.shift_s += now - deadline
-                    self.late_frames += 1
-                    deadline = now
-                pulses = tuple(int(p) for p in self.pulses[i])
-                with self.lock:
-                    if self._cancelled:
-                        return
-                    send(self, pulses, int(self.move_ms[i]))
-                    sent_at = time.monotonic()
-                    self.send_times.append(sent_at)
-                    self.deadlines.append(deadline)
-                if self._on_frame is not None and self._loop is not None:
-                    self._call_on_loop(self._on_frame, i, pulses, sent_at)
-                _collect_young()
+            index = 0
+            while self._send_next(index, send):
+                index += 1
         except BaseException as exc:  # the port died under us: the owner's loop sees it through _finished
             self.error = exc
         finally:
@@ -165,6 +222,47 @@ class StreamHandle:
             self.done.set()
             if self._finished is not None:
                 self._call_on_loop(self._resolve)
+
+    def _send_next(self, index: int, send: Send) -> bool:
+        """Wait for frame ``index``'s deadline, then take it from the source and send it; False: stream over."""
+        due = self.source.due(index)
+        if due is None:
+            self.exhausted = True
+            return False
+        deadline = self._wait_until(self.start_at + self.shift_s + due)
+        if self._cancelled:
+            return False
+        setpoint = self.source.take(index)
+        if setpoint is None:
+            self.exhausted = True
+            return False
+        with self.lock:
+            if self._cancelled:
+                return False
+            send(self, setpoint.pulses, setpoint.move_ms)
+            sent_at = time.monotonic()
+            self.send_times.append(sent_at)
+            self.deadlines.append(deadline)
+            self.sent.append(setpoint)
+            self.last_due = due
+        if self._on_frame is not None and self._loop is not None:
+            self._call_on_loop(self._on_frame, SentFrame(index, setpoint, sent_at, deadline))
+        _collect_young()
+        return True
+
+    def _wait_until(self, deadline: float) -> float:
+        """Sleep until ``deadline`` (or cancel); a frame too late shifts the rest of the schedule. The deadline."""
+        while not self._cancelled:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            self._wake.wait(left)
+        now = time.monotonic()
+        if now - deadline > LATE_SHIFT_FRAMES * self.frame_s:
+            self.shift_s += now - deadline
+            self.late_frames += 1
+            deadline = now
+        return deadline
 
     def _resolve(self) -> None:
         if self._finished is not None and not self._finished.done():
@@ -178,29 +276,17 @@ class StreamHandle:
             pass
 
 
-def start_stream(send: Send, pulses_per_frame: np.ndarray, frame_s: float, move_ms: int | np.ndarray, *,
-                 times_s: np.ndarray | None = None, start_at: float | None = None,
+def start_stream(send: Send, source: SetpointSource, frame_s: float, *, start_at: float | None = None,
                  on_frame: OnFrame | None = None, name: str = "setpoint-stream") -> StreamHandle:
-    """Validate the frames and start the thread; frame i leaves at ``start_at + times_s[i]`` (default i*frame_s).
+    """Start the thread: frame i leaves at ``start_at + source.due(i)`` (``start_at`` default: now).
 
     Call it on the event loop that should hear ``on_frame`` (or from no loop at all: then no callbacks).
     """
-    pulses = np.asarray(pulses_per_frame)
-    if pulses.ndim != 2 or pulses.shape[1] == 0:
-        raise ValueError(f"pulses_per_frame must be (frames, channels), got shape {pulses.shape}")
-    if np.any(pulses < 0) or np.any(pulses > 0xFFFF):
-        raise ValueError("pulses must be 0..65535 us")
-    n = len(pulses)
-    times = np.arange(n) * frame_s if times_s is None else np.asarray(times_s, dtype=float)
-    if times.shape != (n,) or (n > 1 and np.any(np.diff(times) < 0)):
-        raise ValueError("times_s must give one non-decreasing time per frame")
-    moves = np.broadcast_to(np.asarray(move_ms, dtype=int), (n,))
     try:
         loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
     except RuntimeError:
         loop = None
-    handle = StreamHandle(pulses.astype(int), times, moves, time.monotonic() if start_at is None else start_at,
-                          frame_s, loop, on_frame)
+    handle = StreamHandle(source, time.monotonic() if start_at is None else start_at, frame_s, loop, on_frame)
     threading.Thread(target=handle._run, args=(send,), name=name, daemon=True).start()
     return handle
 

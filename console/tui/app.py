@@ -11,7 +11,7 @@ The app owns no arm logic. It
 - turns keys, the command line, the palette and the dialogs into engine calls.
 
 Shutdown is safe by construction: whatever ends the app (ctrl+q, the terminal
-closing, SIGHUP/SIGTERM over a dropped SSH session) runs ``engine.stop()``
+closing, SIGHUP/SIGTERM over a dropped SSH session) runs ``engine.shutdown()``
 before the loop ends, which stops the motion, holds, and closes the link.
 """
 
@@ -50,15 +50,10 @@ def demo_clips() -> list[Path]:
 
 
 def arm_model(engine: Any) -> Any:
-    """The engine's arm model; before start() builds it, the same model from the engine's config."""
-    if engine.model is not None:
-        return engine.model
-    from console.arm.model import ArmModel
-
-    try:
-        return ArmModel.from_config(engine.config)
-    except Exception:  # noqa: BLE001 - no or partial config: the engine falls back to the same default
-        return ArmModel.lynx6()
+    """The engine's arm model (its pure parts are built on first use: the screen is composed before start())."""
+    if engine.model is None:
+        engine.prepare()
+    return engine.model
 
 
 class ArmConsoleApp(App):
@@ -173,7 +168,7 @@ class ArmConsoleApp(App):
 
     async def _stop_engine(self) -> None:
         with contextlib.suppress(Exception):
-            await self.engine.stop()
+            await self.engine.shutdown()
 
     async def on_unmount(self) -> None:
         if self._hangup is not None:
@@ -183,7 +178,7 @@ class ArmConsoleApp(App):
         if self._unsubscribe is not None:
             self._unsubscribe()
         with contextlib.suppress(Exception):
-            await self.engine.stop()
+            await self.engine.shutdown()
 
     # ----------------------------------------------------------------- engine events -> repaint
 
@@ -228,12 +223,7 @@ class ArmConsoleApp(App):
 
     def check_pose(self, joints: list[float]) -> list[str]:
         """Problems with a joint vector (limits, table, reach), from the core's safety checks; empty = safe."""
-        check = getattr(self.engine, "check_pose", None)
-        if check is not None:
-            return list(check(joints))
-        from console.arm.safety import check_joints
-
-        return list(check_joints(arm_model(self.engine), joints))
+        return list(self.engine.check_pose(joints))
 
     def last_rejection_reason(self) -> str | None:
         rejection = self.engine.state.last_rejection

@@ -68,7 +68,7 @@ def sample_engine(config: Any) -> Any:
     from console.engine import Engine
 
     engine = Engine(config, sim=True, listen="off", interactive=False)
-    engine._build_core()  # the pure parts only; start() would also open the link and the microphone
+    engine.prepare()  # the pure parts only; start() would also open the link and the microphone
     engine.poses.save("home", list(engine.model.home))
     engine.poses.save("ready", [0.0, 45.0, -60.0, -30.0, 0.0, 30.0])
     fill_sample_state(engine)

@@ -83,7 +83,7 @@ async def check_through_the_engine(paths: list[Path]) -> list[tuple[Path, list[s
             await engine.play_wav(path, realtime=True)  # as the demo plays them
             results.append((path, list(heard)))
     finally:
-        await engine.stop()
+        await engine.shutdown()
     return results
 
 

@@ -22,7 +22,7 @@ from console.tui.widgets.event_log import EventLog
 from console.tui.widgets.intent import IntentPanel
 from console.tui.widgets.joints import JointsPanel
 from console.tui.widgets.link import LinkPanel
-from console.tui.widgets.status_bar import StatusBar, why_motion_is_disabled
+from console.tui.widgets.status_bar import StatusBar
 from console.tui.widgets.voice import VoicePanel
 
 if TYPE_CHECKING:
@@ -67,10 +67,21 @@ class MainScreen(Screen):
 
     # ----------------------------------------------------------------- enabled / disabled actions
 
+    def motion_disabled_reason(self) -> str | None:
+        """Why motion keys are disabled right now (the engine's own refusal, plus the key that helps), or None."""
+        if not self.app.engine_started:
+            return "the engine has not started"
+        engine = self.app.engine
+        reason = engine.motion_refusal()
+        if reason is None:
+            return None
+        hint = "ctrl+r resumes" if engine.state.estopped else "k connects, P chooses a port"
+        return f"{reason} ({hint})"
+
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         state = self.app.engine.state if self.app.engine_started else None
         if action in MOTION_ACTIONS:
-            return None if why_motion_is_disabled(state) else True
+            return None if self.motion_disabled_reason() else True
         if action == "push_to_talk":
             return True if state is not None and state.listening == "push_to_talk" else None
         if action == "demo":
@@ -86,9 +97,8 @@ class MainScreen(Screen):
             return
         action = active.binding.action.split("(")[0]
         reason = None
-        state = self.app.engine.state if self.app.engine_started else None
         if action in MOTION_ACTIONS:
-            reason = why_motion_is_disabled(state)
+            reason = self.motion_disabled_reason()
         elif action == "push_to_talk":
             reason = "push-to-talk needs listening mode push-to-talk: press l to switch modes"
         elif action == "demo":

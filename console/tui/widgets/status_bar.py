@@ -9,17 +9,6 @@ from textual.markup import escape
 from console.tui.widgets.panel import MarkupLine
 
 
-def why_motion_is_disabled(state: Any) -> str | None:
-    """The reason motion keys are disabled right now, or None when the arm may move."""
-    if state is None:
-        return "the engine has not started"
-    if state.estopped:
-        return "E-STOP is latched: press ctrl+r (or say 'resume') to resume"
-    if not state.link.up:
-        return f"the link is {state.link.state}: press k to connect or P to choose a port"
-    return None
-
-
 class StatusBar(MarkupLine):
     DEFAULT_CSS = """
     StatusBar { height: 1; width: 1fr; }

@@ -1,29 +1,31 @@
-"""Hold-to-jog for the engine: stream setpoints toward a target that grows while a key is held.
+"""Hold-to-jog trackers: where the arm should be at the next frame while a key is held (pure).
 
-Two trackers share one streaming loop: ``JogTracker`` moves joints, ``TipTracker`` moves the fingertip in
-a straight line (closed-form IK at every frame, about a microsecond) keeping the gripper's pitch and roll.
+Two trackers: ``JogTracker`` moves joints, ``TipTracker`` moves the fingertip in a straight line
+(closed-form IK at every frame, about a microsecond) keeping the gripper's pitch and roll.
 
-Part of the engine (split out of engine.py). Why not a planned trajectory per key press: a terminal's
-autorepeat sends a press every 30-50 ms, and a min-jerk move restarted from rest at every press only
-crawls (about 6 % of a step before the next press replaces it). Instead one tracker runs for the whole
-hold: each frame it moves every joint toward the target with a velocity that respects the joint's speed
-and acceleration limits and decelerates so as to stop on the target (v = min(v_max, sqrt(2 a d))).
-New presses only move the target. Releasing the key (the TUI's deadman) calls ``halt``, which cancels
-the tracker and holds where the arm is.
+Why not a planned trajectory per key press: a terminal's autorepeat sends a press every 30-50 ms, and a
+min-jerk move restarted from rest at every press only crawls (about 6 % of a step before the next press
+replaces it). Instead one tracker runs for the whole hold: each frame it moves every joint toward the target
+with a velocity that respects the joint's speed and acceleration limits and decelerates so as to stop on the
+target (v = min(v_max, sqrt(2 a d))). New presses only move the target (``retarget``). Releasing the key
+(the TUI's deadman) halts the motion.
+
+The trackers only compute: ``step()`` advances one frame and says whether there is anything to send. Timing
+and sending are the executor's (``console.execution``), which runs a tracker on the same streamer thread as
+every planned motion, so a held key and a plan keep one schedule and one lateness rule.
 
 Every sample is checked against the joint limits and the table (``safety.check_joints``) before it is
-sent: a joint-space path between two safe poses can still sweep the elbow into the table.
+accepted: a joint-space path between two safe poses can still sweep the elbow into the table.
 """
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from console.arm import kinematics
+from console.arm import kinematics, safety
 from console.arm.model import ArmModel
 
 ARRIVED_DEG = 1e-3
@@ -33,57 +35,35 @@ TIP_SPEED_MM_S = 120.0
 TIP_ACCEL_MM_S2 = 600.0
 
 
-class _Streamer:
-    """One setpoint per ``dt`` on absolute deadlines until ``step()`` says there is nothing more to send."""
+class JogTracker:
+    """Moves the joints toward ``target`` one ``dt`` at a time, until they reach it at rest.
 
-    dt: float
-    problem: str | None = None
-
-    def step(self) -> bool:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    async def run(self) -> bool:
-        """Until arrived (True) or a sample would be unsafe (False, ``problem`` says why)."""
-        loop = asyncio.get_running_loop()
-        deadline = loop.time()
-        while self.step():
-            deadline += self.dt
-            delay = deadline - loop.time()
-            if delay < -self.dt:  # the loop stalled: resynchronize rather than bursting frames
-                deadline = loop.time()
-                delay = 0.0
-            await asyncio.sleep(max(0.0, delay))
-        return self.problem is None
-
-
-class JogTracker(_Streamer):
-    """Streams ``send(joints)`` every ``dt`` until the joints reach ``target`` at rest."""
+    ``q`` is the last accepted sample; ``problem`` says why the tracker ended early (an unsafe sample).
+    """
 
     def __init__(
         self,
+        model: ArmModel,
         start: Sequence[float],
         target: Sequence[float],
         speed: np.ndarray,
         accel: np.ndarray,
         dt: float,
-        send: Callable[[np.ndarray], None],
-        check: Callable[[np.ndarray], list[str]],
     ) -> None:
+        self.model = model
         self.q = np.asarray(start, dtype=float).copy()
         self.target = np.asarray(target, dtype=float).copy()
         self.v = np.zeros_like(self.q)
         self.speed = np.asarray(speed, dtype=float)
         self.accel = np.asarray(accel, dtype=float)
         self.dt = dt
-        self.send = send
-        self.check = check
         self.problem: str | None = None
 
     def retarget(self, target: Sequence[float]) -> None:
         self.target = np.asarray(target, dtype=float).copy()
 
     def step(self) -> bool:
-        """Advance one frame; returns False once arrived (nothing more to send)."""
+        """Advance one frame; False once arrived (nothing more to send) or unsafe (``problem`` says why)."""
         error = self.target - self.q
         if np.all(np.abs(error) < ARRIVED_DEG) and np.all(np.abs(self.v) < ARRIVED_DEG):
             return False
@@ -96,13 +76,18 @@ class JogTracker(_Streamer):
         move = np.where(overshoot, error, move)
         self.v = np.where(overshoot, 0.0, self.v)
         q_next = self.q + move
-        problems = self.check(q_next)
-        if problems:
-            self.problem = "; ".join(problems)
+        self.problem = unsafe(self.model, q_next)
+        if self.problem:
             return False
         self.q = q_next
-        self.send(self.q)
         return True
+
+
+def unsafe(model: ArmModel, joints: np.ndarray) -> str | None:
+    """Why a sample must not be sent (limits, table), or None when it is safe."""
+    problems = safety.check_joints(model, list(joints))
+    return "; ".join(problems) if problems else None
+
 
 def duration_estimate(start: Sequence[float], target: Sequence[float], speed: np.ndarray, accel: Any) -> float:
     """Rough time a jog takes (for progress and tests): the slowest joint's trapezoid."""
@@ -114,8 +99,8 @@ def duration_estimate(start: Sequence[float], target: Sequence[float], speed: np
     return float(np.max(t)) if t.size else 0.0
 
 
-class TipTracker(_Streamer):
-    """Streams a straight fingertip line toward ``target`` (x, y, z mm), pitch and roll held.
+class TipTracker:
+    """Moves the fingertip along a straight line toward ``target`` (x, y, z mm), pitch and roll held.
 
     The tip moves with a speed/acceleration profile like JogTracker's; each frame's point is solved with
     the closed-form IK. Where the line maps to joint speeds beyond the limits (near a singularity) the
@@ -130,8 +115,6 @@ class TipTracker(_Streamer):
         speed_scale: float,
         joint_speed: np.ndarray,
         dt: float,
-        send: Callable[[np.ndarray], None],
-        check: Callable[[np.ndarray], list[str]],
     ) -> None:
         self.model = model
         self.q = np.asarray(start_joints, dtype=float).copy()
@@ -144,9 +127,7 @@ class TipTracker(_Streamer):
         self.accel = TIP_ACCEL_MM_S2 * speed_scale**2
         self.joint_step = np.asarray(joint_speed, dtype=float) * dt
         self.dt = dt
-        self.send = send
-        self.check = check
-        self.problem = None
+        self.problem: str | None = None
 
     def retarget(self, target: Sequence[float]) -> None:
         self.target = np.asarray(target, dtype=float).copy()
@@ -157,6 +138,7 @@ class TipTracker(_Streamer):
         return np.concatenate([q5, self.q[5:]])
 
     def step(self) -> bool:
+        """Advance one frame; False once arrived, or when the next point is unreachable or unsafe."""
         error = self.target - self.p
         distance = float(np.linalg.norm(error))
         if distance < ARRIVED_MM and float(np.linalg.norm(self.v)) < ARRIVED_MM:
@@ -180,13 +162,11 @@ class TipTracker(_Streamer):
         except kinematics.Rejected as err:
             self.problem = err.message
             return False
-        problems = self.check(q_next)
-        if problems:
-            self.problem = "; ".join(problems)
+        self.problem = unsafe(self.model, q_next)
+        if self.problem:
             return False
         self.q, self.p = q_next, self.p + move
-        self.send(self.q)
         return True
 
 
-__all__ = ["JogTracker", "TipTracker", "duration_estimate"]
+__all__ = ["JogTracker", "TipTracker", "duration_estimate", "unsafe"]

@@ -1,0 +1,472 @@
+"""From a command to the arm: the queue, who may take over, confirmations, planning and recording.
+
+Why its own piece: this is where the engine's rules about *order* live (docs/engine.md):
+
+* Control intents (stop, resume, speed, yes/cancel, ...) act at once (``console.engine.commands``).
+* Voice and script commands wait in a bounded queue and run one at a time, each after the previous motion.
+* A key press (jog, gripper, home, go to pose) overrides a voice or script motion in progress: that motion
+  is stopped, the queued voice commands are dropped (each with a ``rejected`` event), then the key acts.
+* A plan that needs confirmation waits for yes/cancel, at most ``confirm_timeout_s``.
+* Every refusal is a ``rejected`` event with a reason; nothing moves on input the parser did not turn into
+  an Intent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from console.arm import kinematics, safety
+from console.arm.actions import Plan
+from console.arm.jog import JogTracker, TipTracker
+from console.arm.planner import PlanContext
+from console.arm.planner import plan as plan_intent
+from console.engine.commands import IMMEDIATE_INTENTS, act_now
+from console.engine.recording import RecordingError, SequenceRecording
+from console.errors import UserError
+from console.state import JOINTS
+from console.voice import intents
+
+if TYPE_CHECKING:  # pragma: no cover
+    from console.engine.core import Engine
+
+log = logging.getLogger(__name__)
+
+__all__ = ["COMMAND_QUEUE_LIMIT", "CONFIRM_TIMEOUT_S", "Command", "Dispatcher", "Pending", "Refused"]
+
+CONFIRM_TIMEOUT_S = 10.0  # a plan that needs confirmation is cancelled after this long without an answer
+COMMAND_QUEUE_LIMIT = 8  # queued voice/script commands; more than this and the operator is told "busy"
+KEY_SOURCES = ("keyboard", "jog", "jog_tip")  # motions a key started: a key press never drops voice commands for them
+
+
+class Refused(Exception):
+    """An action that does not apply right now; ``str()`` is the reason shown to the operator."""
+
+
+@dataclass
+class Command:
+    """One voice/script/keyboard command on its way to the arm."""
+
+    text: str
+    source: str
+    intent: Any
+    done: asyncio.Future[bool]
+
+
+@dataclass
+class Pending:
+    """A plan waiting for the operator's yes/cancel."""
+
+    reason: str
+    answer: asyncio.Future[bool]
+    timeout_s: float
+
+
+class Dispatcher:
+    """Turns commands into motions for one Engine, in the order the rules above say."""
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self.publisher = engine.publisher
+        self.motion = engine.motion
+        self.state = engine.state
+        self.queue: asyncio.Queue[Command] | None = None
+        self.pending: Pending | None = None
+        self.recording: SequenceRecording | None = None
+        self.confirm_timeout_s = CONFIRM_TIMEOUT_S
+
+    def start(self) -> asyncio.Task[None]:
+        """Create the queue and the worker task that runs queued commands (the engine owns the task)."""
+        self.queue = asyncio.Queue(maxsize=COMMAND_QUEUE_LIMIT)
+        return asyncio.create_task(self._worker(), name="engine-commands")
+
+    @property
+    def idle(self) -> bool:
+        """No command queued, none waiting for an answer."""
+        return (self.queue is None or self.queue.empty()) and self.pending is None
+
+    # ------------------------------------------------------------------ text
+
+    def submit_text(self, text: str, source: str, confidence: float | None) -> asyncio.Future[bool]:
+        """See ``Engine.submit_text``."""
+        done = self._future()
+        text = text.strip()
+        if not text:
+            done.set_result(False)
+            return done
+        word = intents.stop_word(text, self.engine.grammar)
+        if word == "emergency_stop":
+            self.engine.emergency_stop(source)
+            done.set_result(True)
+            return done
+        result = self._parse(text, 1.0 if confidence is None else float(confidence))
+        understood = isinstance(result, intents.Intent)
+        if word == "stop" and not (understood and result.name == "stop") and (self.state.moving or not self.idle):
+            # A stop word anywhere halts, whatever the rest means ("stop listening", or not understood).
+            self.engine.halt(source)
+        if not isinstance(result, intents.Intent):
+            reason = result.reason if result is not None else "the command parser is not available"
+            return self._refuse(done, text, reason, source)
+        self._announce(result, source, text)
+        if result.name in IMMEDIATE_INTENTS:
+            done.set_result(act_now(self.engine, result, source, text))
+            return done
+        refusal = self.motion.refusal()
+        if refusal:
+            return self._refuse(done, text, refusal, source)
+        if source == "keyboard" and result.name == "record":
+            done.set_result(self._record_intent(result, text, source) is not None)  # moves nothing: no preempt
+            return done
+        command = Command(text, source, result, done)
+        if source == "keyboard":
+            self.engine.spawn(self._preempt_then(command))
+            return done
+        assert self.queue is not None
+        try:
+            self.queue.put_nowait(command)
+        except asyncio.QueueFull:
+            self._refuse(done, text, "busy: too many commands are waiting; say stop or wait", source)
+        return done
+
+    def _parse(self, text: str, confidence: float) -> Any:
+        if self.engine.grammar is None:
+            return None  # reported at start-up: without a grammar no text is understood
+        return intents.parse(text, self.engine.grammar, confidence)
+
+    def _announce(self, intent: Any, source: str, text: str) -> None:
+        self.state.last_intent = {"name": intent.name, "slots": dict(intent.slots),
+                                  "confidence": float(intent.confidence), "source": source, "text": text}
+        self.publisher.emit("intent", **self.state.last_intent)
+
+    def _refuse(self, done: asyncio.Future[bool], text: str, reason: str, source: str) -> asyncio.Future[bool]:
+        self.publisher.reject(text, reason, source)
+        if not done.done():
+            done.set_result(False)
+        return done
+
+    # ------------------------------------------------------------------ keys
+
+    def key_intent(self, text: str, name: str, slots: dict[str, Any]) -> asyncio.Future[bool]:
+        """A key that means a command (gripper, home, go to pose, play): it takes over from voice."""
+        done = self._future()
+        refusal = self.motion.refusal()
+        if refusal:
+            return self._refuse(done, text, refusal, "keyboard")
+        intent = intents.Intent(name=name, slots=dict(slots), confidence=1.0, text=text)
+        self._announce(intent, "keyboard", text)
+        self.engine.spawn(self._preempt_then(Command(text, "keyboard", intent, done)))
+        return done
+
+    def jog(self, joint: str, delta_deg: float) -> asyncio.Future[bool]:
+        """See ``Engine.jog``."""
+        done = self._future()
+        label = f"jog {joint} {delta_deg:+g} deg"
+        try:
+            goal = self._jog_goal(joint, delta_deg)
+        except Refused as err:
+            return self._refuse(done, label, str(err), "keyboard")
+        if self.motion.joining("jog"):
+            self.motion.retarget(goal, goal, done)
+            return done
+        engine = self.engine
+
+        def make() -> JogTracker:
+            limits = engine.limits
+            return JogTracker(engine.model, self.state.joints, goal, limits.speed, limits.accel, self.motion.frame_s)
+
+        engine.spawn(self._follow(make, "jog", goal, done, label))
+        return done
+
+    def jog_cartesian(self, dx: float, dy: float, dz: float) -> asyncio.Future[bool]:
+        """See ``Engine.jog_cartesian``."""
+        done = self._future()
+        label = f"jog tip {dx:+g} {dy:+g} {dz:+g} mm"
+        refusal = self.motion.refusal()
+        if refusal:
+            return self._refuse(done, label, refusal, "keyboard")
+        joining = self.motion.joining("jog_tip")
+        if joining:
+            assert self.motion.tracker is not None
+            start = tuple(self.motion.tracker.target)
+        else:
+            tip = self.state.tip
+            start = (tip.x, tip.y, tip.z)
+        goal = [start[0] + dx, start[1] + dy, start[2] + dz]
+        try:
+            goal_joints = self._tip_goal_joints(goal)
+        except Refused as err:
+            return self._refuse(done, label, str(err), "keyboard")
+        if joining:
+            self.motion.retarget(goal, goal_joints, done)
+            return done
+        engine = self.engine
+
+        def make() -> TipTracker:
+            limits = engine.limits
+            return TipTracker(engine.model, self.state.joints, goal, limits.speed_scale, limits.speed,
+                              self.motion.frame_s)
+
+        engine.spawn(self._follow(make, "jog_tip", goal_joints, done, label))
+        return done
+
+    async def _follow(self, make: Any, kind: str, goal: Any, done: asyncio.Future[bool], label: str) -> None:
+        """Take over from whatever moves, then stream the tracker until it arrives or is halted."""
+        await self.preempt()
+        refusal = self.motion.refusal()
+        if refusal:
+            self._refuse(done, label, refusal, "keyboard")
+            return
+        await self.motion.follow(make(), kind, goal, label, done)
+
+    def _jog_goal(self, joint: str, delta_deg: float) -> list[float]:
+        if joint not in JOINTS:
+            raise Refused(f"unknown joint {joint!r}")
+        refusal = self.motion.refusal()
+        if refusal:
+            raise Refused(refusal)
+        tracker = self.motion.tracker if self.motion.joining("jog") else None
+        goal = [float(v) for v in (tracker.target if tracker is not None else self.state.joints)]
+        index = JOINTS.index(joint)
+        goal[index] += float(delta_deg)
+        spec = self.engine.model.joints[index]
+        if not spec.contains(goal[index]):
+            raise Refused(f"{joint} would leave its limits ({spec.min_deg:g}..{spec.max_deg:g} deg)")
+        self._check_safe(goal)
+        return goal
+
+    def _tip_goal_joints(self, goal: list[float]) -> list[float]:
+        """The joints at a fingertip goal (pitch and roll held), or Refused with the IK's reason."""
+        tip, joints = self.state.tip, self.state.joints
+        try:
+            q5 = kinematics.inverse(self.engine.model, *goal, tip.pitch, joints[4], previous_base=joints[0])
+        except kinematics.Rejected as err:
+            raise Refused(f"the fingertip cannot go there: {err.message}") from err
+        result = [*map(float, q5), float(joints[5])]
+        self._check_safe(result)
+        return result
+
+    def _check_safe(self, joints: list[float]) -> None:
+        problems = safety.check_joints(self.engine.model, joints)
+        if problems:
+            raise Refused("; ".join(problems))
+
+    # ------------------------------------------------------------------ running commands
+
+    async def _worker(self) -> None:
+        """Voice and script commands, one at a time, each after the previous motion finished."""
+        assert self.queue is not None
+        while True:
+            cmd = await self.queue.get()
+            try:
+                await self.motion.finished()  # a key motion in progress: the voice command waits for it
+                ok = await self._run(cmd)
+            except asyncio.CancelledError:
+                if not cmd.done.done():
+                    cmd.done.set_result(False)
+                raise
+            except Exception as err:  # noqa: BLE001 - a bug in one command must not kill the worker
+                log.exception("command %r failed", cmd.text)
+                self.publisher.fail(f"{cmd.text!r} failed: {err}")
+                ok = False
+            if not cmd.done.done():
+                cmd.done.set_result(ok)
+
+    async def preempt(self) -> None:
+        """A key press takes over: stop the motion in progress (no hold: the key's motion follows at once).
+
+        A voice or script motion overridden this way also loses the commands queued behind it.
+        """
+        self.answer(False)  # a plan waiting for "yes" is overridden too
+        if self.motion.moving:
+            if self.motion.source not in KEY_SOURCES:
+                self.drop_queued("overridden by the keyboard")
+            await self.motion.halt(hold=False)
+
+    async def _preempt_then(self, cmd: Command) -> None:
+        """A key command (gripper, home, pose, play): take over, then act."""
+        await self.preempt()
+        try:
+            ok = await self._run(cmd)
+        except Exception as err:  # noqa: BLE001
+            log.exception("key command %r failed", cmd.text)
+            self.publisher.fail(f"{cmd.text!r} failed: {err}")
+            ok = False
+        if not cmd.done.done():
+            cmd.done.set_result(ok)
+
+    async def _run(self, cmd: Command) -> bool:
+        refusal = self.motion.refusal()
+        if refusal:
+            self.publisher.reject(cmd.text, refusal, cmd.source)
+            return False
+        plan = self._plan(cmd)
+        if plan is None:
+            return False
+        self._announce_plan(plan)
+        if not plan.steps:
+            return True  # a plan with nothing to move (a pose saved by voice, a recording step) is done once planned
+        if plan.needs_confirmation:
+            if not await self._ask(plan.needs_confirmation):
+                self.publisher.reject(cmd.text, "not confirmed", cmd.source)  # no, cancel, a key, or no answer in time
+                return False
+            refusal = self.motion.refusal()
+            if refusal:
+                self.publisher.reject(cmd.text, refusal, cmd.source)
+                return False
+        return await self._execute(plan, cmd)
+
+    async def _execute(self, plan: Plan, cmd: Command) -> bool:
+        try:
+            completed = await self.motion.run_plan(plan, cmd.text, cmd.source)
+        except UserError as err:  # execution.UnsafePlan: the executor's last gate refused it, nothing moved
+            self.publisher.reject(cmd.text, str(err), cmd.source)
+            return False
+        if not completed and plan.loop_steps and not self.state.estopped:
+            return True  # "loop until stopped" ends with a stop: that is its normal end, not a failure
+        if not completed:
+            self.publisher.reject(cmd.text, "interrupted before the motion finished", cmd.source)
+        return completed
+
+    def _plan(self, cmd: Command) -> Plan | None:
+        if cmd.intent.name == "save_pose":
+            return self._save_pose_plan(cmd)
+        if cmd.intent.name == "record":
+            return self._record_intent(cmd.intent, cmd.text, cmd.source)
+        engine = self.engine
+        context = PlanContext(
+            model=engine.model,
+            limits=engine.limits,
+            current_joints=list(self.state.joints),
+            poses=engine.poses,
+            holding=self.state.holding,
+            pick_spot=_spot(engine.config.actions.pick_xyz),
+            place_spot=_spot(engine.config.actions.place_xyz),
+        )
+        result = plan_intent(cmd.intent, context)
+        if isinstance(result, intents.Rejection):
+            self.publisher.reject(cmd.text, result.reason, cmd.source)
+            return None
+        return result
+
+    def _announce_plan(self, plan: Plan) -> None:
+        steps = [step.label for step in plan.all_steps()]
+        self.state.last_plan = {"description": plan.description, "steps": steps}
+        self.publisher.emit("plan", description=plan.description, steps=steps)
+        self.publisher.say(plan.description)
+
+    # ------------------------------------------------------------------ poses
+
+    def save_pose(self, name: str, source: str = "keyboard") -> bool:
+        """Save the current commanded joints under ``name`` in the pose file."""
+        poses = self.engine.poses
+        if poses is None:
+            self.publisher.reject(f"save pose {name}", "the pose store is not available", source)
+            return False
+        try:
+            poses.save(name, list(self.state.joints))
+        except Exception as err:  # noqa: BLE001 - UserError from validation: report, lose nothing
+            self.publisher.reject(f"save pose {name}", str(err), source)
+            return False
+        self.publisher.emit("pose", action="saved", name=name, joints=list(self.state.joints))
+        return True
+
+    def _save_pose_plan(self, cmd: Command) -> Plan | None:
+        """'save pose NAME' moves nothing: save now and hand back an empty plan."""
+        name = str(cmd.intent.slots.get("pose", "")).strip()
+        if not name:
+            self.publisher.reject(cmd.text, "a pose needs a name", cmd.source)
+            return None
+        if not self.save_pose(name, cmd.source):
+            return None
+        return Plan(steps=[], description=f"saved the current pose as {name!r}")
+
+    # ------------------------------------------------------------------ sequences
+
+    def record(self, action: str, sequence: str, text: str, source: str) -> Plan | None:
+        """Act on the recording (start, live, step, stop, cancel) and hand back an empty plan (nothing
+        moves), or refuse with the reason (None)."""
+        assert self.recording is not None
+        recording_ = self.recording
+        joints = list(self.state.joints)
+        try:
+            if action in ("start", "live"):
+                recording = recording_.start(sequence, action == "live", joints)
+                description = f"recording sequence {recording.name}" + (" live" if recording.live else "")
+            elif action == "step":
+                recording = recording_.add_step(joints)
+                description = f"step {recording.step_count} of {recording.name}"
+            elif action == "stop":
+                name, count = recording_.save()
+                description = f"saved sequence {name} with {count} steps"
+            elif action == "cancel":
+                recording = recording_.cancel()
+                description = f"recording {recording.name} thrown away"
+            else:
+                raise RecordingError(f"record can start, live, step, stop or cancel, not {action!r}")
+        except UserError as err:  # RecordingError, or the store refusing a name or a step
+            self.publisher.reject(text, str(err), source)
+            return None
+        self.state.recording = recording_.view()
+        self.publisher.emit("recording", action=action, description=description, recording=self.state.recording)
+        self.publisher.publish()
+        return Plan(steps=[], description=description)
+
+    def _record_intent(self, intent: Any, text: str, source: str) -> Plan | None:
+        return self.record(str(intent.slots.get("action")), str(intent.slots.get("sequence", "")), text, source)
+
+    def sample_recording(self) -> None:
+        """A motion ended: a live recording takes its end as a step."""
+        if self.recording is not None and self.recording.sample(self.state.joints):
+            self.state.recording = self.recording.view()
+
+    # ------------------------------------------------------------------ confirmations and the queue
+
+    async def _ask(self, reason: str) -> bool:
+        timeout_s = self.confirm_timeout_s
+        answer: asyncio.Future[bool] = self._future()
+        self.pending = Pending(reason, answer, timeout_s)
+        self.state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
+        self.publisher.emit("confirm", reason=reason, timeout_s=timeout_s)
+        timed_out = False
+        try:
+            ok = await asyncio.wait_for(answer, timeout_s)
+        except asyncio.TimeoutError:
+            ok, timed_out = False, True
+        finally:
+            self.pending = None
+            self.state.pending_confirmation = None
+        self.publisher.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"))
+        return ok
+
+    def answer(self, yes: bool) -> bool:
+        """Answer the pending confirmation; False when nothing is waiting for an answer."""
+        if self.pending is None or self.pending.answer.done():
+            return False
+        self.pending.answer.set_result(yes)
+        return True
+
+    def drop_queued(self, reason: str) -> None:
+        if self.queue is None:
+            return
+        while not self.queue.empty():
+            cmd = self.queue.get_nowait()
+            self.publisher.reject(cmd.text, f"dropped: {reason}", cmd.source)
+            if not cmd.done.done():
+                cmd.done.set_result(False)
+
+    async def wait_idle(self) -> None:
+        """Wait until no command is queued, none waits for an answer, and no motion is running."""
+        while not self.idle or self.motion.moving:
+            await asyncio.sleep(0.02)
+        await asyncio.sleep(0)
+
+    def _future(self) -> asyncio.Future[bool]:
+        return (self.engine.loop or asyncio.get_event_loop()).create_future()
+
+
+def _spot(xyz: list[float]) -> tuple[float, float, float]:
+    x, y, z = xyz  # the config checks there are three
+    return float(x), float(y), float(z)
+
