@@ -17,8 +17,8 @@ from console.arm import actions, motion, planner, servo
 from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import LEAD_FRAMES, Executor, UnsafePlan
+from console.intent import Intent, Rejection
 from console.link.serial_link import ArmLink
-from console.voice.intents import Intent, Rejection
 from tests.link_helpers import running_link
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]

@@ -22,6 +22,7 @@ PURE_CORE = [
     "console.arm.poses",
     "console.arm.actions",
     "console.arm.planner",
+    "console.intent",
     "console.voice.grammar",
     "console.voice.intents",
     "console.voice.numbers",
@@ -71,3 +72,12 @@ def test_cli_startup_imports_no_heavy_library():
     # `armconsole ik` must work (and be quick) on a machine without PortAudio or a display.
     leaked = imported_by(["console.cli"]) & {"textual", "sounddevice", "vosk", "pocketsphinx", "serial"}
     assert not leaked
+
+
+def test_intent_is_a_leaf_module():
+    # The planner, the grammar and the parser all share Intent/Rejection; depending on nothing keeps them apart.
+    out = subprocess.run(
+        [sys.executable, "-c", "import console.intent, sys, json; print(json.dumps(sorted(sys.modules)))"],
+        capture_output=True, text=True, check=True,
+    ).stdout
+    assert [m for m in json.loads(out) if m.startswith("console.")] == ["console.intent"]

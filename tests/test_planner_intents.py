@@ -13,8 +13,8 @@ from console.arm import kinematics, motion, planner, safety
 from console.arm.actions import Plan
 from console.arm.model import JOINTS, ArmModel
 from console.arm.poses import PoseError, PoseStore
+from console.intent import Intent, Rejection
 from console.voice import intents
-from console.voice.intents import Intent, Rejection
 
 MODEL = ArmModel.lynx6()
 HOME = np.array(MODEL.home)

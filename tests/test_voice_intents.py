@@ -11,9 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from console.cli import main
+from console.intent import Intent, Rejection
 from console.voice import intents
 from console.voice.grammar import JOG_DIRECTIONS, JOINTS, _canonical_problem, default_grammar
-from console.voice.intents import Intent, Rejection, parse, stop_word
+from console.voice.intents import parse, stop_word
 from tests.helpers import REPO
 
 CASES = [

@@ -31,7 +31,7 @@ from console.arm.model import JOINTS, ArmModel
 from console.arm.motion import MotionLimits
 from console.arm.poses import PoseError, PoseStore
 from console.errors import UserError
-from console.voice.intents import Intent, Rejection
+from console.intent import Intent, Rejection
 
 __all__ = ["Plan", "PlanStep", "PlanContext", "plan", "needs_confirmation", "apply_speed", "save_current_pose",
            "JOG_SIGNS", "MOVE_DIRECTIONS", "SPEED_STEPS"]

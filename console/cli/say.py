@@ -12,6 +12,8 @@ import argparse
 import json
 from pathlib import Path
 
+from console.intent import Intent
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -49,8 +51,6 @@ def run(args: argparse.Namespace) -> int:
 
 def describe(result) -> str:
     """One readable line: ``intent jog: joint=base direction=left degrees=30`` or ``rejected: <reason>``."""
-    from console.voice.intents import Intent
-
     if isinstance(result, Intent):
         slots = " ".join(f"{key}={value}" for key, value in result.slots.items())
         return f"intent {result.name}" + (f": {slots}" if slots else "")

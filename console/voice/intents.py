@@ -9,41 +9,19 @@ arm must never move on input it did not understand.
 the stop words anywhere in a *partial* result so the engine can halt the arm
 while the user is still speaking. A stop heard wrongly is the safe error.
 
+``Intent`` and ``Rejection`` themselves live in the leaf module ``console.intent`` (so the
+planner need not import the parser); they are re-exported here, so ``intents.Intent`` still works.
+
 PURE: standard library and the grammar only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
-
+from console.intent import Intent, Rejection
 from console.voice import grammar as grammar_module
 from console.voice.grammar import Grammar
 
-
-@dataclass(frozen=True)
-class Intent:
-    """A command the planner can act on. ``slots`` follow the canonical names in ``grammar.CANONICAL_SLOTS``."""
-
-    name: str
-    slots: dict[str, Any] = field(default_factory=dict)
-    confidence: float = 1.0
-    text: str = ""
-
-    def to_json(self) -> dict[str, Any]:
-        return {"type": "intent", "name": self.name, "slots": dict(self.slots),
-                "confidence": self.confidence, "text": self.text}
-
-
-@dataclass(frozen=True)
-class Rejection:
-    """Text that is not a command; ``reason`` is one sentence for the user."""
-
-    text: str
-    reason: str
-
-    def to_json(self) -> dict[str, Any]:
-        return {"type": "rejected", "text": self.text, "reason": self.reason}
+__all__ = ["Intent", "Rejection", "parse", "stop_word"]
 
 
 def parse(text: str, grammar: Grammar | None = None, confidence: float = 1.0) -> Intent | Rejection:
