@@ -16,7 +16,7 @@ import pytest
 
 from console.errors import UserError
 from console.voice import grammar as grammar_module
-from console.voice import intents
+from console.voice import intents, numbers
 from console.voice.grammar import CANONICAL_SLOTS, load_grammar
 from tests.helpers import missing
 
@@ -116,9 +116,9 @@ def test_recognizer_grammar_holds_exactly_the_numbers_in_range(grammar, decoder,
     fsg = decoder.parse_jsgf(jsgf, "armconsole.only")
     low, high = grammar.lists[list_name].range
     for inside in sorted({low, high, (low + high) // 2, 0 if low <= 0 <= high else low}):
-        assert fsg.accept(grammar_module.numbers.int_to_words(inside)), inside
+        assert fsg.accept(numbers.int_to_words(inside)), inside
     for outside in (low - 1, high + 1):
-        assert not fsg.accept(grammar_module.numbers.int_to_words(outside)), outside
+        assert not fsg.accept(numbers.int_to_words(outside)), outside
 
 
 def test_every_vocabulary_word_is_in_the_pocketsphinx_dictionary(grammar, decoder) -> None:
@@ -135,7 +135,7 @@ def test_vocabulary_is_exactly_the_words_of_the_examples(grammar) -> None:
     spoken |= {w for p in grammar.prefixes + grammar.suffixes for w in p.split()}
     vocabulary = grammar.vocabulary()
     assert spoken <= vocabulary
-    number_words = set(grammar_module.numbers.NUMBER_WORDS)
+    number_words = set(numbers.NUMBER_WORDS)
     assert vocabulary - spoken <= number_words  # only number words not drawn in the sample
 
 

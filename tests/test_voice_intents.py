@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from console.cli import main
 from console.intent import Intent, Rejection
 from console.voice import intents
-from console.voice.grammar import JOG_DIRECTIONS, JOINTS, _canonical_problem, default_grammar
+from console.voice.grammar import JOG_DIRECTIONS, JOINTS, canonical_problem, default_grammar
 from console.voice.intents import parse, stop_word
 from tests.helpers import REPO
 
@@ -250,7 +250,7 @@ def test_word_salad_is_rejected_or_a_well_formed_intent(words: list[str]) -> Non
     """Any sequence of grammar words: never an exception, never an intent with non-canonical slots."""
     result = parse(" ".join(words))
     if isinstance(result, Intent):
-        assert _canonical_problem(result.name, result.slots) is None
+        assert canonical_problem(result.name, result.slots) is None
     else:
         assert result.reason
 
