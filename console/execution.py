@@ -48,8 +48,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from console.arm import safety, servo
-from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
+from console.arm.plan import Plan, PlanStep
 from console.errors import UserError
 
 

@@ -11,6 +11,7 @@ from console.arm import actions, kinematics, motion
 from console.arm.actions import Spot, Waypoint
 from console.arm.kinematics import Rejected
 from console.arm.model import ArmModel
+from console.arm.plan import Plan
 
 MODEL = ArmModel.lynx6()
 HOME = np.array(MODEL.home)
@@ -18,7 +19,7 @@ PARK = np.array(MODEL.park)
 GRIPPER = 5
 
 
-def assert_sound(plan: actions.Plan, start: np.ndarray, limits: motion.MotionLimits) -> None:
+def assert_sound(plan: Plan, start: np.ndarray, limits: motion.MotionLimits) -> None:
     """The plan starts at ``start``, its steps join up, and no sample breaks any limit."""
     at = start
     for step in plan.all_steps():

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from console.arm import actions, motion, planner, servo
-from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
+from console.arm.plan import Plan, PlanStep
 from console.execution import LEAD_FRAMES, Executor, UnsafePlan
 from console.link.serial_link import ArmLink
 from console.voice.intents import Intent, Rejection

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from console.arm import actions, motion, servo
-from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
+from console.arm.plan import Plan, PlanStep
 from console.execution import Executor, Progress, UnsafePlan
 
 MODEL = ArmModel.lynx6()

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from console.arm import actions, motion, servo
-from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
+from console.arm.plan import Plan, PlanStep
 from console.execution import Executor, Progress, UnsafePlan
 from console.link.serial_link import ArmLink
 from tests.link_helpers import running_link

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from console.arm import kinematics, motion, planner, safety
-from console.arm.actions import Plan
 from console.arm.model import JOINTS, ArmModel
+from console.arm.plan import Plan
 from console.arm.poses import PoseError, PoseStore
 from console.voice import intents
 from console.voice.intents import Intent, Rejection

@@ -25,10 +25,11 @@ from typing import Any
 import numpy as np
 
 from console.arm import actions, kinematics
-from console.arm.actions import Plan, PlanStep, Spot, Waypoint
+from console.arm.actions import Spot, Waypoint
 from console.arm.kinematics import Rejected
 from console.arm.model import JOINTS, ArmModel
 from console.arm.motion import MotionLimits
+from console.arm.plan import Plan, PlanBuilder, PlanStep
 from console.arm.poses import PoseError, PoseStore
 from console.errors import UserError
 from console.voice.intents import Intent, Rejection
@@ -150,7 +151,7 @@ def _plan_jog(slots: dict[str, Any], ctx: PlanContext) -> Plan:
         raise _Refusal(f"the {name} can only go {room:.0f} more degrees {direction} (limit {edge:.0f})")
     goal = ctx.current_joints.copy()
     goal[i] = target
-    b = actions.PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
+    b = PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
     b.move_joints(f"{name} {direction} {degrees:g}", goal)
     holding_after = False if (joint == "gripper" and direction == "open" and ctx.holding) else None
     return b.plan(_jog_words(joint, direction, degrees), holding_after=holding_after)
@@ -179,7 +180,7 @@ def _plan_move(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     dy = fx * math.sin(heading) + fy * math.cos(heading)
     tip = kinematics.forward(ctx.model, ctx.current_joints)
     goal = (tip.x + mm * dx, tip.y + mm * dy, tip.z + mm * fz)
-    b = actions.PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
+    b = PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
     try:
         b.line(f"{direction} {mm:g} mm", goal)
     except Rejected as err:
@@ -215,7 +216,7 @@ def _plan_move_to(slots: dict[str, Any], ctx: PlanContext) -> Plan:
         goal = _solve_with_nearby_pitch(ctx.model, xyz, pitch, ctx.current_joints)
     except Rejected as err:
         raise _Refusal(f"I can't reach that: {err.message}") from err
-    b = actions.PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
+    b = PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
     b.move_joints_clear("move to x {:.0f} y {:.0f} z {:.0f}".format(*xyz), goal)
     return b.plan("moving to x {:.0f}, y {:.0f}, z {:.0f}".format(*xyz))
 
@@ -224,7 +225,7 @@ def _plan_gripper(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     action = str(slots["action"])
     if action not in ("open", "close"):
         raise _Refusal(f"the gripper can open or close, not {action}")
-    b = actions.PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
+    b = PlanBuilder(ctx.model, ctx.limits, ctx.current_joints)
     angle = ctx.model.gripper_open_deg if action == "open" else ctx.model.gripper_closed_deg
     b.gripper(f"{action} gripper", angle)
     holding_after = False if action == "open" else None
