@@ -8,11 +8,9 @@ all agree on one description.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from console.config import Config
+from typing import Protocol
 
 #: Joint order used by every joint vector in the project (degrees, this order, 6 values).
 JOINTS: tuple[str, ...] = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
@@ -70,6 +68,56 @@ def _lynx6_joints() -> tuple[JointSpec, ...]:
     )
 
 
+class ArmSectionLike(Protocol):
+    """What ``ArmModel.from_config`` reads from the config's [arm] table."""
+
+    d1: float
+    l1: float
+    l2: float
+    l3: float
+    z_min: float
+    gripper_open_deg: float
+    gripper_closed_deg: float
+
+
+class JointSectionLike(Protocol):
+    """What it reads from one [joints.<name>] table."""
+
+    channel: int
+    min_deg: float
+    max_deg: float
+    home_deg: float
+    park_deg: float
+
+
+class ServoSectionLike(Protocol):
+    """What it reads from one [servo.<name>] table."""
+
+    center_us: float
+    center_deg: float
+    us_per_deg: float
+    direction: int
+    min_us: int
+    max_us: int
+
+
+class ArmConfig(Protocol):
+    """The parts of a config that describe the arm.
+
+    Why a protocol: the arm model is the pure core and console.config builds on it (its defaults come
+    from ``ArmModel.lynx6()``), so the model reads the config's sections by shape instead of importing it.
+    """
+
+    @property
+    def arm(self) -> ArmSectionLike: ...
+
+    @property
+    def joints(self) -> Mapping[str, JointSectionLike]: ...
+
+    @property
+    def servo(self) -> Mapping[str, ServoSectionLike]: ...
+
+
 @dataclass(frozen=True)
 class ArmModel:
     """The whole arm. Lengths in mm; ``z_min`` is the lowest any arm point may go (the table plus a margin)."""
@@ -88,7 +136,7 @@ class ArmModel:
         return cls()
 
     @classmethod
-    def from_config(cls, config: Config) -> ArmModel:
+    def from_config(cls, config: ArmConfig) -> ArmModel:
         """Build the model the user described in their config file (defaults for what they left out)."""
         arm = config.arm
         joints = []
