@@ -98,7 +98,7 @@ async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_
 async def test_the_demo_plays_every_bundled_recording_through_the_real_recognizer(live_engine) -> None:
     """No microphone, simulated arm: the demo starts by itself; its introduction is refused (not a
     command, nothing moves) and each command clip becomes its command."""
-    from console.tui.demo.make_clips import CLIPS
+    from tools.make_demo_clips import CLIPS
 
     app = ArmConsoleApp(live_engine, demo="auto")
     heard: list[str] = []
@@ -111,8 +111,8 @@ async def test_the_demo_plays_every_bundled_recording_through_the_real_recognize
         # Every clip ends in an intent or a refusal; the introduction is one refusal.
         await wait_until(pilot, lambda: len(heard) + len(refused) >= len(CLIPS), 90, "the whole demo")
         await idle(pilot, live_engine)
-        # make_clips checks that every command is understood in order on a quiet machine; under load the
-        # recognizer's second opinion sometimes refuses one. Never may it turn a clip into another command.
+        # tools/make_demo_clips.py checks that every command is understood in order on a quiet machine; under
+        # load the recognizer's second opinion sometimes refuses one. Never may it turn a clip into another command.
         assert set(heard) <= set(commands), f"the demo moved the arm on {set(heard) - set(commands)}"
         assert len(heard) >= len(commands) - 1, f"understood only {heard}"
         assert refused, "the introduction must be refused"

@@ -1,4 +1,6 @@
-"""Regenerate the demo recordings: ``python -m console.tui.demo.make_clips`` (needs espeak-ng and sox).
+"""Regenerate the demo recordings: ``python tools/make_demo_clips.py`` (needs espeak-ng and sox).
+
+They land in console/tui/demo/, where the console finds them (``console.tui.app.DEMO_DIR``).
 
 The TUI's demo (no microphone) plays these through the *real* recognizer, so
 each clip must be one the default pocketsphinx grammar decoder accepts. espeak
@@ -24,9 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from console.voice.audio import write_wav
+REPO = Path(__file__).resolve().parents[1]
+# Run as a script (python tools/x.py), the repository is not on the path: use this checkout's console.
+sys.path.insert(0, str(REPO))
 
-HERE = Path(__file__).resolve().parent
+from console.voice.audio import write_wav  # noqa: E402
+
+#: Where the runtime looks for the demo (the same folder as console.tui.app.DEMO_DIR, in this checkout).
+DEMO_DIR = REPO / "console" / "tui" / "demo"
 RATE = 16000
 
 #: What the first clip says. It is not a command: the demo shows that speech outside the grammar is
@@ -90,11 +97,11 @@ async def check_through_the_engine(paths: list[Path]) -> list[tuple[Path, list[s
 def main() -> int:
     import asyncio
 
-    for old in HERE.glob("*.wav"):
+    for old in DEMO_DIR.glob("*.wav"):
         old.unlink()
     paths = []
     for stem, text, voice, wpm in CLIPS:
-        paths.append(HERE / f"{stem}.wav")
+        paths.append(DEMO_DIR / f"{stem}.wav")
         synthesize(text or INTRODUCTION, voice, wpm, paths[-1])
     failures = 0
     for (path, heard), (_, text, _, _) in zip(asyncio.run(check_through_the_engine(paths)), CLIPS):

@@ -1,4 +1,4 @@
-"""Write the SVG screenshots in docs/screenshots: ``python -m console.tui.screenshots [FOLDER]``.
+"""Write the SVG screenshots in docs/screenshots: ``python tools/screenshots.py [FOLDER]``.
 
 Each is ``App.save_screenshot`` of the real app on the sample picture
 (console/tui/sample.py), so the images are reproducible and show every panel
@@ -13,7 +13,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
+# Run as a script (python tools/x.py), the repository is not on the path: use this checkout's console.
+sys.path.insert(0, str(REPO))
 
 #: file name -> (terminal size, theme, keys pressed before the shot, e-stopped)
 SHOTS = {
