@@ -1,73 +1,196 @@
-"""The layering rules of docs/ARCHITECTURE.md, enforced: the pure core stays pure, the engine never imports
-the TUI. Each check imports modules in a fresh interpreter and inspects ``sys.modules``, so an indirect import
-(a helper that pulls in pyserial) is caught too."""
+"""The layering rules of docs/ARCHITECTURE.md, enforced.
+
+The rules themselves are import-linter contracts in pyproject.toml (``[tool.importlinter]``): the pure core
+imports no I/O library and nothing above it, the engine never imports the TUI, the TUI uses the engine's
+interface only. ``lint-imports`` reads every import statement, lazy and TYPE_CHECKING ones included, and
+fails on a listed module that does not exist, so a module that moves breaks the test instead of dropping
+out of it. Two things it cannot see are checked here too: what importing a layer really loads (importlib
+calls, the parent packages' ``__init__`` that Python runs first), and private names reached across
+packages, which a test that reads the code with ``ast`` finds.
+"""
 
 from __future__ import annotations
 
-import importlib.util
+import ast
 import json
+import os
+import shutil
 import subprocess
 import sys
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
-PURE_CORE = [
-    "console.config",
-    "console.errors",
-    "console.arm.model",
-    "console.arm.kinematics",
-    "console.arm.servo",
-    "console.arm.safety",
-    "console.arm.motion",
-    "console.arm.poses",
-    "console.arm.actions",
-    "console.arm.planner",
-    "console.voice.grammar",
-    "console.voice.intents",
-    "console.voice.numbers",
-    "console.link.protocol",
-    "console.link.ssc32",
-]
-FORBIDDEN_IN_CORE = ("textual", "sounddevice", "serial", "vosk", "pocketsphinx", "rich")
+REPO = Path(__file__).resolve().parents[1]
+CONSOLE = REPO / "console"
+CONTRACTS: list[dict] = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
 
 
-def imported_by(modules: list[str]) -> set[str]:
+def lint_imports() -> str:
+    """The console script beside this interpreter (the venv's), else the one on PATH."""
+    script = Path(sys.executable).with_name("lint-imports")
+    found = str(script) if script.exists() else shutil.which("lint-imports")
+    assert found, "lint-imports is missing: import-linter is a dev dependency (pip install -e '.[dev]')"
+    return found
+
+
+def test_the_import_contracts_hold():
+    result = subprocess.run([lint_imports(), "--no-cache"], cwd=REPO, capture_output=True, text=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
+    assert result.returncode == 0, f"lint-imports failed:\n{result.stdout}\n{result.stderr}"
+
+
+# ------------------------------------------------------------------------------ what an import really loads
+
+
+def modules_of(name: str, as_packages: bool) -> list[str]:
+    """The modules a contract's source ``name`` stands for; a name with no file fails the test."""
+    path = REPO.joinpath(*name.split("."))
+    if path.with_suffix(".py").is_file():
+        return [name]
+    assert (path / "__init__.py").is_file(), f"{name} is named in a layer contract but does not exist"
+    if not as_packages:
+        return [name]
+    return sorted(module_name(f) for f in path.rglob("*.py"))
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(REPO).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def loaded_by(modules: list[str]) -> set[str]:
     code = (
         "import importlib, json, sys\n"
         f"for name in {modules!r}: importlib.import_module(name)\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    return {name.split(".")[0] for name in json.loads(out)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}).stdout
+    return set(json.loads(out))
 
 
-def existing(modules: list[str]) -> list[str]:
-    return [m for m in modules if importlib.util.find_spec(m) is not None]
+def _in(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
 
 
-def test_the_arm_foundation_exists():
-    # The rest of the list grows as layers land; these must always be there.
-    assert {"console.arm.kinematics", "console.arm.servo", "console.config"} <= set(existing(PURE_CORE))
-
-
-@pytest.mark.parametrize("module", existing(PURE_CORE))
-def test_pure_core_module_imports_no_adapter_library(module):
-    leaked = imported_by([module]) & set(FORBIDDEN_IN_CORE)
-    assert not leaked, f"{module} pulls in {sorted(leaked)}"
-
-
-def test_engine_does_not_import_the_tui():
-    if importlib.util.find_spec("console.engine") is None:
-        pytest.skip("the engine has not been written yet")
-    out = subprocess.run(
-        [sys.executable, "-c", "import console.engine, sys, json; print(json.dumps(sorted(sys.modules)))"],
-        capture_output=True, text=True, check=True,
-    ).stdout
-    modules = json.loads(out)
-    assert not [m for m in modules if m.startswith("console.tui") or m.split(".")[0] == "textual"]
+# Each contract that forbids indirect imports holds at run time too: importing every source module in a
+# fresh interpreter loads none of the forbidden ones (catches importlib and package __init__ side effects).
+@pytest.mark.parametrize("contract", [c for c in CONTRACTS if not c.get("allow_indirect_imports")],
+                         ids=lambda c: c["name"])
+def test_importing_a_layer_loads_nothing_it_may_not_import(contract):
+    as_packages = contract.get("as_packages", True)
+    sources = [m for name in contract["source_modules"] for m in modules_of(name, as_packages)]
+    loaded = loaded_by(sources)
+    leaked = sorted(m for m in loaded for f in contract["forbidden_modules"] if _in(m, f))
+    assert not leaked, f"importing {contract['source_modules']} loads {leaked}"
 
 
 def test_cli_startup_imports_no_heavy_library():
-    # `armconsole ik` must work (and be quick) on a machine without PortAudio or a display.
-    leaked = imported_by(["console.cli"]) & {"textual", "sounddevice", "vosk", "pocketsphinx", "serial"}
-    assert not leaked
+    # `armconsole ik` must work (and be quick) on a machine without PortAudio or a display; the subcommands
+    # import their adapters lazily, which import-linter counts as imports, so this one is a run-time check.
+    leaked = {m.split(".")[0] for m in loaded_by(["console.cli"])}
+    assert not leaked & {"textual", "sounddevice", "vosk", "pocketsphinx", "serial"}
+
+
+# -------------------------------------------------------------------------------------- private names
+
+
+def package_of(module: str) -> str:
+    """The unit whose privates a module may use: its console package (console.arm, console.tui, ...), or a
+    top-level module (console.config) on its own."""
+    return ".".join(module.split(".")[:2])
+
+
+def is_private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+CONSOLE_MODULES = {module_name(p) for p in CONSOLE.rglob("*.py")}
+
+
+def resolve(importer: str, is_package: bool, node: ast.ImportFrom) -> str:
+    if not node.level:
+        return node.module or ""
+    base = importer.split(".") if is_package else importer.split(".")[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def private_reaches(importer: str, source: str, is_package: bool = False) -> Iterator[tuple[int, str]]:
+    """(line, what) for each ``from X import _name``, ``import X._mod`` and ``X._name`` in ``source``,
+    X being a module of another console package than ``importer``'s."""
+
+    def crosses(dotted: str) -> bool:
+        return _in(dotted, "console") and package_of(dotted) != package_of(importer)
+
+    def private_in(dotted: str) -> bool:
+        return any(is_private(part) for part in dotted.split("."))
+
+    tree = ast.parse(source)
+    bound: dict[str, str] = {}  # local name -> the console module it stands for
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if crosses(alias.name) and private_in(alias.name):
+                    yield node.lineno, f"import {alias.name}"
+                name = alias.name if alias.asname else alias.name.split(".")[0]  # what the local name holds
+                if _in(name, "console"):
+                    bound[alias.asname or name] = name
+        elif isinstance(node, ast.ImportFrom):
+            module = resolve(importer, is_package, node)
+            for alias in node.names:
+                if crosses(module) and private_in(f"{module}.{alias.name}"):
+                    yield node.lineno, f"from {module} import {alias.name}"
+                if f"{module}.{alias.name}" in CONSOLE_MODULES:
+                    bound[alias.asname or alias.name] = f"{module}.{alias.name}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and (dotted := _dotted(node, bound)):
+            module, _, name = dotted.rpartition(".")
+            if is_private(name) and crosses(module):
+                yield node.lineno, dotted
+
+
+def _dotted(node: ast.Attribute, bound: dict[str, str]) -> str | None:
+    """``module.name`` when this attribute chain starts at a name bound to a console module and its last
+    link is the first name that is not a module (``console.link.protocol._crc``); None for anything else,
+    so that each reach is reported once, at the attribute that names it."""
+    parts = [node.attr]
+    value = node.value
+    while isinstance(value, ast.Attribute):
+        parts.append(value.attr)
+        value = value.value
+    if not isinstance(value, ast.Name) or value.id not in bound:
+        return None
+    dotted = bound[value.id]
+    for i, part in enumerate(reversed(parts)):
+        dotted = f"{dotted}.{part}"
+        if dotted not in CONSOLE_MODULES:
+            return dotted if i == len(parts) - 1 else None
+    return None
+
+
+def test_no_module_reaches_into_another_packages_private_names():
+    reaches = [
+        f"{path.relative_to(REPO)}:{line}: {what}"
+        for path in sorted(CONSOLE.rglob("*.py"))
+        for line, what in private_reaches(module_name(path), path.read_text(), path.name == "__init__.py")
+    ]
+    assert not reaches, "private names used outside their package:\n" + "\n".join(reaches)
+
+
+def test_the_private_name_check_sees_each_form():
+    source = (
+        "from console.arm.kinematics import _solve, inverse\n"
+        "from console.arm import kinematics as k\n"
+        "import console.link.protocol\n"
+        "from console.tui.app import _own\n"
+        "from . import keymap\n"
+        "from ..voice.recognizers import _backend\n"
+        "k._clamp(1); k.inverse(); console.link.protocol._crc(b''); keymap._ids\n"
+    )
+    found = sorted(what for _, what in private_reaches("console.tui.sample", source))
+    assert found == sorted(["from console.arm.kinematics import _solve", "console.arm.kinematics._clamp",
+                            "console.link.protocol._crc", "from console.voice.recognizers import _backend"])

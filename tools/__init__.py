@@ -1,1 +1,4 @@
-"""Developer tools, not part of the console a user runs: ``python tools/<name>.py`` or ``python -m tools.<name>``."""
+"""Developer tools, not part of the console a user runs.
+
+Run them as ``python tools/<name>.py`` or ``python -m tools.<name>`` from the repository's top.
+"""
