@@ -49,7 +49,7 @@ import numpy as np
 from console.arm import safety, servo
 from console.arm.jog import JogTracker, TipTracker
 from console.arm.model import ArmModel
-from console.arm.actions import Plan, PlanStep
+from console.arm.plan import Plan, PlanStep
 from console.errors import UserError
 from console.link.streamer import PlannedSetpoints, SentFrame, Setpoint, SetpointSource, StreamHandle
 

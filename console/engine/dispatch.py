@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from console.arm import kinematics, safety
-from console.arm.actions import Plan
+from console.arm.plan import Plan
 from console.arm.jog import JogTracker, TipTracker
 from console.arm.planner import PlanContext
 from console.arm.planner import plan as plan_intent

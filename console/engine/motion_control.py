@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from console.arm import servo
-from console.arm.actions import Plan
+from console.arm.plan import Plan
 from console.arm.model import ArmModel
 from console.engine.link_supervisor import LinkSupervisor
 from console.engine.reporting import StatePublisher
