@@ -75,3 +75,24 @@ def test_the_engine_imports_no_ui_and_no_audio_device_library() -> None:
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == ""
+
+
+def test_the_engine_implements_every_method_of_its_interface_with_the_same_parameters():
+    """The TUI is typed against EngineAPI; an Engine that drifted from it would fail only at run time."""
+    import inspect
+
+    from console.config import Config
+    from console.engine.api import EngineAPI
+    from console.engine.core import Engine
+
+    members = [name for name in dir(EngineAPI) if not name.startswith("_")]
+    assert {"state", "motion_refusal", "check_pose", "shutdown", "prepare"} <= set(members)
+    for name in members:
+        wanted = getattr(EngineAPI, name)
+        assert hasattr(Engine, name), f"Engine has no {name}"
+        if callable(wanted):
+            have = getattr(Engine, name)
+            assert list(inspect.signature(have).parameters) == list(inspect.signature(wanted).parameters), name
+            assert inspect.iscoroutinefunction(have) == inspect.iscoroutinefunction(wanted), name
+    for name in EngineAPI.__annotations__:  # the plain attributes
+        assert name in vars(Engine(Config(), sim=True, listen="off")), f"Engine has no attribute {name}"

@@ -256,6 +256,9 @@ async def test_a_held_jog_key_stops_when_its_autorepeat_stops(live_engine) -> No
     async with app.run_test(size=SIZE) as pilot:
         await started(pilot, app)
         engine = live_engine
+        # At 25 % the base moves 30 deg/s, so the hold (about 0.5 s) plus the deadman (0.5 s) stays well short
+        # of the twelve piled-up steps (60 deg); at the default 50 % an on-time jog gets within a degree of them.
+        assert engine.set_speed(25)
         start = engine.state.joints[0]
         # A terminal's autorepeat: the same key every 40 ms and no release event. The Key events go
         # through the app's real key dispatch; pilot.press waits for the app to be idle, too slow here.

@@ -28,6 +28,7 @@ from textual.app import App
 from textual.css.query import NoMatches
 from textual.screen import Screen
 
+from console.engine.api import EngineAPI
 from console.tui.commands import ConsoleCommands
 from console.tui.hangup import HangupGuard
 from console.tui.jog import Deadman, JogSteps
@@ -49,7 +50,7 @@ def demo_clips() -> list[Path]:
     return sorted(DEMO_DIR.glob("*.wav"))
 
 
-def arm_model(engine: Any) -> Any:
+def arm_model(engine: EngineAPI) -> Any:
     """The engine's arm model (its pure parts are built on first use: the screen is composed before start())."""
     if engine.model is None:
         engine.prepare()
@@ -68,7 +69,7 @@ class ArmConsoleApp(App):
 
     def __init__(
         self,
-        engine: Any,
+        engine: EngineAPI,
         *,
         config: Any = None,
         start_engine: bool = True,
