@@ -182,7 +182,7 @@ class PocketsphinxRecognizer:
                     + "; use other words in your grammar file (or a vosk model, whose vocabulary differs)")
             self._build_decoders(grammar, sentences, model_path, dictionary, tmp)
 
-        self._stop_word = _stop_word_detector()
+        self._stop_word = _stop_word_detector(grammar)
         self._parse = _intent_parser()
         self._frames = 0
         self._last_partial = ""
@@ -422,10 +422,11 @@ def _intent_parser():
     return intents.parse
 
 
-def _stop_word_detector():
+def _stop_word_detector(grammar: Any):
+    """The grammar's stop words (the user's files included), as the interpreter hears them."""
     try:
         from console.voice import intents
     except ImportError:
         return lambda text: ("emergency_stop" if "emergency stop" in text
                              else "stop" if "stop" in text.split() else None)
-    return intents.stop_word
+    return lambda text: intents.stop_word(text, grammar)
