@@ -24,6 +24,7 @@ PURE_CORE = [
     "console.arm.planner",
     "console.voice.grammar",
     "console.voice.intents",
+    "console.voice.interpreter",
     "console.voice.numbers",
     "console.link.protocol",
     "console.link.ssc32",

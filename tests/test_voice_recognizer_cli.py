@@ -57,6 +57,20 @@ def test_listen_human_output_and_a_bad_file(clips, tmp_path):
     assert "not a PCM WAV file" in out.stderr.decode() and "Traceback" not in out.stderr.decode()
 
 
+def test_listen_stops_on_a_stop_word_the_users_grammar_file_adds(clips, tmp_path):
+    """`armconsole listen` as a user runs it, with `[voice] grammar_files` naming a file that adds "cease" as a
+    stop word: the stop is reported from a partial, before the final (issue 10: it used to wait for the final)."""
+    mine = tmp_path / "mine.toml"
+    mine.write_text('[stop_words]\nstop = ["cease"]\n\n[[intents.stop]]\nsentences = ["cease [now]"]\n')
+    config = tmp_path / "config.toml"
+    config.write_text(f"[voice]\ngrammar_files = [{json.dumps(str(mine))}]\n")
+    out = armconsole("--config", str(config), "listen", str(clips.clip("cease", "flite:slt")), "--json")
+    assert out.returncode == 0, out.stderr.decode()
+    lines = [json.loads(line) for line in out.stdout.decode().splitlines()]
+    kinds = [(x["type"], x.get("name"), x.get("from_partial")) for x in lines if x["type"] != "partial"]
+    assert kinds == [("intent", "stop", True), ("final", None, None)], lines
+
+
 def test_listen_with_vosk_and_no_model_says_what_to_do(clips, tmp_path):
     env = {"VOSK_MODEL_PATH": "", "XDG_CONFIG_HOME": str(tmp_path)}
     out = armconsole("listen", str(clips.clip("stop", "flite:slt")), "--backend", "vosk", env=env)

@@ -210,6 +210,27 @@ async def test_the_async_pipeline_decodes_a_file_in_a_worker_thread(clips, recog
     assert not [e for e in strict if e.type == "intent"]
 
 
+USER_STOP_GRAMMAR = '[stop_words]\nstop = ["cease"]\n\n[[intents.stop]]\nsentences = ["cease [now]"]\n'
+
+
+async def test_listen_acts_on_a_stop_word_from_the_users_grammar_in_a_partial(clips, tmp_path):
+    """Issue 10: ``listen`` checked partials against the built-in stop words only, so a stop word added by the
+    user's grammar file stopped nothing until the final. Real audio, the real recognizer and ``listen()``: the
+    stop comes from a partial, before the final, and the final does not repeat it."""
+    from console.voice.audio import WavSource
+    from console.voice.listening import listen
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text(USER_STOP_GRAMMAR, encoding="utf-8")
+    users = grammar_module.load_grammar(grammar_module.user_grammar_files([mine]))
+    recognizer = recognizers.create("pocketsphinx", users)
+    events = [e async for e in listen(WavSource(clips.clip("cease", "flite:slt")), recognizer, users)]
+    stops = [e for e in events if e.type == "intent"]
+    final = next(e for e in events if e.type == "final")
+    assert [(e.name, e.from_partial) for e in stops] == [("stop", True)], [e.to_json() for e in events]
+    assert events.index(stops[0]) < events.index(final) and stops[0].audio_time < final.audio_time
+
+
 def _verdicts(events):
     """Everything a clip's decoding decided: finals with their scores' outcome, intents and rejections."""
     return [(e.type, e.text, getattr(e, "name", None), getattr(e, "slots", None), getattr(e, "reason", None))

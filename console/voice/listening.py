@@ -1,13 +1,16 @@
-"""One audio stream through one recognizer to intents: the voice pipeline used by `listen` and the engine.
+"""One audio stream through one recognizer to intents, in-process: ``armconsole listen``, benchmarks, tests.
 
-The recognizer is blocking, so each block is decoded in a worker thread (``asyncio.to_thread``) while the
-loop stays free for the UI and the serial link. Results become ``VoiceEvent``s:
+The rules that turn results into intents are the interpreter's (``console.voice.interpreter``), the same
+the console's engine uses; this module only decodes and reports. The recognizer is blocking, so each block
+is decoded in a worker thread (``asyncio.to_thread``) while the loop stays free. Results become
+``VoiceEvent``s, each result's own event first, then what it means:
 
-- ``partial``: words so far (live transcript); when they contain a stop word, a ``stop`` /
-  ``emergency_stop`` **intent** follows at once, flagged ``from_partial``, without waiting for the end of the
-  utterance. Stop wins: it is emitted even when the final is later rejected.
-- ``final``: the recognizer's last word on an utterance, then exactly one ``intent`` or ``rejected``.
-  A final is only executed when the recognizer accepted it AND its text parses as a command.
+- ``partial``: words so far (live transcript).
+- ``final``: the recognizer's last word on an utterance, then one ``intent`` or ``rejected``; none for a
+  wordless final the recognizer did not reject (no utterance), nor for the stop already acted on.
+- after either, when its text holds a stop word of the grammar (the user's files included), a ``stop`` /
+  ``emergency_stop`` **intent** at once (``from_partial`` when a partial carried it), once per utterance:
+  stop wins, even when the final is later rejected.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from console.voice.audio import AudioSource
+from console.voice.interpreter import Heard, Interpreter
 from console.voice.recognizers import Recognizer, SpeechResult
 
 EventType = Literal["partial", "final", "intent", "rejected"]
@@ -47,54 +51,33 @@ class VoiceEvent:
         return data
 
 
-class Interpreter:
-    """Turns recognizer results into events; remembers whether this utterance already stopped the arm."""
+class Listener:
+    """One result stream heard through the interpreter, as ``VoiceEvent``s: what was heard, then what it means."""
 
     def __init__(self, grammar: Any = None, min_confidence: float = 0.0) -> None:
-        from console.voice import intents
+        from console.voice import grammar as grammar_module
 
-        self._intents = intents
-        self.grammar = grammar
-        self.min_confidence = min_confidence
-        self._stop_sent: str | None = None
+        self.interpreter = Interpreter(grammar if grammar is not None else grammar_module.default_grammar(),
+                                       min_confidence)
 
     def events(self, results: Iterable[SpeechResult]) -> list[VoiceEvent]:
-        out: list[VoiceEvent] = []
-        for result in results:
-            out.extend(self._partial(result) if result.kind == "partial" else self._final(result))
-        return out
+        return [event for result in results for event in _events(result, self.interpreter.hear(result))]
 
-    def _partial(self, result: SpeechResult) -> list[VoiceEvent]:
-        events = [VoiceEvent("partial", result.text, result.audio_time, result.confidence)]
-        word = self._intents.stop_word(result.text)
-        if word is not None and self._stop_sent is None:
-            self._stop_sent = word
-            events.append(VoiceEvent("intent", result.text, result.audio_time, 1.0, name=word,
-                                     from_partial=True))
-        return events
 
-    def _final(self, result: SpeechResult) -> list[VoiceEvent]:
-        stop_sent, self._stop_sent = self._stop_sent, None
-        events = [VoiceEvent("final", result.text, result.audio_time, result.confidence,
-                             speech_end=result.speech_end)]
-        reason = result.rejected
-        if reason is None and result.confidence < self.min_confidence:
-            reason = f"confidence {result.confidence:.2f} below [voice] min_confidence {self.min_confidence:.2f}"
-        if reason is not None:
-            events.append(VoiceEvent("rejected", result.text, result.audio_time, result.confidence,
-                                     reason=reason, speech_end=result.speech_end))
-            return events
-        parsed = self._intents.parse(result.text, self.grammar)
-        if isinstance(parsed, self._intents.Rejection):
-            events.append(VoiceEvent("rejected", result.text, result.audio_time, result.confidence,
-                                     reason=parsed.reason, speech_end=result.speech_end))
-        elif parsed.name == stop_sent:
-            pass  # already acted on from the partial
-        else:
-            confidence = min(float(parsed.confidence), result.confidence)
-            events.append(VoiceEvent("intent", result.text, result.audio_time, confidence, name=parsed.name,
-                                     slots=dict(parsed.slots), speech_end=result.speech_end, intent=parsed))
-        return events
+def _events(result: SpeechResult, heard: Heard) -> list[VoiceEvent]:
+    end = result.speech_end
+    events = [VoiceEvent(result.kind, result.text, result.audio_time, result.confidence, speech_end=end)]
+    if heard.stop is not None:
+        events.append(VoiceEvent("intent", result.text, result.audio_time, 1.0, name=heard.stop,
+                                 from_partial=result.kind == "partial"))
+    if heard.rejection is not None:
+        events.append(VoiceEvent("rejected", result.text, result.audio_time, result.confidence,
+                                 reason=heard.rejection.reason, speech_end=end))
+    elif heard.intent is not None and not heard.repeat:
+        intent = heard.intent
+        events.append(VoiceEvent("intent", result.text, result.audio_time, float(intent.confidence),
+                                 name=intent.name, slots=dict(intent.slots), speech_end=end, intent=intent))
+    return events
 
 
 async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = None,
@@ -102,14 +85,14 @@ async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = Non
     """Decode ``source`` until it ends, yielding events; the recognizer runs in a worker thread."""
     import asyncio
 
-    interpreter = Interpreter(grammar, min_confidence)
+    listener = Listener(grammar, min_confidence)
     try:
         async for block in source:
             results = await asyncio.to_thread(recognizer.accept, block.samples)
-            for event in interpreter.events(results):
+            for event in listener.events(results):
                 yield event
         results = await asyncio.to_thread(recognizer.flush)
-        for event in interpreter.events(results):
+        for event in listener.events(results):
             yield event
     finally:
         source.close()
@@ -117,9 +100,9 @@ async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = Non
 
 def decode_samples(recognizer: Recognizer, samples, block: int = 480, grammar: Any = None) -> list[VoiceEvent]:
     """Synchronous whole-signal decoding in blocks (benchmarks and tests: no event loop needed)."""
-    interpreter = Interpreter(grammar)
+    listener = Listener(grammar)
     events: list[VoiceEvent] = []
     for start in range(0, len(samples), block):
-        events.extend(interpreter.events(recognizer.accept(samples[start:start + block])))
-    events.extend(interpreter.events(recognizer.flush()))
+        events.extend(listener.events(recognizer.accept(samples[start:start + block])))
+    events.extend(listener.events(recognizer.flush()))
     return events
