@@ -32,7 +32,7 @@ def test_actions_spots_are_configurable_and_checked() -> None:
 
 
 def test_the_recognizer_child_does_not_load_the_whole_engine() -> None:
-    code = ("import sys, console.engine.recognizer_process;"
+    code = ("import sys, console.voice.recognizer_process;"
             "print(','.join(m for m in ('console.engine.core', 'console.link.serial_link', 'console.arm.planner')"
             " if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

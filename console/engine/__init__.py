@@ -9,12 +9,10 @@
 | ``link_supervisor.py`` | the arm's link: connect (starting the simulated arm), monitor, close |
 | ``jog.py`` | hold-to-jog trackers: one streamed motion toward a target that grows while a key is held |
 | ``recording.py`` | recording a sequence step by step or live |
-| ``voice.py`` | the voice pipeline: audio sources -> the recognizer process -> the engine |
-| ``recognizer_process.py`` | the recognizer's child process and its pipe protocol |
+| ``voice.py`` | the voice pipeline: audio sources -> the recognizer process (``console.voice.recognizer_process``) -> the engine |
 
-The names are loaded on first use (``__getattr__`` below) rather than at import: the recognizer's child
-process is ``python -m console.engine.recognizer_process``, and importing this package must not drag the
-whole engine (planner, serial link, numpy-heavy kinematics) into that small process.
+The names are loaded on first use (``__getattr__`` below) rather than at import, so that importing one
+piece of the package does not drag in the whole engine (planner, serial link, numpy-heavy kinematics).
 """
 
 from __future__ import annotations

@@ -2,16 +2,19 @@
 
 Part of the engine (split out of engine.py to keep each file readable). The recognizer blocks for
 milliseconds to seconds (loading a model, decoding at an utterance's end) while holding the GIL, so it runs
-in a child process (``console.engine.recognizer_process``); two threads here talk to it: a writer that sends audio and a
-reader that receives results. Neither ever stalls the loop that streams setpoints to the arm.
+in a child process (``console.voice.recognizer_process``); two threads here talk to it: a writer that sends audio
+and a reader that receives results. Neither ever stalls the loop that streams setpoints to the arm. What a
+result means is the interpreter's business (``console.voice.interpreter``, shared with ``armconsole listen``):
+the reader asks it for the stop word, the engine for the final's verdict.
 
 Hand-over rules (DESIGN.md section 1):
 * audio goes to the writer thread through a *bounded* ``queue.Queue``; a live microphone drops its oldest
   block when the recognizer falls behind (fresh audio is worth more), a file waits for room (nothing lost);
 * results come back with ``loop.call_soon_threadsafe``; partial results are coalesced so that at most one
   partial hand-over is pending at any time;
-* the stop word is checked *in the reader thread*, on every result, partial or final, accepted or
-  rejected, before any coalescing: stopping wrongly is the safe error, so a stop heard by any path acts.
+* the stop word (the grammar's, the user's files included) is checked *in the reader thread*, on every result,
+  partial or final, accepted or rejected, before any coalescing: stopping wrongly is the safe error, so a
+  stop heard by any path acts; once per utterance, an emergency stop after a plain one still escalates.
 """
 
 from __future__ import annotations
@@ -74,7 +77,7 @@ class VoicePipeline:
         self._talking = False  # push-to-talk pressed
         self._muted = False  # the console is speaking a reply
         self._partial: str | None = None  # latest partial not yet handed over
-        self._acted_stop: str | None = None  # stop word already acted on in this utterance
+        self._interpreter: Any = None  # interpreter.Interpreter: the stop words, per utterance (reader thread)
         self._last_level_t = 0.0
         self.dropped_blocks = 0
         self.backend = ""
@@ -84,7 +87,8 @@ class VoicePipeline:
 
     async def open(self) -> None:
         """Start the recognizer process (it loads the model: up to seconds) and the two pipe threads."""
-        from console.engine.recognizer_process import RecognizerProcess
+        from console.voice.interpreter import Interpreter
+        from console.voice.recognizer_process import RecognizerProcess
 
         self._loop = asyncio.get_running_loop()
         voice = self.engine.config.voice
@@ -92,6 +96,7 @@ class VoicePipeline:
         model_path = voice.model or None
         if self.engine.grammar is None:
             raise RuntimeError("the command grammar is not available")
+        self._interpreter = Interpreter(self.engine.grammar)  # its stop-word stage; the engine judges finals
         files = [str(p) for p in voice.grammar_files]
         process = RecognizerProcess(backend, files, str(model_path) if model_path else None)
         await asyncio.to_thread(process.start)
@@ -247,8 +252,7 @@ class VoicePipeline:
 
     def _read_loop(self) -> None:
         """Results from the recognizer process: stop words at once, then hand-over to the loop."""
-        from console.engine.recognizer_process import Result
-        from console.voice.intents import stop_word
+        from console.voice.recognizer_process import Result
 
         process = self._process
         while True:
@@ -263,7 +267,7 @@ class VoicePipeline:
             kind = message[0]
             if kind == "results":
                 for fields in message[1]:
-                    self._hand_over(Result(*fields), stop_word)
+                    self._hand_over(Result(*fields))
             elif kind == "flushed":
                 flush = self._flushes.pop(message[1], None)
                 if flush is not None:
@@ -271,11 +275,10 @@ class VoicePipeline:
             elif kind == "error":
                 self._call(self.engine.on_voice_error, str(message[1]))
 
-    def _hand_over(self, result: Any, stop_word: Any) -> None:
+    def _hand_over(self, result: Any) -> None:
         """Runs in the reader thread: stop words first, then coalesced partials, then finals."""
-        word = stop_word(result.text, self.engine.grammar) if result.text else None
-        if word is not None and _stronger(word, self._acted_stop):
-            self._acted_stop = word
+        word = self._interpreter.act_on_stop(result)
+        if word is not None:
             self._call(self.engine.on_speech_stop, word, result.text, time.monotonic())
         if result.kind == "partial":
             pending = self._partial is not None
@@ -283,7 +286,7 @@ class VoicePipeline:
             if not pending:
                 self._call(self._deliver_partial)
             return
-        acted, self._acted_stop = self._acted_stop, None
+        acted = self._interpreter.close_utterance()
         self._partial = None
         self._call(
             self.engine.on_final,
@@ -305,9 +308,3 @@ class VoicePipeline:
         with contextlib.suppress(RuntimeError):
             loop.call_soon_threadsafe(fn, *args)
 
-
-def _stronger(word: str, acted: str | None) -> bool:
-    """Act on a stop word unless the same or a stronger one already acted in this utterance."""
-    if acted is None:
-        return True
-    return word == "emergency_stop" and acted != "emergency_stop"
