@@ -165,11 +165,12 @@ def _init(backend: str, model: str | None, options: dict) -> None:
 
 
 def decode(clip: Clip) -> dict:
-    from console.voice import intents
     from console.voice.audio import read_wav
+    from console.voice.interpreter import Interpreter
 
     recognizer = _STATE["recognizer"]
     recognizer.reset()
+    interpreter = Interpreter(_STATE["grammar"])  # the console's stop-word rule, the grammar's stop words
     samples = read_wav(clip.path)
     finals, stop_latency, compute = [], None, 0.0
     for start in range(0, samples.size + 480, 480):
@@ -179,7 +180,7 @@ def decode(clip: Clip) -> dict:
         compute += dt
         for result in results:
             if result.kind == "partial":
-                if stop_latency is None and intents.stop_word(result.text) is not None:
+                if stop_latency is None and interpreter.act_on_stop(result) is not None:
                     stop_latency = result.audio_time - clip.speech_end + dt
             else:
                 finals.append({"text": result.text, "rejected": result.rejected, "latency":

@@ -1,16 +1,17 @@
 """One audio stream through one recognizer to intents, in-process: ``armconsole listen``, benchmarks, tests.
 
-The rules that turn results into intents are the interpreter's (``console.voice.interpreter``), the same
-the console's engine uses; this module only decodes and reports. The recognizer is blocking, so each block
-is decoded in a worker thread (``asyncio.to_thread``) while the loop stays free. Results become
-``VoiceEvent``s, each result's own event first, then what it means:
+What results mean is decided by the interpreter (``console.voice.interpreter``), the same one the console's
+engine uses; this module decodes and reports. The recognizer is blocking, so each block is decoded in a
+worker thread (``asyncio.to_thread``) while the loop stays free. Each result becomes ``VoiceEvent``s, in
+this order:
 
-- ``partial``: words so far (live transcript).
-- ``final``: the recognizer's last word on an utterance, then one ``intent`` or ``rejected``; none for a
-  wordless final the recognizer did not reject (no utterance), nor for the stop already acted on.
-- after either, when its text holds a stop word of the grammar (the user's files included), a ``stop`` /
-  ``emergency_stop`` **intent** at once (``from_partial`` when a partial carried it), once per utterance:
-  stop wins, even when the final is later rejected.
+1. the result itself: ``partial`` (words so far, the live transcript) or ``final`` (the recognizer's last
+   word on an utterance);
+2. when its text holds a stop word of the grammar (the user's files included) and no stop as strong acted
+   in this utterance yet, a ``stop`` / ``emergency_stop`` **intent** at once, ``from_partial`` when a
+   partial carried it: stop wins, even when the final is later rejected;
+3. after a final, one ``intent`` or ``rejected``; none for a wordless final the recognizer did not reject
+   (no utterance), nor for an intent that is the stop already reported.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from console.voice import grammar as grammar_module
 from console.voice.audio import AudioSource
 from console.voice.interpreter import Heard, Interpreter
 from console.voice.recognizers import Recognizer, SpeechResult
@@ -52,11 +54,9 @@ class VoiceEvent:
 
 
 class Listener:
-    """One result stream heard through the interpreter, as ``VoiceEvent``s: what was heard, then what it means."""
+    """One result stream heard through the interpreter, as ``VoiceEvent``s. ``grammar`` None: the built-in one."""
 
     def __init__(self, grammar: Any = None, min_confidence: float = 0.0) -> None:
-        from console.voice import grammar as grammar_module
-
         self.interpreter = Interpreter(grammar if grammar is not None else grammar_module.default_grammar(),
                                        min_confidence)
 
