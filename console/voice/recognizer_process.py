@@ -1,12 +1,13 @@
 """The recognizer in a child process, so that decoding never stalls the engine's loop.
 
-Part of the engine (console.engine.voice starts it). Why a process and not a thread: pocketsphinx and vosk
+The engine's voice pipeline (console.engine.voice) starts it; what it sends back goes through the same
+interpreter as ``listen`` (console.voice.interpreter). Why a process and not a thread: pocketsphinx and vosk
 decode in C without releasing Python's GIL. Measured here: loading the pocketsphinx recognizer held the
 GIL for 0.44 s at a stretch (long enough to trip the firmware's 500 ms watchdog), and finishing an
 utterance stalled the 50 Hz setpoint stream by up to 84 ms, so the arm stuttered whenever someone spoke
 during a motion. In its own process the recognizer has its own GIL.
 
-The child is ``python -m console.engine.recognizer_process CONFIG_JSON`` (a plain subprocess: multiprocessing's
+The child is ``python -m console.voice.recognizer_process CONFIG_JSON`` (a plain subprocess: multiprocessing's
 "spawn" would re-run the parent's ``__main__``, and "fork" is unsafe in a process that runs threads).
 Messages are length-prefixed pickles on its stdin and stdout:
   parent -> child: ("audio", bytes of int16 samples) | ("flush", token) | ("close",)
@@ -40,7 +41,7 @@ _HEADER = struct.Struct("<I")
 
 @dataclass(frozen=True)
 class Result:
-    """A recognizer result as it crossed the process boundary (the fields the engine uses)."""
+    """A recognizer result as it crossed the process boundary (the fields the interpreter and engine use)."""
 
     kind: str
     text: str
@@ -81,7 +82,7 @@ class RecognizerProcess:
 
     def start(self) -> None:
         self._process = subprocess.Popen(
-            [sys.executable, "-m", "console.engine.recognizer_process", json.dumps(self.settings)],
+            [sys.executable, "-m", "console.voice.recognizer_process", json.dumps(self.settings)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
         )
         deadline = threading.Timer(START_TIMEOUT_S, self._process.kill)  # a hung start must not hang us
