@@ -50,6 +50,7 @@ from console.errors import UserError
 from console.events import Event, EventBus
 from console.state import ArmState
 from console.voice.grammar import load_grammar
+from console.voice.interpreter import Interpreter
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +101,7 @@ class Engine:
         self.model: ArmModel | None = None
         self.limits: motion.MotionLimits | None = None
         self.grammar: Any = None
+        self.interpreter = Interpreter(None)  # until prepare(): no grammar, only the built-in stop words act
         self.poses: PoseStore | None = None
         self.publisher = StatePublisher(self._state, EventBus())
         self._links = LinkSupervisor(self.config, self._state, emit=self.emit, fail=self.fail,
@@ -230,6 +232,7 @@ class Engine:
         except Exception as err:  # noqa: BLE001 - a bad grammar file: keys still work, commands are refused
             self.grammar = None
             self.fail(f"the command grammar is unavailable: {err}")
+        self.interpreter = Interpreter(self.grammar, self.config.voice.min_confidence)
         self.poses = PoseStore(default_path(self.config.poses.file or None), self.model)
         try:
             self.poses.load()
@@ -531,28 +534,16 @@ class Engine:
         self.emit("transcript", kind="partial", text=text, confidence=0.0)
 
     def on_final(self, text: str, confidence: float, acted_stop: str | None, rejected: str | None = None) -> None:
-        """A final result. A recognizer-rejected final is shown and refused, never parsed into motion.
-
-        A final with no words and no rejection (the endpointer closed on a noise) is not an utterance:
-        nothing to show or refuse, only the partial text is cleared. A wordless final the recognizer
-        rejected was speech it could not place: that is shown and refused, so the operator knows.
-        """
+        """A final result, judged by the interpreter (console.voice.interpreter): a recognizer-rejected final
+        is shown and refused, never parsed into motion; a wordless final nobody rejected is no utterance
+        (only the partial text is cleared). ``acted_stop``: the stop its stop words already acted on."""
         self._state.partial_text = ""
-        if not text.strip() and rejected is None:
+        heard = self.interpreter.final(text, confidence, rejected, acted_stop)
+        if not heard.is_utterance:
             return
         self._state.last_final = {"text": text, "confidence": confidence}
         self.emit("transcript", kind="final", text=text, confidence=round(confidence, 4), rejected=rejected)
-        if rejected is not None:
-            self.reject(text, f"not recognized as a command ({rejected})", "voice")
-            return
-        floor = self.config.voice.min_confidence
-        if text.strip() and confidence < floor:
-            self.reject(text, f"heard with confidence {confidence:.2f}, below [voice] min_confidence {floor:.2f}", "voice")
-            return
-        # Even when its stop word already acted on a partial, the final is parsed: "stop listening" must
-        # still turn listening off, and stopping twice is harmless.
-        if text.strip():
-            self.submit_text(text, "voice", confidence)
+        self.dispatcher.dispatch(heard, "voice")
 
     def push_to_talk(self, active: bool) -> None:
         """In push_to_talk mode the microphone feeds the recognizer only while this is active (a toggle key)."""

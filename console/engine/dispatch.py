@@ -28,6 +28,7 @@ from console.engine.recording import RecordingError, SequenceRecording
 from console.errors import UserError
 from console.state import JOINTS
 from console.voice import intents
+from console.voice.interpreter import Heard
 
 if TYPE_CHECKING:  # pragma: no cover
     from console.engine.core import Engine
@@ -90,36 +91,43 @@ class Dispatcher:
     # ------------------------------------------------------------------ text
 
     def submit_text(self, text: str, source: str, confidence: float | None) -> asyncio.Future[bool]:
-        """See ``Engine.submit_text``."""
+        """See ``Engine.submit_text``: a typed or scripted line, through the one interpreter."""
+        heard = self.engine.interpreter.typed(text, 1.0 if confidence is None else float(confidence))
+        return self.dispatch(heard, source)
+
+    def dispatch(self, heard: Heard, source: str) -> asyncio.Future[bool]:
+        """Act on the interpreter's verdict (a typed line or a final): its stop first, then its intent.
+
+        Returns a future: True once the command was carried out, False when it was refused.
+        """
         done = self._future()
-        text = text.strip()
-        if not text:
+        if not heard.is_utterance:
             done.set_result(False)
             return done
-        word = intents.stop_word(text, self.engine.grammar)
-        if word == "emergency_stop":
+        if heard.stop == "emergency_stop":
             self.engine.emergency_stop(source)
+        elif heard.stop == "stop" and (self.state.moving or not self.idle):
+            self.engine.halt(source)  # a stop word anywhere halts, whatever the rest means ("stop listening")
+        if heard.intent is None:
+            if heard.rejection is None:  # a line that only e-stopped: done
+                done.set_result(heard.stop is not None)
+                return done
+            return self._refuse(done, heard.text, heard.rejection.reason, source)
+        intent, text = heard.intent, heard.text
+        self._announce(intent, source, text)
+        if heard.repeat:  # the stop its stop word already acted on: shown, not done twice
             done.set_result(True)
             return done
-        result = self._parse(text, 1.0 if confidence is None else float(confidence))
-        understood = isinstance(result, intents.Intent)
-        if word == "stop" and not (understood and result.name == "stop") and (self.state.moving or not self.idle):
-            # A stop word anywhere halts, whatever the rest means ("stop listening", or not understood).
-            self.engine.halt(source)
-        if not isinstance(result, intents.Intent):
-            reason = result.reason if result is not None else "the command parser is not available"
-            return self._refuse(done, text, reason, source)
-        self._announce(result, source, text)
-        if result.name in IMMEDIATE_INTENTS:
-            done.set_result(act_now(self.engine, result, source, text))
+        if intent.name in IMMEDIATE_INTENTS:
+            done.set_result(act_now(self.engine, intent, source, text))
             return done
         refusal = self.motion.refusal()
         if refusal:
             return self._refuse(done, text, refusal, source)
-        if source == "keyboard" and result.name == "record":
-            done.set_result(self._record_intent(result, text, source) is not None)  # moves nothing: no preempt
+        if source == "keyboard" and intent.name == "record":
+            done.set_result(self._record_intent(intent, text, source) is not None)  # moves nothing: no preempt
             return done
-        command = Command(text, source, result, done)
+        command = Command(text, source, intent, done)
         if source == "keyboard":
             self.engine.spawn(self._preempt_then(command))
             return done
@@ -129,11 +137,6 @@ class Dispatcher:
         except asyncio.QueueFull:
             self._refuse(done, text, "busy: too many commands are waiting; say stop or wait", source)
         return done
-
-    def _parse(self, text: str, confidence: float) -> Any:
-        if self.engine.grammar is None:
-            return None  # reported at start-up: without a grammar no text is understood
-        return intents.parse(text, self.engine.grammar, confidence)
 
     def _announce(self, intent: Any, source: str, text: str) -> None:
         self.state.last_intent = {"name": intent.name, "slots": dict(intent.slots),
