@@ -3,20 +3,18 @@
 Runs the real engine on the real simulated arm (firmware/build/armsim on a pty, paced at the configured
 115200 baud) and prints, from one run:
 
-* setpoint stream jitter (p50 / p99 / max), for a planned motion (the executor) and for a held jog (the jog
-  tracker), with the recognizer decoding live-paced audio at the same time (the worst realistic case).
-  Planned motions are measured where the setpoints are handed to the wire: the link's streamer thread
-  records each frame's write time (``ArmLink.recent_streams``), and the jitter is the deviation of each
-  interval from its scheduled interval. ``--timing loop`` measures the old path instead (the executor timing
-  setpoints on the event loop; jitter of the `frame` events' intervals from 20 ms), ``--timing both`` runs
-  the planned motions both ways in one run. The held jog is still timed by the loop (`frame` events);
+* setpoint stream jitter (p50 / p99 / max), for a planned motion and for a held jog key, with the recognizer
+  decoding live-paced audio at the same time (the worst realistic case). Both go through the link's one
+  streamer thread, which records each frame's write time (``ArmLink.recent_streams``): the jitter is the
+  deviation of each interval between two writes from its scheduled interval;
 * the link's own asked -> written latency of setpoints (p50 / p99), i.e. how late they reach the wire;
 * CPU use of the console process (all its threads) and of armsim, in % of one core: idle (link
   heartbeats only), and idle-listening (the recognizer fed live-paced room noise, as from a microphone).
 
-    python benchmarks/engine_benchmark.py [--seconds 8] [--timing thread|loop|both]
+    python benchmarks/engine_benchmark.py [--seconds 8]
 
-Goals (issue 7): jitter p99 <= 3 ms, idle-listening CPU <= 15 % of one core. The TUI benchmark adds the UI
+Goals: jitter p99 <= 2 ms and max <= 5 ms for plans and held jog (issue 10; 3 ms in issue 7),
+idle-listening CPU <= 15 % of one core. The TUI benchmark adds the UI
 frame time on top of the same figures.
 """
 
@@ -177,49 +175,13 @@ class WireClock:
     def jitter_ms(self) -> list[float]:
         out: list[float] = []
         for h in self.handles:
-            n = h.frames_sent
             sent = np.array(h.send_times)
-            planned = np.asarray(h.times_s[:n])
+            planned = np.asarray(h.dues[:len(sent)])
             out.extend(np.abs(np.diff(sent) - np.diff(planned)) * 1000.0)
         return out
 
     def lateness_ms(self) -> list[float]:
         return [(s - d) * 1000.0 for h in self.handles for s, d in zip(h.send_times, h.deadlines)]
-
-
-def use_timing(timing: str) -> str:
-    """Make the engine's executor time planned setpoints on the link's thread ("thread") or the loop ("loop").
-
-    The engine hands the executor a tapping wrapper of the link (``TappedLink``: every setpoint is also a
-    `frame` event). Until that wrapper forwards ``stream`` itself the executor keeps the loop path for it;
-    "thread" installs exactly the forwarding method docs/engine.md proposes for the engine, "loop" removes
-    it again. Returns what the engine now uses.
-    """
-    import importlib
-
-    tapped = None
-    for module, name in (("console.engine.link_supervisor", "TappedLink"), ("console.engine.core", "_TappedLink"),
-                         ("console.engine", "_TappedLink")):
-        with contextlib.suppress(ImportError):
-            tapped = tapped or getattr(importlib.import_module(module), name, None)
-    if tapped is None:
-        return "unknown (no TappedLink in the engine)"
-    native = "stream" in vars(tapped) and not getattr(tapped.stream, "benchmark_patch", False)
-    if native:
-        return "thread (the engine forwards stream itself)" if timing == "thread" else "thread (engine's own; --timing loop cannot undo it)"
-    if timing == "thread":
-        def stream(self, pulses_per_frame, frame_s, move_ms, on_frame=None, **kwargs):
-            def tapped_frame(i, pulses, sent_at):
-                self._on_frame(list(pulses))
-                if on_frame is not None:
-                    on_frame(i, pulses, sent_at)
-            return self._link.stream(pulses_per_frame, frame_s, move_ms, tapped_frame, **kwargs)
-        stream.benchmark_patch = True
-        tapped.stream = stream
-        return "thread (benchmark installs the proposed TappedLink.stream)"
-    if "stream" in vars(tapped):
-        del tapped.stream
-    return "loop"
 
 
 def console_pids(engine: Engine) -> list[int]:

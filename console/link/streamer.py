@@ -143,7 +143,8 @@ class StreamHandle:
     """One running stream: what was sent when, and the way to end it.
 
     ``send_times[i]`` and ``deadlines[i]`` are ``time.monotonic()`` (the clock asyncio's ``loop.time()`` uses)
-    of frame i's hand-over to the wire and of its (possibly shifted) deadline. ``sent[i]`` is the setpoint.
+    of frame i's hand-over to the wire and of its (possibly shifted) deadline; ``dues[i]`` its time in the
+    source's own schedule (s from the start, unshifted: what jitter is measured against); ``sent[i]`` the setpoint.
     """
 
     def __init__(self, source: SetpointSource, start_at: float, frame_s: float,
@@ -153,6 +154,7 @@ class StreamHandle:
         self.frame_s = frame_s
         self.send_times: list[float] = []
         self.deadlines: list[float] = []
+        self.dues: list[float] = []
         self.sent: list[Setpoint] = []
         self.late_frames = 0
         self.shift_s = 0.0  # how far late frames pushed the schedule back
@@ -243,6 +245,7 @@ class StreamHandle:
             sent_at = time.monotonic()
             self.send_times.append(sent_at)
             self.deadlines.append(deadline)
+            self.dues.append(due)
             self.sent.append(setpoint)
             self.last_due = due
         if self._on_frame is not None and self._loop is not None:
