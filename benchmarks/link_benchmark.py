@@ -85,7 +85,7 @@ async def round_trips(link: ArmLink, count: int) -> dict:
         await link.wait_idle()
         samples.append((time.monotonic() - t) * 1000)
         await asyncio.sleep(0.005)
-    link_rtts = list(link.stats._rtts)[-count:]
+    link_rtts = list(link.stats.rtt_samples)[-count:]
     return {
         "rtt_p50_ms": percentile(samples, 0.5),
         "rtt_p95_ms": percentile(samples, 0.95),
