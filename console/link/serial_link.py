@@ -247,8 +247,8 @@ class ArmLink:
 
     @property
     def pending(self) -> bool:
-        """Something asked for has not been written yet."""
-        return self.queue.pending
+        """Something asked for has not been written yet (queued, or handed to the writer thread)."""
+        return self.queue.pending or (self._session is not None and self._session.handed > 0)
 
     @property
     def in_flight(self) -> int:

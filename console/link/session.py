@@ -83,6 +83,7 @@ class Session:
         self.queue = link.queue
         self.lost: str | None = None
         self.want_status = False
+        self.handed = 0  # frames handed to the writer thread and not written (or dropped) yet
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="armlink-write")
         self._stop_reading = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="armlink-read", daemon=True)
@@ -135,7 +136,11 @@ class Session:
         test sets it, runs first, in the writer thread, before the job takes ``write_lock``: the one moment
         another thread's frame may pass this one, which the ordering tests widen on purpose.
         """
-        return await self.loop.run_in_executor(self._writer, self._hooked, kind, message, job, args)
+        self.handed += 1
+        try:
+            return await self.loop.run_in_executor(self._writer, self._hooked, kind, message, job, args)
+        finally:
+            self.handed -= 1
 
     def _hooked(self, kind: str, message: protocol.Message, job: Callable[..., T], args: tuple[Any, ...]) -> T:
         hook = self.link.writer_hook
