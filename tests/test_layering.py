@@ -27,6 +27,8 @@ PURE_CORE = [
     "console.voice.numbers",
     "console.link.protocol",
     "console.link.ssc32",
+    "console.link.link_types",
+    "console.link.send_queue",
 ]
 FORBIDDEN_IN_CORE = ("textual", "sounddevice", "serial", "vosk", "pocketsphinx", "rich")
 
