@@ -111,9 +111,20 @@ async def finished(link, arm, last: list[int]) -> np.ndarray:
     return applied(arm)
 
 
-def assert_never_older_after_newer(indices: list[int]) -> None:
-    later = [(a, b) for a, b in zip(indices, indices[1:]) if b < a]
-    assert not later, f"an older SET_TARGETS went out after a newer one: {later} in {indices}"
+def lose_frame(tap: WireTap, index: int) -> None:
+    """The wire drops the first write of ramp frame ``index``."""
+    tap.lose(lambda f: isinstance(f.message, protocol.SetTargets) and index_of(f.message.pulses) == index)
+
+
+def assert_in_order(hook: HoldUntilOvertaken, tap: WireTap, trace: np.ndarray) -> None:
+    """The interleaving was forced, neither the wire nor the servos ever went back, and the held frame (older
+    than the one that passed it) never reached the wire."""
+    assert hook.forced.is_set() and not hook.timed_out, "the streamer's newer frame did not pass the held one"
+    order = wire_order(tap)
+    later = [(a, b) for a, b in zip(order, order[1:]) if b < a]
+    assert not later, f"an older SET_TARGETS went out after a newer one: {later} in {order}"
+    assert np.all(np.diff(trace, axis=0) >= 0), "the firmware applied an older frame after a newer one"
+    assert hook.which not in order, f"the held frame {hook.which} went out after a newer one: {order}"
 
 
 @pytest.fixture
@@ -134,17 +145,13 @@ async def test_a_retry_is_dropped_when_a_newer_streamed_frame_went_out_first(tap
         await up_at_start(link, arm)
         hook = HoldUntilOvertaken(tap, arm, "resend", which=2)
         link.writer_hook = hook
-        tap.lose(lambda f: isinstance(f.message, protocol.SetTargets) and index_of(f.message.pulses) == 2)
+        lose_frame(tap, 2)
         superseded = link.stats.superseded
         # 40 ms ACK timeout: frame 2's retry is decided ~150 ms before frame 3 is due.
         handle = link.stream(frames, 0.2, 0)
         assert await handle.wait() is True
         trace = await finished(link, arm, list(frames[-1]))
-    assert hook.forced.is_set() and not hook.timed_out, "the streamer's frame 3 did not pass the held retry"
-    order = wire_order(tap)
-    assert_never_older_after_newer(order)
-    assert np.all(np.diff(trace, axis=0) >= 0), "the firmware applied an older frame after a newer one"
-    assert 2 not in order, f"frame 2 was resent after frame 3: {order}"
+    assert_in_order(hook, tap, trace)
     assert link.stats.superseded > superseded
 
 
@@ -159,16 +166,12 @@ async def test_a_fallback_frame_is_dropped_when_the_stream_already_sent_a_later_
         await up_at_start(link, arm)
         hook = HoldUntilOvertaken(tap, arm, "send", which=2)
         link.writer_hook = hook
-        tap.lose(lambda f: isinstance(f.message, protocol.SetTargets) and index_of(f.message.pulses) == 1)
+        lose_frame(tap, 1)
         coalesced = link.stats.coalesced
         handle = link.stream(frames, 0.2, 0, times_s=times)
         assert await handle.wait() is True
         trace = await finished(link, arm, list(frames[-1]))
-    assert hook.forced.is_set() and not hook.timed_out, "frame 2 did not fall back, or frame 3 did not pass it"
-    order = wire_order(tap)
-    assert_never_older_after_newer(order)
-    assert np.all(np.diff(trace, axis=0) >= 0), "the firmware applied an older frame after a newer one"
-    assert 2 not in order, f"the fallback frame 2 went out after frame 3: {order}"
+    assert_in_order(hook, tap, trace)
     assert link.stats.coalesced > coalesced
 
 
@@ -186,11 +189,8 @@ async def test_a_setpoint_the_loop_took_is_dropped_when_a_newer_stream_wrote_fir
         handle = link.stream(frames, 0.05, 0, start_at=time.monotonic() + 0.02)
         assert await handle.wait() is True
         trace = await finished(link, arm, list(frames[-1]))
-    assert hook.forced.is_set() and not hook.timed_out
-    order = wire_order(tap)
-    assert_never_older_after_newer(order)
-    assert np.all(np.diff(trace, axis=0) >= 0), "the older setpoint reached the servos after the stream"
-    assert order[0] == -1 and index_of(older) not in order, order
+    assert_in_order(hook, tap, trace)
+    assert wire_order(tap)[:2] == [-1, 0]  # START, then straight to the stream
 
 
 def test_rtt_percentiles_match_the_nearest_rank_ones_within_a_sample():
