@@ -120,36 +120,6 @@ def pulse_microphone(folder: Path, noise: Path):
                     proc.kill()
 
 
-class FrameClock:
-    """Send times of `frame` events, in segments: one per motion (a `plan` event or ``new_segment()``).
-
-    Only intervals inside a motion are stream intervals; the pause between two motions is not jitter.
-    """
-
-    def __init__(self) -> None:
-        self.segments: list[list[float]] = [[]]
-
-    def __call__(self, event: Event) -> None:
-        if event.type == "frame":
-            self.segments[-1].append(event.t)
-        elif event.type == "plan":
-            self.new_segment()
-
-    def new_segment(self) -> None:
-        if self.segments[-1]:
-            self.segments.append([])
-
-    @property
-    def frames(self) -> int:
-        return sum(len(s) for s in self.segments)
-
-    def jitter_ms(self) -> list[float]:
-        out: list[float] = []
-        for times in self.segments:
-            out.extend(abs(v - FRAME_MS) for v in np.diff(np.array(times)) * 1000.0)
-        return out
-
-
 class WireClock:
     """Write times of the frames the link's streamer thread sent, one segment per stream (per plan pass).
 
@@ -250,31 +220,25 @@ async def estop_latency(engine: Engine, clip: Path, runs: int = 3) -> list[tuple
     return out
 
 
-async def planned_phase(engine: Engine, seconds: float) -> FrameClock | WireClock:
-    """Planned back-and-forth turns for ``seconds``: timed at the wire when the executor streams on the
-    link's thread, else from the `frame` events."""
+async def planned_phase(engine: Engine, seconds: float) -> WireClock:
+    """Planned back-and-forth turns for ``seconds``, timed at the wire (the streamer's write times)."""
     wire = WireClock(engine.link)
-    events = FrameClock()
-    unsubscribe = engine.subscribe(events)
     t0 = time.monotonic()
     while time.monotonic() - t0 < seconds:
         for text in ("turn left 40 degrees", "turn right 40 degrees"):
             if not await engine.execute(text, "script"):
                 raise SystemExit(f"benchmark motion {text!r} was refused: {engine.state.last_rejection}")
-    unsubscribe()
     wire.collect()
-    return wire if wire.handles else events
+    return wire
 
 
-async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock | WireClock, FrameClock]:
-    """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long."""
+async def stream_phase(engine: Engine, seconds: float) -> tuple[WireClock, WireClock]:
+    """Planned back-and-forth turns for ``seconds``, then held jog keys for half as long; both at the wire."""
     planned = await planned_phase(engine, seconds)
-    held = FrameClock()
-    unsubscribe = engine.subscribe(held)
+    held = WireClock(engine.link)
     t0 = time.monotonic()
     sign = 1.0
     while time.monotonic() - t0 < seconds / 2:
-        held.new_segment()
         presses = []
         # A key held for 0.8 s, autorepeat every 40 ms, 3 degrees a press: faster than the wrist may turn at
         # this speed, so the tracker streams without pause (stopping on the target ends a motion).
@@ -283,20 +247,19 @@ async def stream_phase(engine: Engine, seconds: float) -> tuple[FrameClock | Wir
             await asyncio.sleep(0.04)
         await asyncio.gather(*presses)
         sign = -sign
-    unsubscribe()
+    held.collect()
     return planned, held
 
 
-def report_planned(label: str, clock: FrameClock | WireClock) -> None:
-    where = "at the wire, streamer thread" if isinstance(clock, WireClock) else "frame events, loop-timed"
-    report_jitter(f"{label} ({where})", clock)
-    if isinstance(clock, WireClock) and clock.handles:
+def report_planned(label: str, clock: WireClock) -> None:
+    report_jitter(f"{label} (at the wire)", clock)
+    if clock.handles:
         late = clock.lateness_ms()
         print(f"  {'':<34} lateness after deadline p50 {percentile(late, 0.5):5.2f} ms  "
               f"p99 {percentile(late, 0.99):5.2f} ms  max {max(late):5.2f} ms")
 
 
-async def main(seconds: float, timing: str = "thread") -> None:
+async def main(seconds: float) -> None:
     config = Config()
     config.voice.listen = "off"
     with tempfile.TemporaryDirectory() as tmp:
@@ -341,11 +304,6 @@ async def main(seconds: float, timing: str = "thread") -> None:
 
             talking = asyncio.create_task(talk())
             assert engine.set_speed(25)
-            before = None
-            if timing == "both":
-                print(f"  planned motions timed by: {use_timing('loop')} (before)")
-                before = await planned_phase(engine, seconds)
-            print(f"  planned motions timed by: {use_timing('loop' if timing == 'loop' else 'thread')}")
             busy = await stream_phase(engine, seconds)
             talking.cancel()
             await asyncio.sleep(0.5)
@@ -358,10 +316,8 @@ async def main(seconds: float, timing: str = "thread") -> None:
             print("setpoint stream at 50 Hz, deviation of each interval from 20 ms:")
             for label, (planned, held) in (("someone talking (recognizer decoding speech)", busy), ("quiet", quiet)):
                 print(f" {label}:")
-                if before is not None and label.startswith("someone"):
-                    report_planned("planned, before", before)
                 report_planned("planned motions", planned)
-                report_jitter("held jog key (jog tracker)", held)
+                report_planned("held jog key", held)
             latency = list(engine.link.setpoint_latency_ms)
             if latency:
                 print(f"  link asked -> written latency (last {len(latency)}): p50 {percentile(latency, 0.5):5.2f} ms  "
@@ -384,8 +340,10 @@ async def main(seconds: float, timing: str = "thread") -> None:
             jitter = [j for clock in (*busy, *quiet) for j in clock.jitter_ms()]
             p99 = percentile(jitter, 0.99)
             planned_p99 = percentile(busy[0].jitter_ms() + quiet[0].jitter_ms(), 0.99)
+            worst_jitter = max(jitter) if jitter else float("nan")
             print(f"goals: jitter p99 {p99:.2f} ms, planned motions only {planned_p99:.2f} ms "
-                  f"(<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
+                  f"(<= 2 ms: {'met' if p99 <= 2 else 'NOT met'}), max {worst_jitter:.2f} ms "
+                  f"(<= 5 ms: {'met' if worst_jitter <= 5 else 'NOT met'}), "
                   f"idle-listening CPU {worst:.1f} % (<= 15 %: {'met' if worst <= 15 else 'NOT met'})")
             if statistics.mean(jitter) > 5:
                 print("note: the machine is loaded (2 cores shared); rerun on a quiet machine for clean figures")
@@ -396,8 +354,5 @@ async def main(seconds: float, timing: str = "thread") -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each measurement")
-    parser.add_argument("--timing", choices=("thread", "loop", "both"), default="thread",
-                        help="planned setpoints timed by the link's streamer thread (default), by the event "
-                             "loop (before), or both in one run")
     args = parser.parse_args()
-    asyncio.run(main(args.seconds, args.timing))
+    asyncio.run(main(args.seconds))

@@ -8,14 +8,15 @@ the real simulated arm (firmware/build/armsim). Printed:
   rendered the screen (``call_after_refresh``), p50 / p95 / max, and the repaint rate, while the arm moves
   (50 Hz frames, 10 Hz state events, link statistics) and the recognizer decodes live-paced audio;
 * setpoint-stream jitter at 50 Hz during the same motions (the engine benchmark's measure, here with the
-  TUI repainting on the same loop), p50 / p99 / max: planned motions at the wire (the link's streamer
-  thread's write times; ``--timing loop`` measures the old loop-timed path, ``both`` runs the two in turn);
+  TUI repainting on the same loop), p50 / p99 / max, for planned motions and a held jog key, both at the wire
+  (the write times of the link's one streamer thread);
 * CPU of the console process (all threads) and armsim, % of one core: idle, and idle-listening (the
   recognizer fed live-paced room noise), with the TUI up.
 
-    python benchmarks/tui_benchmark.py [--seconds 8] [--size 120x40] [--refresh-hz 25] [--timing thread|loop|both]
+    python benchmarks/tui_benchmark.py [--seconds 8] [--size 120x40] [--refresh-hz 25]
 
-Goals (issue 7): jitter p99 <= 3 ms, idle-listening CPU <= 15 % of one core; the UI should repaint within
+Goals: jitter p99 <= 2 ms and max <= 5 ms for plans and held jog (issue 10), idle-listening CPU <= 15 % of
+one core; the UI should repaint within
 one refresh period (40 ms at 25 Hz). The engine-only figures come from benchmarks/engine_benchmark.py,
 whose measuring helpers this script reuses.
 """
@@ -41,7 +42,6 @@ from benchmarks.engine_benchmark import (  # noqa: E402
     report_planned,
     room_noise_wav,
     stream_phase,
-    use_timing,
 )
 from console.config import Config  # noqa: E402
 from console.engine import Engine  # noqa: E402
@@ -63,7 +63,7 @@ class MeasuredApp(ArmConsoleApp):
             self.call_after_refresh(lambda: self.frame_ms.append((time.perf_counter() - started) * 1000.0))
 
 
-async def main(seconds: float, size: tuple[int, int], refresh_hz: float, timing: str = "thread") -> None:
+async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None:
     config = Config()
     config.voice.listen = "off"
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,11 +88,6 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float, timing:
             listen_console, listen_sim = await measure_cpu(engine, seconds)
 
             assert engine.set_speed(25)
-            before = None
-            if timing == "both":
-                print(f"planned motions timed by: {use_timing('loop')} (before)")
-                before = await planned_phase(engine, seconds)
-            print(f"planned motions timed by: {use_timing('loop' if timing == 'loop' else 'thread')}")
             app.measuring = True
             repaints0, t0 = app.repaints, time.monotonic()
             planned, held = await stream_phase(engine, seconds)
@@ -106,19 +101,20 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float, timing:
         print(f"  repaint -> rendered   p50 {percentile(frames, 0.5):6.2f} ms  p95 {percentile(frames, 0.95):6.2f} ms"
               f"  max {max(frames):6.2f} ms")
         print("setpoint stream at 50 Hz with the TUI repainting, deviation of each interval from 20 ms:")
-        if before is not None:
-            report_planned("planned, before", before)
         report_planned("planned motions", planned)
-        report_jitter("held jog key (jog tracker)", held)
+        report_planned("held jog key", held)
         print("CPU with the TUI up, % of one core (console process, all threads | armsim):")
         print(f"  idle, link heartbeats only          {idle_console:5.1f} %  | {idle_sim:5.1f} %")
         print(f"  idle-listening, live-paced WAV      {listen_console:5.1f} %  | {listen_sim:5.1f} %")
         jitter = planned.jitter_ms() + held.jitter_ms()
         p95, p99 = percentile(frames, 0.95), percentile(jitter, 0.99)
-        print(f"planned motions only: jitter p99 {percentile(planned.jitter_ms(), 0.99):.2f} ms")
+        worst = max(jitter) if jitter else float("nan")
+        print(f"planned motions only: jitter p99 {percentile(planned.jitter_ms(), 0.99):.2f} ms; "
+              f"held jog only: p99 {percentile(held.jitter_ms(), 0.99):.2f} ms")
         period_ms = 1000.0 / app.refresh_hz
         print(f"goals: UI frame p95 {p95:.1f} ms (<= {period_ms:.0f} ms: {'met' if p95 <= period_ms else 'NOT met'}), "
-              f"jitter p99 {p99:.2f} ms (<= 3 ms: {'met' if p99 <= 3 else 'NOT met'}), "
+              f"jitter p99 {p99:.2f} ms (<= 2 ms: {'met' if p99 <= 2 else 'NOT met'}), "
+              f"max {worst:.2f} ms (<= 5 ms: {'met' if worst <= 5 else 'NOT met'}), "
               f"idle-listening CPU {listen_console:.1f} % (<= 15 %: {'met' if listen_console <= 15 else 'NOT met'})")
         if os.getloadavg()[0] > (os.cpu_count() or 1):
             print("note: the machine is loaded (more runnable tasks than cores); rerun on a quiet machine")
@@ -129,8 +125,6 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each measurement")
     parser.add_argument("--size", default="120x40", help="terminal size WIDTHxHEIGHT")
     parser.add_argument("--refresh-hz", type=float, default=25.0, help="panel repaint rate (the app's default: 25)")
-    parser.add_argument("--timing", choices=("thread", "loop", "both"), default="thread",
-                        help="planned setpoints timed by the link's streamer thread (default), the loop, or both")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
-    asyncio.run(main(args.seconds, (width, height), args.refresh_hz, args.timing))
+    asyncio.run(main(args.seconds, (width, height), args.refresh_hz))
