@@ -66,7 +66,7 @@ class MotionControl:
         """Why motion cannot be accepted now, or None (one vocabulary for the engine, the TUI and scripts)."""
         if self.state.estopped:
             return "emergency-stopped: say or press resume first"
-        if self.links.link is None:
+        if self.links.link is None or self.executor is None:
             return "the link is down: connect to the arm first"
         if not self.links.up:
             return f"the link is {self.links.state_name}: motion waits for it to come up"
