@@ -31,6 +31,7 @@ class ConfirmScreen(ModalScreen[bool | None]):
         self.timeout_s = timeout_s
         self.watch_engine = watch_engine
         self._opened = time.monotonic()
+        self._closed = False
 
     def compose(self) -> ComposeResult:
         with Vertical(id="dialog"):
@@ -47,15 +48,23 @@ class ConfirmScreen(ModalScreen[bool | None]):
 
     def _tick(self) -> None:
         engine: Any = getattr(self.app, "engine", None)
+        if self._closed:
+            return
         if self.watch_engine and engine is not None and engine.state.pending_confirmation is None:
-            self.dismiss(None)
+            self._close(None)
             return
         if self.timeout_s is not None:
             left = max(0.0, self.timeout_s - (time.monotonic() - self._opened))
             self.query_one("#countdown", Static).update(f"cancelled in {left:.0f} s without an answer")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
-        self.dismiss(event.button.id == "yes")
+        self._close(event.button.id == "yes")
 
     def action_answer(self, yes: bool) -> None:
-        self.dismiss(yes)
+        self._close(yes)
+
+    def _close(self, answer: bool | None) -> None:
+        """Dismiss once: an answer and the engine's own "answered" tick can both arrive before the pop."""
+        if not self._closed:
+            self._closed = True
+            self.dismiss(answer)
