@@ -17,23 +17,14 @@ import subprocess
 import time
 
 import pytest
+import serial
 
-serial = pytest.importorskip("serial")
+from tests.reference_crc import crc16
 
 SYNC = 0xA5
 SET_TARGETS, STOP, LIMP, STATUS_REQ, HEARTBEAT, WATCHDOG_CFG = 1, 2, 3, 4, 5, 6
 ACK, NAK, STATUS = 0x80, 0x81, 0x82
 STATUS_FORMAT = "<6H6HBHHHHHHBBB"  # 40 bytes, see firmware/PROTOCOL.md
-
-
-def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE."""
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
 
 
 def frame(seq: int, kind: int, payload: bytes = b"") -> bytes:

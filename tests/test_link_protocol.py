@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from console.link import protocol as p
+from tests.reference_crc import crc16
 
 u16 = st.integers(0, 0xFFFF)
 byte = st.integers(0, 0xFF)
@@ -54,7 +55,12 @@ def feed_in_chunks(decoder: p.FrameDecoder, data: bytes, cuts: list[int]) -> lis
 
 def test_crc_matches_the_ccitt_false_check_value():
     # The standard check value of CRC-16/CCITT-FALSE for the ASCII string "123456789".
-    assert p.crc16_ccitt(b"123456789") == 0x29B1
+    assert p.crc16_ccitt(b"123456789") == 0x29B1 == crc16(b"123456789")
+
+
+@given(st.binary(max_size=4 * (p.MAX_PAYLOAD + p.OVERHEAD)))
+def test_crc_agrees_with_the_bitwise_reference_on_random_data(body):
+    assert p.crc16_ccitt(body) == crc16(body)
 
 
 def test_frame_layout_is_sync_len_seq_type_payload_crc_little_endian():

@@ -12,6 +12,7 @@ length byte cannot swallow the good frames that follow.
 
 from __future__ import annotations
 
+import binascii
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -60,13 +61,9 @@ class StatusFlag(IntEnum):
 
 
 def crc16_ccitt(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE, bit by bit: frames are at most 54 bytes, clarity beats a table here."""
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-            crc &= 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE. ``binascii.crc_hqx`` is exactly this CRC (polynomial 0x1021, MSB first, no final
+    XOR) once seeded with 0xFFFF, in C: no reason to keep a Python loop over bits on every frame."""
+    return binascii.crc_hqx(data, crc)
 
 
 def _u16(value: int, what: str) -> int:
