@@ -39,6 +39,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.stats import percentile  # noqa: E402
 from console.config import Config  # noqa: E402
 from console.engine import Engine  # noqa: E402
 from console.events import Event  # noqa: E402
@@ -46,13 +47,6 @@ from console.voice.audio import write_wav  # noqa: E402
 
 FRAME_MS = 20.0
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def percentile(values: list[float], q: float) -> float:
-    if not values:
-        return float("nan")
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
 def process_cpu_s(pid: int) -> float:

@@ -25,16 +25,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.stats import percentile  # noqa: E402
 from console.link import protocol  # noqa: E402
 from console.link.serial_link import ArmLink, LinkState  # noqa: E402
 from console.link.virtual import start_sim  # noqa: E402
 
 FRAME_BYTES = protocol.frame_size(protocol.SetTargets((1500,) * 6, 0))
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(q * len(ordered)))] if ordered else float("nan")
 
 
 async def connect(url: str, baud: int, **options) -> tuple[ArmLink, asyncio.Task]:

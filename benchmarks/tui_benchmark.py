@@ -35,7 +35,6 @@ sys.path.insert(0, str(REPO))
 
 from benchmarks.engine_benchmark import (  # noqa: E402
     measure_cpu,
-    percentile,
     planned_phase,
     report_jitter,
     report_planned,
@@ -43,6 +42,7 @@ from benchmarks.engine_benchmark import (  # noqa: E402
     stream_phase,
     use_timing,
 )
+from benchmarks.stats import percentile  # noqa: E402
 from console.config import Config  # noqa: E402
 from console.engine import Engine  # noqa: E402
 from console.tui.app import ArmConsoleApp  # noqa: E402
