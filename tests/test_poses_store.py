@@ -124,6 +124,84 @@ def test_hand_edits_made_while_running_are_kept(path):
     assert PoseStore(path).names() == ["another", "edited", "home"]
 
 
+COMMENTED = """\
+# My arm's poses: the gripper is worn, keep it above 20.
+version = 1
+
+[poses]  # degrees
+# where it rests
+home = [0, 90, -90, 0, 0, 30]  # measured on the bench
+reach = [20.0, 60.0, -80.0, -30.0, 10.0, 55.0]
+
+# over the tray
+tray = [0.0, 80.0, -100.0, -10.0, 0.0, 40.0]  # do not rename
+
+[sequences]
+demo = [
+  # out and back
+  { pose = "reach", pause = 0.5 },  # slow here
+  { pose = "home" },
+]  # the demo for visitors
+# end of file
+"""
+
+
+def comments(text: str) -> list[str]:
+    return [part.split("#", 1)[1].strip() for part in text.splitlines() if "#" in part]
+
+
+def test_the_users_comments_survive_save_rename_and_delete(path):
+    path.parent.mkdir(parents=True)
+    path.write_text(COMMENTED)
+    store = PoseStore(path, MODEL)
+
+    store.save("above", REACH)  # a new pose goes in name order, after the file's first entry
+    store.save("home", [1.0, 90.0, -90.0, 0.0, 0.0, 30.0])  # an overwrite keeps its line's comment
+    text = path.read_text()
+    assert comments(text) == comments(COMMENTED)
+    assert "\nabove = [20.0, 60.0, -80.0, -30.0, 10.0, 55.0]\n# where it rests\nhome = [1.0, 90.0" in text
+    assert "home = [1.0, 90.0, -90.0, 0.0, 0.0, 30.0]  # measured on the bench\n" in text
+    assert "tray = [0.0, 80.0, -100.0, -10.0, 0.0, 40.0]  # do not rename\n" in text  # untouched: verbatim
+
+    store.rename("reach", "far")  # the entry keeps its place; the sequence step follows it, comment and all
+    text = path.read_text()
+    assert comments(text) == comments(COMMENTED)
+    assert "home = [1.0, 90.0, -90.0, 0.0, 0.0, 30.0]  # measured on the bench\nfar = [20.0" in text
+    assert '{ pose = "far", pause = 0.5 },  # slow here\n' in text
+
+    store.delete("above")
+    store.delete("tray")  # its own inline comment goes with it; the comment above it is the user's: kept
+    text = path.read_text()
+    assert comments(text) == [c for c in comments(COMMENTED) if c != "do not rename"]
+    assert "above =" not in text and "tray =" not in text
+
+    again = PoseStore(path, MODEL)
+    assert again.names() == ["far", "home"]
+    np.testing.assert_allclose(again.get("home"), [1.0, 90.0, -90.0, 0.0, 0.0, 30.0])
+    assert again.get_sequence("demo") == [SequenceStep(pose="far", pause_s=0.5), SequenceStep(pose="home")]
+
+
+def test_a_sequence_saved_again_keeps_the_comments_around_it(path):
+    path.parent.mkdir(parents=True)
+    path.write_text(COMMENTED)
+    store = PoseStore(path, MODEL)
+    store.save_sequence("demo", [SequenceStep(pose="tray"), SequenceStep(pose="home", pause_s=1.0)])
+    store.save_sequence("another", [SequenceStep(joints=HOME)])
+    text = path.read_text()
+    assert comments(text) == comments(COMMENTED)
+    assert PoseStore(path).get_sequence("demo") == [SequenceStep(pose="tray"), SequenceStep(pose="home", pause_s=1)]
+    assert text.index("another = [") < text.index("demo = [")
+
+
+def test_a_file_written_without_a_trailing_newline_takes_a_new_pose(path):
+    path.parent.mkdir(parents=True)
+    path.write_text("[poses]\nhome = [0, 90, -90, 0, 0, 30]  # no newline after me")
+    store = PoseStore(path, MODEL)
+    store.save("reach", REACH)
+    assert PoseStore(path).names() == ["home", "reach"]
+    assert comments(path.read_text()) == ["no newline after me"]
+
+
 def test_invalid_toml_is_reported_with_its_line_and_moved_aside(path):
     path.parent.mkdir(parents=True)
     broken = 'version = 1\n[poses]\nhome = [0.0, 90.0, -90.0, 0.0, 0.0, 30.0]\none = [1.0, 2.0\n'

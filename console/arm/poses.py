@@ -1,7 +1,8 @@
 """Named poses and sequences in one human-editable TOML file.
 
-Why TOML written by hand here: people open this file in an editor ("make pose one a bit higher"), so it
-must stay short and obvious, and the project carries no TOML writer dependency; the schema is tiny::
+People open this file in an editor ("make pose one a bit higher"), so it must stay short and obvious, and
+what they write in it is theirs: a save, rename or delete changes only the entries it is about and keeps the
+user's comments, blank lines and order (tomlkit edits the document in place). The schema is tiny::
 
     # armconsole poses ...
     version = 1
@@ -34,6 +35,7 @@ Safety of the file itself:
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import re
@@ -47,16 +49,18 @@ from typing import Any
 
 import numpy as np
 
-from console.arm import safety
+from console.arm import safety, toml_merge
 from console.arm.model import JOINTS, ArmModel
 from console.errors import UserError
+
+log = logging.getLogger(__name__)
 
 FILE_VERSION = 1
 MAX_NAME_LENGTH = 40
 
 HEADER = """\
-# armconsole poses and sequences. You may edit this file by hand; the console rewrites it when you save,
-# rename or delete a pose (comments other than this header are not kept).
+# armconsole poses and sequences. You may edit this file by hand, comments included: when you save, rename
+# or delete a pose, the console changes only that entry.
 # Angles in degrees, joint order: base, shoulder, elbow, wrist, wrist_rotate, gripper.
 # A sequence step is { pose = "name" } or { joints = [six angles] }, optionally with pause = seconds.
 """
@@ -136,6 +140,7 @@ class PoseStore:
         self._poses: dict[str, tuple[float, ...]] = {}
         self._sequences: dict[str, list[SequenceStep]] = {}
         self._stamp: tuple[int, int] | None = None  # (mtime_ns, size) of what we last read or wrote
+        self._text: str | None = None  # the file as last read or written: a change is written over it
         self._loaded = False
         self._keep_cache = False  # set after moving a broken file aside: the next write keeps what we had
 
@@ -148,7 +153,7 @@ class PoseStore:
         except FileNotFoundError:
             if not self._keep_cache:
                 self._poses, self._sequences = {}, {}
-            self._stamp, self._loaded = None, True
+            self._stamp, self._text, self._loaded = None, None, True
             return
         stamp = (st.st_mtime_ns, st.st_size)
         if self._loaded and stamp == self._stamp:
@@ -159,8 +164,9 @@ class PoseStore:
         except (PoseFileError, UnicodeDecodeError) as err:
             self._loaded = True
             self._keep_cache = True
+            self._text = None
             raise self._move_aside(err) from err
-        self._poses, self._sequences = poses, sequences
+        self._poses, self._sequences, self._text = poses, sequences, text
         self._stamp, self._loaded, self._keep_cache = stamp, True, False
 
     def _move_aside(self, err: Exception) -> PoseFileError:
@@ -254,6 +260,7 @@ class PoseStore:
 
     def rename(self, old: str, new: str) -> str:
         clean_new = check_name(new)
+        renamed: dict[str, str] = {}  # so the entry keeps its place and comments in the file
 
         def change() -> None:
             key = self._resolve(self._poses, old)
@@ -262,12 +269,13 @@ class PoseStore:
             if clean_new in self._poses and clean_new != key:
                 raise PoseError(f"a pose named '{clean_new}' already exists: delete it first")
             self._poses[clean_new] = self._poses.pop(key)
+            renamed[key] = clean_new
             for steps in self._sequences.values():
                 for i, step in enumerate(steps):
                     if step.pose == key:
                         steps[i] = SequenceStep(pose=clean_new, pause_s=step.pause_s)
 
-        self._change(change)
+        self._change(change, renamed)
         return clean_new
 
     def delete(self, name: str) -> str:
@@ -332,20 +340,21 @@ class PoseStore:
                 raise PoseError(f"{what} was not saved: {problems[0]}")
         return tuple(round(v, 3) for v in values)  # what the file keeps: 0.001 degree is plenty
 
-    def _change(self, change: Callable[[], None]) -> None:
-        """Load (so hand edits survive), apply, write atomically. A broken file refuses the change."""
+    def _change(self, change: Callable[[], None], renamed: dict[str, str] | None = None) -> None:
+        """Load (so hand edits survive), apply, write atomically over the file's text (so its comments
+        survive). A broken file refuses the change. ``renamed`` maps old pose names to new ones."""
         self.load()
         poses = dict(self._poses)
         sequences = {k: list(v) for k, v in self._sequences.items()}
         try:
             change()
-            text = render(self._poses, self._sequences)
+            text = render_over(self._text, self._poses, self._sequences, renamed or {})
             atomic_write_text(self.path, text)
         except BaseException:
             self._poses, self._sequences = poses, sequences
             raise
         st = self.path.stat()
-        self._stamp, self._keep_cache = (st.st_mtime_ns, st.st_size), False
+        self._stamp, self._text, self._keep_cache = (st.st_mtime_ns, st.st_size), text, False
 
 
 # -------------------------------------------------------------------------------------------- the file
@@ -467,6 +476,25 @@ def render(poses: dict[str, tuple[float, ...]], sequences: dict[str, list[Sequen
     return "\n".join(out) + "\n"
 
 
+def render_over(old_text: str | None, poses: dict[str, tuple[float, ...]],
+                sequences: dict[str, list[SequenceStep]], renamed: dict[str, str]) -> str:
+    """``render``'s file written over ``old_text``, so that the user's comments survive (see toml_merge).
+
+    The result must read back exactly as ``render``'s does, else ``render``'s text is used (a layout that
+    cannot be edited in place): a save never depends on how the user formatted the file.
+    """
+    fresh_text = render(poses, sequences)
+    if not old_text:
+        return fresh_text
+    try:
+        text = toml_merge.merge(old_text, fresh_text, ("poses", "sequences"), normalise_name, renamed)
+        if parse(text, Path("<merged>")) == parse(fresh_text, Path("<fresh>")):
+            return text
+    except Exception:  # noqa: BLE001 - any surprise in the user's layout falls back to the plain file
+        log.debug("could not edit the pose file in place; rewriting it", exc_info=True)
+    return fresh_text
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Replace ``path`` with ``text`` so that a crash at any moment leaves the old file or the new one."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -548,7 +576,7 @@ def _number_variants(name: str) -> list[str]:
 
     words = name.split()
     out = []
-    if words and words[-1].isdigit():
+    if words and words[-1].isdecimal():  # isdigit() takes "¹", which int() refuses
         out.append(" ".join(words[:-1] + [numbers.int_to_words(int(words[-1]))]))
     for start in range(len(words)):
         try:
