@@ -3,15 +3,29 @@
 ``require_tool`` is the project's rule for external tools: a test that needs a
 tool may skip only outside CI; in CI (``CI`` set) a missing tool is a failure,
 so a broken install step can never turn into a green run.
+
+``wait_until`` / ``wait_until_async`` are the project's rule for time: a test
+waits for the event or condition it expects, polling it with a generous
+timeout that fails the test, never for a fixed time before asserting. On a
+quiet machine they return as soon as the condition holds; on a loaded one
+they wait longer instead of failing.
 """
 
 from __future__ import annotations
 
+import asyncio
+import inspect
 import os
 import shutil
+import time
+from collections.abc import Awaitable, Callable
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
+
+T = TypeVar("T")
+Message = str | Callable[[], str]
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,3 +53,38 @@ def require_file(path: Path, what: str) -> Path:
     if not path.exists():
         missing(f"{what} ({path})")
     return path
+
+
+def _timed_out(timeout: float, message: Message) -> None:
+    what = message() if callable(message) else message
+    pytest.fail(f"timed out after {timeout:g} s waiting until {what}")
+
+
+def wait_until(predicate: Callable[[], T], timeout: float = 10.0, message: Message = "the condition held",
+               interval: float = 0.01) -> T:
+    """Poll ``predicate`` until it returns something truthy, and return that; fail the test after
+    ``timeout`` seconds with ``message`` (a string, or a function giving one with the state at that time)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            _timed_out(timeout, message)
+        time.sleep(interval)
+
+
+async def wait_until_async(predicate: Callable[[], T | Awaitable[T]], timeout: float = 10.0,
+                           message: Message = "the condition held", interval: float = 0.01) -> T:
+    """``wait_until`` on the event loop: the loop keeps running between polls; ``predicate`` may be a
+    coroutine function (e.g. one that asks the board for its status)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if inspect.isawaitable(value):
+            value = await value
+        if value:
+            return value  # type: ignore[return-value]
+        if time.monotonic() > deadline:
+            _timed_out(timeout, message)
+        await asyncio.sleep(interval)

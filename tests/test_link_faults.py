@@ -4,19 +4,25 @@ A relay (tests/fixtures/faultproxy.py) sits on a pty pair between the console an
 frames on purpose. For every fault we check three things: it was detected and counted (by the console's
 stats or by the firmware's own counters in STATUS), the arm ends at exactly the commanded pulses, and no frame
 was applied twice (the firmware's pulse trace never restarts a move or goes back to an older target).
+
+No test sleeps before it asserts: each waits for what it expects (the firmware's trace showing a pose, the
+scripted fault having hit its frame, a fault event, the board's frame counter) with a timeout that fails.
+A status round trip is the barrier that makes "everything settled" exact: the proxy keeps the order of
+frames in each direction, so once the board answers a status asked after the link went idle, every frame
+sent before it (retries and delayed copies included) has been handled and every answer to them read.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
-from collections.abc import AsyncIterator
 
 import pytest
 
 from console.link import protocol
 from console.link.serial_link import ArmLink, LinkState
 from tests.fixtures.faultproxy import TO_BOARD, TO_HOST, FaultProxy
+from tests.helpers import wait_until_async
+from tests.link_helpers import running_link, status_when
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -33,25 +39,19 @@ def proxied(sim_arm_factory, tmp_path):
     proxy.close()
 
 
-@contextlib.asynccontextmanager
-async def running(url: str, **options) -> AsyncIterator[ArmLink]:
-    link = ArmLink(url, 115200, **options)
-    task = asyncio.create_task(link.run())
-    try:
-        await link.wait_state(LinkState.UP, LinkState.DEGRADED, timeout=5)
-        yield link
-    finally:
-        await link.close()
-        await task
+def running(url: str, **options):
+    return running_link(url, up_states=(LinkState.UP, LinkState.DEGRADED), **options)
 
 
-def trace(arm) -> list[tuple[int, list[int]]]:
-    """The firmware's --debug lines: (frame number, pulses by channel) whenever an output changed."""
-    out = []
-    for line in arm.debug_lines():
-        frame, pulses = line.split()
-        out.append((int(frame.split("=")[1]), [int(v) for v in pulses.split("=")[1].split(",")]))
-    return out
+async def outputs(arm, pulses: list[int]) -> None:
+    """Wait until the firmware generates ``pulses`` (its trace shows them), so the trace has a frame there."""
+    await wait_until_async(lambda: arm.outputs(pulses), 10, f"armsim's trace shows {pulses}")
+
+
+async def frames_pass(link: ArmLink, frames: int, since: protocol.Status) -> protocol.Status:
+    """The first status at least ``frames`` firmware frames (20 ms each) after ``since``."""
+    return await status_when(link, lambda s: (s.frame_count - since.frame_count) & 0xFFFF >= frames,
+                             what=f"the board ran {frames} more frames")
 
 
 def move_span(arm, start: list[int], goal: list[int]) -> int:
@@ -60,24 +60,18 @@ def move_span(arm, start: list[int], goal: list[int]) -> int:
     A 400 ms move changes the outputs in each of its 20 frames; a move applied a second time part-way
     restarts its interpolation and takes more frames.
     """
-    lines = [p for _, p in trace(arm)]
+    lines = [p for _, p in arm.pulse_trace()]
     last_start = max(i for i, p in enumerate(lines) if p == start)
     first_goal = next(i for i in range(last_start, len(lines)) if lines[i] == goal)
     return first_goal - last_start
 
 
 async def quiet_status(link: ArmLink, proxy: FaultProxy) -> protocol.Status:
-    """Stop injecting, let the link drain, then read the board's status."""
+    """Stop injecting, let the link drain, then the board's status once it stopped moving (the barrier in
+    the module docstring: nothing sent before it is still on its way)."""
     proxy.clear()
     await link.wait_idle(timeout=10)
-    await asyncio.sleep(0.1)
-    for _ in range(5):
-        with contextlib.suppress(TimeoutError):
-            status = await link.request_status(timeout=1.0)
-            if not status.moving:
-                return status
-        await asyncio.sleep(0.1)
-    raise AssertionError("no quiet status from the board")
+    return await status_when(link, what="a quiet status from the board")
 
 
 async def test_random_faults_both_ways_are_all_detected_and_the_arm_ends_where_commanded(proxied):
@@ -85,14 +79,14 @@ async def test_random_faults_both_ways_are_all_detected_and_the_arm_ends_where_c
     async with running(url) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)  # at least one firmware frame at A, so the trace shows it
+        await outputs(arm, A)
         proxy.set_rates(TO_BOARD, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
         proxy.set_rates(TO_HOST, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
         last = A
         for i in range(1, 151):  # a 50 Hz stream of distinct, increasing setpoints
             last = [p + 4 * i for p in A]
             link.send_targets(last, 0)
-            await asyncio.sleep(0.02)
+            await asyncio.sleep(0.02)  # paces the stimulus (a 50 Hz stream), nothing is asserted after it
         status = await quiet_status(link, proxy)
         stats = link.stats
 
@@ -111,7 +105,7 @@ async def test_random_faults_both_ways_are_all_detected_and_the_arm_ends_where_c
     assert stats.retries > 0
 
     # Nothing applied twice or out of order: every channel only ever moved up, through the stream.
-    lines = [p for _, p in trace(arm)]
+    lines = [p for _, p in arm.pulse_trace()]
     start = lines.index(A)
     for before, after in zip(lines[start:], lines[start + 1 :]):
         assert all(b >= a for a, b in zip(before, after)), f"an older target was applied after {before}: {after}"
@@ -146,22 +140,20 @@ async def test_a_single_fault_on_a_timed_move_is_counted_and_never_applies_it_tw
         # A clean move first: how many frames a 400 ms move takes on this firmware.
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)  # at least one firmware frame at A, so the trace shows it
+        await outputs(arm, A)
         link.send_targets(B, 400)
         await link.wait_idle()
-        await asyncio.sleep(0.5)
+        await outputs(arm, B)
         clean_span = move_span(arm, A, B)
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)  # at least one firmware frame at A, so the trace shows it
-        await asyncio.sleep(0.1)
+        await outputs(arm, A)
+        board_before = await status_when(link)  # the barrier: nothing of the clean moves is still on its way
         before = link.stats.to_dict()
-        board_before = await link.request_status()
 
         proxy.script(direction, kind, match)
         link.send_targets(B, 400)
-        await asyncio.sleep(0.6)
-        assert proxy.scripts_pending() == 0, "the scripted fault was applied"
+        await wait_until_async(lambda: proxy.scripts_pending() == 0, 10, "the scripted fault hit its frame")
         status = await quiet_status(link, proxy)
         after = link.stats.to_dict()
 
@@ -194,8 +186,7 @@ async def test_a_corrupted_status_reply_is_dropped_and_counted(proxied):
         link.heartbeats_paused = True
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)  # at least one firmware frame at A, so the trace shows it
-        await asyncio.sleep(0.1)
+        await status_when(link, lambda s: list(s.pulses) == A)  # the barrier: the ACK's traffic is over
         crc_before = link.stats.crc_errors
         statuses: list[protocol.Status] = []
         link.subscribe(lambda e: statuses.append(e.data["status"]) if e.type == "status" else None)
@@ -213,19 +204,18 @@ async def test_a_stop_asked_while_the_port_is_gone_is_sent_first_when_it_returns
     async with running(url, watchdog_ms=0) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)  # at least one firmware frame at A, so the trace shows it
+        await outputs(arm, A)
         link.send_targets(B, 3000)  # slow move; the arm keeps running while the console's port is gone
         await link.wait_idle()
         proxy.unplug()
         await link.wait_state(LinkState.DISCONNECTED, timeout=3)
         link.stop()
-        await asyncio.sleep(0.3)
+        await asyncio.sleep(0.3)  # paces the stimulus: the cable stays out a while (reopen attempts fail)
         proxy.replug()
         await link.wait_state(LinkState.UP, LinkState.DEGRADED, timeout=5)
         await link.wait_idle()
         first = await link.request_status()
-        await asyncio.sleep(0.3)
-        held = await link.request_status()
+        held = await frames_pass(link, 15, since=first)  # 300 ms of the board's own clock
     assert not held.moving and list(held.pulses) == list(first.pulses), "the stop reached the board"
     assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses)), "it stopped mid-move"
 
@@ -245,11 +235,11 @@ async def test_a_board_that_goes_silent_degrades_the_link_and_its_move_still_app
         link.heartbeats_paused = True
         link.send_targets(A, 0)
         await link.wait_idle()
-        await asyncio.sleep(0.1)
+        await outputs(arm, A)
         proxy.set_rates(TO_HOST, drop=1.0)  # every answer lost for a while
         link.send_targets(B, 400)
-        await asyncio.sleep(0.8)  # far more than retries x ack timeout
-        assert link.state == LinkState.DEGRADED and "lost" in faults
+        await wait_until_async(lambda: "lost" in faults, 10, "the link reported the frame lost (retries spent)")
+        assert link.state == LinkState.DEGRADED
         assert link.in_flight == 1, "the move is still being resent, not given up"
         proxy.clear()
         await link.wait_idle(timeout=5)
