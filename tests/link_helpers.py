@@ -3,6 +3,8 @@
 ``running_link`` starts the link task, waits until the board answered, and closes everything afterwards.
 ``status_when`` asks the board for its status until it shows what the test waits for: the board's own
 report, polled with a timeout that fails the test, instead of a fixed sleep before asking once.
+``trace_shows`` waits for armsim's pulse trace to reach given pulses; ``frames_pass`` waits for a number of
+the board's own 20 ms frames (how a test checks that the arm *stays* put).
 """
 
 from __future__ import annotations
@@ -52,3 +54,17 @@ async def status_when(link: ArmLink, condition: Callable[[Any], bool] = settled,
 
     return await wait_until_async(poll, timeout, lambda: f"{what}; last status {last[0] if last else None}",
                                   interval=0.02)
+
+
+async def trace_shows(arm: Any, pulses: Any, timeout: float = 10.0) -> list[str]:
+    """armsim's debug trace once its last line shows ``pulses`` (the firmware generates them now; its
+    stderr reaches the file a little after the STATUS that reports them)."""
+    await wait_until_async(lambda: arm.outputs(list(pulses)), timeout, f"armsim's trace shows {list(pulses)}")
+    return arm.debug_lines()
+
+
+async def frames_pass(link: ArmLink, frames: int, since: Any) -> Any:
+    """The first status at least ``frames`` firmware frames (20 ms each) after the status ``since``: a test
+    that checks the arm *stays* put waits on the board's own clock, not on the test's."""
+    return await status_when(link, lambda s: (s.frame_count - since.frame_count) & 0xFFFF >= frames,
+                             what=f"the board ran {frames} more frames")

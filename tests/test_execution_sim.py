@@ -19,7 +19,8 @@ from console.arm.model import ArmModel
 from console.execution import LEAD_FRAMES, Executor, UnsafePlan
 from console.link.serial_link import ArmLink
 from console.voice.intents import Intent, Rejection
-from tests.link_helpers import running_link
+from tests.helpers import wait_until_async
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -53,15 +54,6 @@ class Tap:
         self.link.stop()
 
 
-async def settled(link: ArmLink, timeout: float = 10.0):
-    deadline = asyncio.get_running_loop().time() + timeout
-    while True:
-        status = await link.request_status()
-        if not status.moving or asyncio.get_running_loop().time() > deadline:
-            return status
-        await asyncio.sleep(0.05)
-
-
 async def power_up_at_home(link: ArmLink, arm) -> int:
     """armsim starts with its outputs off (0 us); like the engine, command the home pose once.
 
@@ -70,21 +62,9 @@ async def power_up_at_home(link: ArmLink, arm) -> int:
     home = servo.joints_to_pulses(MODEL, MODEL.home)
     link.send_targets(home, 0)
     await link.wait_idle()
-    status = await settled(link)
+    status = await status_when(link)
     assert list(status.pulses) == home
-    return len(await flushed(arm, home))
-
-
-async def flushed(arm, last_pulses, timeout: float = 3.0) -> list[str]:
-    """armsim's trace once its last line shows ``last_pulses`` (its stderr reaches the file a bit late)."""
-    deadline = asyncio.get_running_loop().time() + timeout
-    while True:
-        lines = arm.debug_lines()
-        if lines and lines[-1].endswith("pulses=" + ",".join(str(int(p)) for p in last_pulses)):
-            return lines
-        if asyncio.get_running_loop().time() > deadline:
-            return lines
-        await asyncio.sleep(0.02)
+    return len(await trace_shows(arm, home))
 
 
 def trace(lines: list[str], skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -150,13 +130,13 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
             before = len(tap.sent)
             assert await ex.run(plan) is True, name
             await link.wait_idle()
-            status = await settled(link)
+            status = await status_when(link)
             goal = servo.joints_to_pulses(MODEL, plan.goal)
             assert list(status.pulses) == goal, name  # the arm got exactly where the plan ends
             assert tap.sent[-1] == goal
             assert len(tap.sent) - before >= plan.duration / 0.02 - len(plan.steps), name  # streamed, not jumped
             joints = np.array(plan.goal)
-        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+        frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     assert len(frames) > 500
     assert_setpoints_within_limits(tap.sent)
     assert_trace_within_limits(frames, pulses)
@@ -170,8 +150,8 @@ async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
         assert await ex.run(plan)
         await link.wait_idle()
-        status = await settled(link)
-        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+        status = await status_when(link)
+        frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
     assert len(base) > 20
     assert np.all(np.diff(base) * np.sign(base[-1] - base[0]) >= 0)  # never backwards
@@ -189,22 +169,21 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
         await power_up_at_home(link, arm)
         plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
         task = asyncio.create_task(ex.run(plan))
-        await asyncio.sleep(1.5)
+        await wait_until_async(lambda: len(tap.sent) >= 75, 20, "1.5 s of the dance on the wire")
         ex.stop()
         sent_at_stop = len(tap.sent)
         assert await task is False
         await link.wait_idle()
         held = await link.request_status()
-        await asyncio.sleep(0.3)
-        later = await link.request_status()
+        later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
         assert len(tap.sent) == sent_at_stop  # nothing after stop()
         assert not later.moving and later.pulses == held.pulses  # the arm holds still
         # It stopped where it was: behind the last setpoint by at most the interpolation lead.
         last = np.array(tap.sent[-1], dtype=float)
         lag = (LEAD_FRAMES + 1) * MAX_STEP_US[[j.channel for j in MODEL.joints]]
         assert np.all(np.abs(np.array(held.pulses) - last) <= lag)
-        lines_at_hold = await flushed(arm, held.pulses)
-        await asyncio.sleep(0.3)
+        lines_at_hold = await trace_shows(arm, held.pulses)
+        await frames_pass(link, 15, since=await link.request_status())
         lines_later = arm.debug_lines()
     assert lines_later == lines_at_hold  # not one pulse changed while holding
     frames, pulses = trace(lines_later)
@@ -219,7 +198,7 @@ async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(s
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         skip = await power_up_at_home(link, arm)
-        before = await settled(link)
+        before = await status_when(link)
         home = np.array(MODEL.home)
         # Through the planner: refused with a reason, no plan exists to run.
         context = planner.PlanContext(MODEL, LIMITS, home)
@@ -234,8 +213,7 @@ async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(s
         bad = Plan([PlanStep("dive", motion.Trajectory(np.arange(50) * 0.02, samples))], "dive")
         with pytest.raises(UnsafePlan):
             await ex.run(bad)
-        await asyncio.sleep(0.2)
-        after = await link.request_status()
+        after = await frames_pass(link, 10, since=before)  # 200 ms of the board's clock, for a frame to leak
         frames, _ = trace(arm.debug_lines(), skip)
     assert tap.sent == []
     assert after.pulses == before.pulses

@@ -22,7 +22,7 @@ from console.link import protocol
 from console.link.serial_link import ArmLink, LinkState
 from tests.fixtures.faultproxy import TO_BOARD, TO_HOST, FaultProxy
 from tests.helpers import wait_until_async
-from tests.link_helpers import running_link, status_when
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -41,17 +41,6 @@ def proxied(sim_arm_factory, tmp_path):
 
 def running(url: str, **options):
     return running_link(url, up_states=(LinkState.UP, LinkState.DEGRADED), **options)
-
-
-async def outputs(arm, pulses: list[int]) -> None:
-    """Wait until the firmware generates ``pulses`` (its trace shows them), so the trace has a frame there."""
-    await wait_until_async(lambda: arm.outputs(pulses), 10, f"armsim's trace shows {pulses}")
-
-
-async def frames_pass(link: ArmLink, frames: int, since: protocol.Status) -> protocol.Status:
-    """The first status at least ``frames`` firmware frames (20 ms each) after ``since``."""
-    return await status_when(link, lambda s: (s.frame_count - since.frame_count) & 0xFFFF >= frames,
-                             what=f"the board ran {frames} more frames")
 
 
 def move_span(arm, start: list[int], goal: list[int]) -> int:
@@ -79,7 +68,7 @@ async def test_random_faults_both_ways_are_all_detected_and_the_arm_ends_where_c
     async with running(url) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        await outputs(arm, A)
+        await trace_shows(arm, A)
         proxy.set_rates(TO_BOARD, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
         proxy.set_rates(TO_HOST, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
         last = A
@@ -140,14 +129,14 @@ async def test_a_single_fault_on_a_timed_move_is_counted_and_never_applies_it_tw
         # A clean move first: how many frames a 400 ms move takes on this firmware.
         link.send_targets(A, 0)
         await link.wait_idle()
-        await outputs(arm, A)
+        await trace_shows(arm, A)
         link.send_targets(B, 400)
         await link.wait_idle()
-        await outputs(arm, B)
+        await trace_shows(arm, B)
         clean_span = move_span(arm, A, B)
         link.send_targets(A, 0)
         await link.wait_idle()
-        await outputs(arm, A)
+        await trace_shows(arm, A)
         board_before = await status_when(link)  # the barrier: nothing of the clean moves is still on its way
         before = link.stats.to_dict()
 
@@ -204,7 +193,7 @@ async def test_a_stop_asked_while_the_port_is_gone_is_sent_first_when_it_returns
     async with running(url, watchdog_ms=0) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        await outputs(arm, A)
+        await trace_shows(arm, A)
         link.send_targets(B, 3000)  # slow move; the arm keeps running while the console's port is gone
         await link.wait_idle()
         proxy.unplug()
@@ -235,7 +224,7 @@ async def test_a_board_that_goes_silent_degrades_the_link_and_its_move_still_app
         link.heartbeats_paused = True
         link.send_targets(A, 0)
         await link.wait_idle()
-        await outputs(arm, A)
+        await trace_shows(arm, A)
         proxy.set_rates(TO_HOST, drop=1.0)  # every answer lost for a while
         link.send_targets(B, 400)
         await wait_until_async(lambda: "lost" in faults, 10, "the link reported the frame lost (retries spent)")

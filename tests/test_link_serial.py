@@ -11,12 +11,14 @@ import contextlib
 import os
 import shutil
 import tempfile
+import time
 
 import pytest
 
 from console.errors import UserError
-from console.link import protocol
 from console.link.serial_link import ArmLink, LinkState
+from tests.helpers import wait_until_async
+from tests.link_helpers import frames_pass, status_when, trace_shows
 from tests.link_helpers import running_link as running
 
 pytestmark = pytest.mark.timeout(60)
@@ -25,14 +27,9 @@ A = [1000, 1200, 1400, 1600, 1800, 2000]
 B = [2000, 1800, 1600, 1400, 1200, 1000]
 
 
-async def settled_status(link: ArmLink, timeout: float = 5.0) -> protocol.Status:
-    """Status once the board reports no motion."""
-    deadline = asyncio.get_running_loop().time() + timeout
-    while True:
-        status = await link.request_status()
-        if not status.moving or asyncio.get_running_loop().time() > deadline:
-            return status
-        await asyncio.sleep(0.05)
+def between(a: list[int], b: list[int], pulses) -> bool:
+    """Every channel strictly between its ``a`` and ``b`` values: the arm is (or stopped) mid-move."""
+    return all(min(x, y) < p < max(x, y) for x, y, p in zip(a, b, pulses))
 
 
 async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
@@ -40,7 +37,7 @@ async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
     async with running(arm.path) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
-        status = await settled_status(link)
+        status = await status_when(link)
         assert list(status.pulses) == A and list(status.targets) == A
         assert link.wire_pulses == A and link.current_targets == A
         # The watchdog was configured at connect, as [link] watchdog_ms says.
@@ -51,9 +48,7 @@ async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
         assert stats.acks >= 2 and stats.timeouts == 0 and stats.retries == 0
         assert stats.rtt_p50_ms is not None and stats.rtt_p95_ms >= stats.rtt_p50_ms > 0
         assert stats.bytes_out > 0 and stats.bytes_in > 0 and stats.frames_in >= stats.acks
-    await asyncio.sleep(0.05)
-    lines = arm.debug_lines()
-    assert lines and lines[-1].endswith("pulses=" + ",".join(map(str, A)))
+    await trace_shows(arm, A)  # armsim's own trace agrees
 
 
 async def test_a_timed_move_interpolates_on_the_board(sim_arm_factory):
@@ -63,11 +58,9 @@ async def test_a_timed_move_interpolates_on_the_board(sim_arm_factory):
         await link.wait_idle()
         link.send_targets(B, 600)
         await link.wait_idle()
-        await asyncio.sleep(0.2)
-        mid = await link.request_status()
+        mid = await status_when(link, lambda s: between(A, B, s.pulses), what="a status mid-move")
         assert mid.moving and list(mid.targets) == B
-        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, mid.pulses))
-        final = await settled_status(link)
+        final = await status_when(link)
         assert list(final.pulses) == B
 
 
@@ -78,17 +71,16 @@ async def test_stop_preempts_a_queued_move(sim_arm_factory):
         await link.wait_idle()
         link.send_targets(B, 2000)  # a slow move starts
         await link.wait_idle()
-        await asyncio.sleep(0.3)
+        await status_when(link, lambda s: between(A, B, s.pulses), what="the slow move under way")
         link.send_targets(A, 0)  # queued behind nothing yet ...
         link.stop()  # ... and the stop takes its place in the same instant
         assert link.current_targets is None
         await link.wait_idle()
         first = await link.request_status()
-        await asyncio.sleep(0.3)
-        second = await link.request_status()
+        second = await frames_pass(link, 15, since=first)  # 300 ms of the board's clock
         assert not second.moving
         assert list(second.pulses) == list(first.pulses) == list(second.targets), "the arm holds where it stopped"
-        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, second.pulses)), "stopped mid-move"
+        assert between(A, B, second.pulses), "stopped mid-move"
         assert link.wire_pulses == B, "the queued move never reached the wire"
         assert link.stats.coalesced == 0
 
@@ -101,7 +93,7 @@ async def test_stop_goes_before_a_setpoint_asked_after_it(sim_arm_factory):
         link.stop()
         link.send_targets(B, 0)  # resume after the stop: must win, being newer
         await link.wait_idle()
-        assert list((await settled_status(link)).pulses) == B
+        assert list((await status_when(link)).pulses) == B
 
 
 async def test_setpoints_coalesce_latest_wins(sim_arm_factory):
@@ -111,7 +103,7 @@ async def test_setpoints_coalesce_latest_wins(sim_arm_factory):
             link.send_targets([1000 + 10 * i] * 6, 0)
         await link.wait_idle()
         assert link.stats.coalesced > 0
-        status = await settled_status(link)
+        status = await status_when(link)
         assert list(status.pulses) == [1490] * 6
         assert link.stats.frames_out < 50
 
@@ -124,22 +116,21 @@ async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
         await link.wait_idle()
         link.send_targets(B, 3000)
         await link.wait_idle()
-        await asyncio.sleep(0.5)  # heartbeats keep the slow move going
-        alive = await link.request_status()
+        started = await link.request_status()
+        alive = await frames_pass(link, 25, since=started)  # 500 ms: heartbeats keep the slow move going
         assert alive.moving and list(alive.targets) == B and alive.watchdog_ms == 200
         assert not alive.watchdog_tripped
         link.heartbeats_paused = True
-        await asyncio.sleep(0.5)  # > 200 ms without a frame: the firmware must hold
-        # Read the trace before asking (a STATUS_REQ is a valid frame and feeds the watchdog again).
-        trace_before = arm.debug_lines()[-1]
-        await asyncio.sleep(0.2)
-        assert arm.debug_lines()[-1] == trace_before, "no output changed while the watchdog held"
+        # > 200 ms without a frame: the firmware must hold. Watch its trace, not its STATUS (a STATUS_REQ is
+        # a valid frame and feeds the watchdog again): the 3 s move changes the outputs in every 20 ms frame,
+        # so ten frames without a new line is the hold.
+        trace_before = await outputs_hold(arm, frames=10)
         held = await link.request_status()
         assert held.watchdog_tripped, "STATUS latches the trip even though the request itself ended it"
         assert "watchdog" in faults, "the link reports the trip to its listener"
         assert not held.moving
         assert list(held.targets) == list(held.pulses), "tripping holds: targets := current pulses"
-        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses))
+        assert between(A, B, held.pulses)
         assert trace_before.endswith("pulses=" + ",".join(map(str, held.pulses)))
 
 
@@ -154,15 +145,30 @@ async def test_reconnects_after_the_arm_is_killed_and_restarted(sim_arm_factory,
         # point at a /dev/pts number the kernel may hand to another program's pty in the meantime.)
         arm.stop()
         await link.wait_state(LinkState.DISCONNECTED, timeout=3)
-        await asyncio.sleep(0.3)  # some failed reopen attempts, nothing may crash
+        # Nothing signals a failed reopen (the state stays DISCONNECTED): give it a few, then check that
+        # nothing crashed and nothing claimed to be up. Paces the stimulus (the arm stays away a while).
+        await asyncio.sleep(0.3)
         assert link.state == LinkState.DISCONNECTED
         arm = sim_arm_factory(link=link_path)
         await link.wait_state(LinkState.UP, timeout=5)
         await link.wait_idle()
-        status = await settled_status(link)
+        status = await status_when(link)
         assert list(status.pulses) == A, "the current targets are re-sent to the restarted board"
         assert link.stats.reconnects == 1
     assert "disconnected" in states and states.count("up") == 2
+
+
+async def outputs_hold(arm, frames: int, timeout: float = 10.0) -> str:
+    """armsim's last trace line once no output changed for ``frames`` frames of 20 ms."""
+    seen: list[tuple[str, float]] = []
+
+    def held() -> str | None:
+        last, now = arm.debug_lines()[-1], time.monotonic()
+        if not seen or seen[-1][0] != last:
+            seen.append((last, now))
+        return last if now - seen[-1][1] >= frames * 0.020 else None
+
+    return await wait_until_async(held, timeout, f"armsim's outputs held still for {frames} frames")
 
 
 async def test_a_missing_port_is_a_clear_error(tmp_path):
@@ -247,6 +253,7 @@ def test_open_errors_name_the_port_and_the_fix(code, words):
         assert word in text
 
 
+@pytest.mark.timing  # the stop must overtake ACKs that are 27 ms of wire away
 async def test_stop_does_not_wait_for_a_full_window(sim_arm_factory):
     arm = sim_arm_factory(baud=9600)
     async with running(arm.path, baud=9600, window=3) as link:
@@ -254,7 +261,8 @@ async def test_stop_does_not_wait_for_a_full_window(sim_arm_factory):
         await link.wait_idle()
         for i in range(3):  # three setpoints in flight: the window is full for ~60 ms at 9600 baud
             link.send_targets([1000 + 100 * i] * 6, 0)
-            await asyncio.sleep(0.002)
+            await wait_until_async(lambda: link.in_flight == i + 1, 1, f"setpoint {i + 1} on the wire",
+                                   interval=0.0005)
         assert link.in_flight == 3
         link.stop()
         for _ in range(20):  # well before the first ACK can be back (27 ms of wire at 9600 baud)
@@ -303,7 +311,7 @@ async def test_socket_urls_work_too(sim_arm_factory):
         async with running(f"socket://127.0.0.1:{port}") as link:
             link.send_targets(A, 0)
             await link.wait_idle()
-            assert list((await settled_status(link)).pulses) == A
+            assert list((await status_when(link)).pulses) == A
     finally:
         server.close()
         thread.join(2)

@@ -11,7 +11,8 @@ import asyncio
 import pytest
 
 from console.link.serial_link import ArmLink, LinkEvent, LinkState, Ssc32Status
-from tests.link_helpers import running_link
+from tests.helpers import wait_until_async
+from tests.link_helpers import running_link, status_when, trace_shows
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -23,14 +24,11 @@ def running(url: str, events: list[LinkEvent], **options):
     return running_link(url, board="ssc32", on_event=events.append, status_poll_ms=50, **options)
 
 
-async def confirmed(events: list[LinkEvent], count: int, timeout: float = 5.0) -> list[int]:
-    deadline = asyncio.get_running_loop().time() + timeout
-    while True:
-        done = [e for e in events if e.type == "confirmed"]
-        if len(done) >= count:
-            return done[count - 1].data["pulses"]
-        assert asyncio.get_running_loop().time() < deadline, "the move was never confirmed"
-        await asyncio.sleep(0.02)
+async def confirmed(events: list[LinkEvent], count: int, timeout: float = 10.0) -> list[int]:
+    """The pulses of the ``count``-th confirmed move, once it was confirmed."""
+    done = await wait_until_async(lambda: [e for e in events if e.type == "confirmed"][count - 1:], timeout,
+                                  f"move {count} was confirmed")
+    return done[0].data["pulses"]
 
 
 async def test_moves_are_confirmed_by_polling(sim_arm_factory):
@@ -46,8 +44,7 @@ async def test_moves_are_confirmed_by_polling(sim_arm_factory):
         stats = link.stats
         assert stats.frames_out >= 4 and stats.frames_in >= 4 and stats.timeouts == 0 and stats.decode_errors == 0
         assert stats.rtt_p50_ms is not None
-    await asyncio.sleep(0.05)
-    assert arm.debug_lines()[-1].endswith("pulses=" + ",".join(map(str, B)))
+    await trace_shows(arm, B)  # armsim's own trace agrees
 
 
 async def test_stop_holds_mid_move_and_limp_turns_outputs_off(sim_arm_factory):
@@ -57,27 +54,22 @@ async def test_stop_holds_mid_move_and_limp_turns_outputs_off(sim_arm_factory):
         link.send_targets(A, 0)
         await confirmed(events, 1)
         link.send_targets(B, 2000)
-        await asyncio.sleep(0.4)
-        assert (await link.request_status()).moving
+        await status_when(link, lambda s: s.moving and mid_move(s.pulses), what="the move under way")
         link.stop()
         held = await status_when(link, lambda s: not s.moving)
+        # The SSC-32 has no clock to read back (no frame counter): the arm must not move during a stretch of
+        # time, so a fixed one it is (the 2 s move would change the pulses by about 75 us in it).
         await asyncio.sleep(0.3)
         later = await link.request_status()
         assert not later.moving and later.pulses == held.pulses, "the arm holds where it stopped"
-        assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses) if a != b)
+        assert mid_move(held.pulses)
         link.limp()
         await status_when(link, lambda s: list(s.pulses) == [0] * 6)
 
 
-async def status_when(link: ArmLink, condition, timeout: float = 5.0):
-    """The first status that satisfies ``condition``: a loaded machine may take a few polls to get there."""
-    deadline = asyncio.get_running_loop().time() + timeout
-    while True:
-        status = await link.request_status()
-        if condition(status):
-            return status
-        assert asyncio.get_running_loop().time() < deadline, f"never reached: last status {status}"
-        await asyncio.sleep(0.05)
+def mid_move(pulses) -> bool:
+    """Every channel that moves from A to B is strictly between the two."""
+    return all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, pulses) if a != b)
 
 
 async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
@@ -90,9 +82,8 @@ async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
         events: list[LinkEvent] = []
         link = ArmLink(os.ttyname(slave), 115200, board="ssc32", on_event=events.append, status_poll_ms=50)
         task = asyncio.create_task(link.run())
-        await asyncio.sleep(0.5)
+        await wait_until_async(lambda: link.stats.timeouts >= 1, 10, "VER timed out")
         assert link.state == LinkState.CONNECTING
-        assert link.stats.timeouts >= 1
         await link.close()
         await task
     finally:
@@ -113,11 +104,9 @@ async def test_a_fast_stream_at_9600_coalesces_instead_of_queueing(sim_arm_facto
         for i in range(30):
             last = [1000 + 10 * i + 100 * ch for ch in range(6)]
             link.send_targets(last, 0)
-            await asyncio.sleep(0.02)
-        deadline = asyncio.get_running_loop().time() + 5
-        while not any(e.type == "confirmed" and e.data["pulses"] == last for e in events):
-            assert asyncio.get_running_loop().time() < deadline, "the last setpoint was never confirmed"
-            await asyncio.sleep(0.02)
+            await asyncio.sleep(0.02)  # paces the stimulus: a 50 Hz stream
+        await wait_until_async(lambda: any(e.type == "confirmed" and e.data["pulses"] == last for e in events),
+                               10, "the last setpoint was confirmed")
         assert link.stats.coalesced > 0
         written = len(link.setpoint_latency_ms)  # one entry per move line written
         assert written < 30 and written + link.stats.coalesced == 30
