@@ -57,14 +57,15 @@ class Tap:
 async def power_up_at_home(link: ArmLink, arm) -> int:
     """armsim starts with its outputs off (0 us); like the engine, command the home pose once.
 
-    Returns the number of trace lines once the trace shows it: the lines after it belong to the test.
+    Returns the number of trace lines once the trace shows it (with debug=True): the lines after it belong
+    to the test.
     """
     home = servo.joints_to_pulses(MODEL, MODEL.home)
     link.send_targets(home, 0)
     await link.wait_idle()
     status = await status_when(link)
     assert list(status.pulses) == home
-    return len(await trace_shows(arm, home))
+    return len(await trace_shows(arm, home)) if arm.debug else 0
 
 
 def trace(lines: list[str], skip: int = 0) -> tuple[np.ndarray, np.ndarray]:

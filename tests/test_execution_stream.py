@@ -17,6 +17,7 @@ from console.arm import actions, motion, servo
 from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import Executor, Progress, UnsafePlan
+from tests.helpers import wait_until_async
 
 MODEL = ArmModel.lynx6()
 HOME = np.array(MODEL.home)
@@ -47,6 +48,7 @@ def expected_pulses(plan: Plan) -> np.ndarray:
     return np.array([servo.joints_to_pulses(MODEL, q) for q in rows], dtype=float)
 
 
+@pytest.mark.timing  # send times against the plan's deadlines
 async def test_every_sample_goes_out_once_in_order_never_early():
     plan = actions.nod(MODEL, LIMITS, HOME)
     link = RecordingLink()
@@ -67,7 +69,7 @@ async def test_wire_pulses_respect_the_limits_within_the_rounding_tolerance():
     link = RecordingLink()
     ex = Executor(link, MODEL, segment_s=0.02)
     ex_task = asyncio.create_task(ex.run(plan))
-    await asyncio.sleep(3.0)  # three seconds of the dance are plenty; stop the rest
+    await wait_until_async(lambda: len(link.sent) >= 150, 30, "3 s of the dance sent")  # plenty; stop the rest
     ex.stop()
     assert await ex_task is False
     pulses = sent_pulses(link)
@@ -97,12 +99,13 @@ async def test_stop_halts_within_one_frame_and_sends_nothing_after():
     np.testing.assert_array_equal(servo.joints_to_pulses(MODEL, ex.last_joints), link.sent[-1][1])
 
 
+@pytest.mark.timing  # the stop ends the run well within 0.5 s
 async def test_stop_wakes_a_sleeping_run_at_once():
     plan = Plan([PlanStep("wait", motion.hold(HOME, 5.0))], "hold still")
     link = RecordingLink()
     ex = Executor(link, MODEL)
     task = asyncio.create_task(ex.run(plan))
-    await asyncio.sleep(0.1)
+    await wait_until_async(lambda: link.sent, 5, "the run started (its first frame sent)")
     with pytest.raises(RuntimeError, match="already running"):
         await ex.run(plan)  # one plan at a time
     t0 = time.monotonic()

@@ -20,16 +20,9 @@ from console.arm.actions import Plan, PlanStep
 from console.arm.model import ArmModel
 from console.execution import Executor, Progress, UnsafePlan
 from console.link.serial_link import ArmLink
-from tests.link_helpers import running_link
-from tests.test_execution_sim import (
-    MAX_STEP_US,
-    Tap,
-    assert_trace_within_limits,
-    flushed,
-    power_up_at_home,
-    settled,
-    trace,
-)
+from tests.helpers import wait_until_async
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
+from tests.test_execution_sim import MAX_STEP_US, Tap, assert_trace_within_limits, power_up_at_home, trace
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -48,7 +41,7 @@ def max_gap_while(send_times: list[float], start: float, end: float) -> float:
 
 async def run_with_blocked_loop(ex: Executor, plan: Plan, block_s: float = 0.08) -> tuple[float, float]:
     task = asyncio.create_task(ex.run(plan))
-    await asyncio.sleep(0.4)
+    await wait_until_async(lambda: ex.frames_sent >= 20, 20, "0.4 s of the plan on the wire")
     start = time.monotonic()
     time.sleep(block_s)  # the loop is frozen, as during a long Textual render
     end = time.monotonic()
@@ -76,10 +69,10 @@ async def test_a_plan_streams_every_setpoint_and_reaches_its_goal(sim_arm_factor
         assert ex.frames_sent == expected and len(ex.send_times) == expected
         np.testing.assert_allclose(ex.last_joints, plan.goal)
         await link.wait_idle()
-        status = await settled(link)
+        status = await status_when(link)
         goal = servo.joints_to_pulses(MODEL, plan.goal)
         assert list(status.pulses) == goal and link.wire_pulses == goal
-        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+        frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     fractions = [p.fraction for p in progress]
     assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)
     assert {p.step_index for p in progress} == set(range(len(plan.steps)))  # every step reported
@@ -94,21 +87,21 @@ async def test_stop_halts_a_threaded_plan_within_one_frame(sim_arm_factory):
         await power_up_at_home(link, arm)
         plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
         task = asyncio.create_task(ex.run(plan))
-        await asyncio.sleep(1.0)
+        await wait_until_async(lambda: ex.frames_sent >= 50, 20, "1 s of the dance on the wire")
         ex.stop()
         stopped_at = time.monotonic()
         assert await task is False
         assert ex.send_times and ex.send_times[-1] <= stopped_at  # nothing after stop()
         await link.wait_idle()
         held = await link.request_status()
-        await asyncio.sleep(0.3)
-        later = await link.request_status()
+        later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
         assert not later.moving and later.pulses == held.pulses
         last = np.array(servo.joints_to_pulses(MODEL, ex.last_joints), dtype=float)
         assert np.all(np.abs(np.array(held.pulses) - last) <= 3 * MAX_STEP_US)
         assert ex.frames_sent < plan.duration / FRAME_S / 2  # stopped mid-motion
 
 
+@pytest.mark.timing  # the passes join within a few frames of wall-clock time
 async def test_a_looping_plan_runs_pass_after_pass_until_stopped(sim_arm_factory):
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
@@ -130,6 +123,7 @@ async def test_a_looping_plan_runs_pass_after_pass_until_stopped(sim_arm_factory
         assert np.max(np.diff(ex.send_times)) < 4 * FRAME_S
 
 
+@pytest.mark.timing  # gaps between sends, in wall-clock time
 async def test_a_blocked_loop_does_not_delay_threaded_frames_but_does_delay_the_loop_path(sim_arm_factory):
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
@@ -150,7 +144,7 @@ async def test_an_unsafe_plan_sends_nothing_on_the_threaded_path(sim_arm_factory
     async with running_link(arm.path) as link:
         ex = Executor(link, MODEL)
         await power_up_at_home(link, arm)
-        before = await settled(link)
+        before = await status_when(link)
         home = np.array(MODEL.home)
         dive = home.copy()
         dive[1:4] = (79.0, -138.0, -25.0)
@@ -159,7 +153,6 @@ async def test_an_unsafe_plan_sends_nothing_on_the_threaded_path(sim_arm_factory
         wire = list(link.wire_pulses)
         with pytest.raises(UnsafePlan):
             await ex.run(bad)
-        await asyncio.sleep(0.2)
-        after = await link.request_status()
+        after = await frames_pass(link, 10, since=before)  # 200 ms of the board's clock, for a frame to leak
         assert ex.frames_sent == 0 and after.pulses == before.pulses
         assert link.wire_pulses == wire  # not one setpoint was written
