@@ -48,7 +48,6 @@ def expected_pulses(plan: Plan) -> np.ndarray:
     return np.array([servo.joints_to_pulses(MODEL, q) for q in rows], dtype=float)
 
 
-@pytest.mark.timing  # send times against the plan's deadlines
 async def test_every_sample_goes_out_once_in_order_never_early():
     plan = actions.nod(MODEL, LIMITS, HOME)
     link = RecordingLink()

@@ -19,6 +19,7 @@ import time
 import pytest
 import serial
 
+from tests.helpers import wait_until
 from tests.reference_crc import crc16
 
 SYNC = 0xA5
@@ -61,6 +62,23 @@ def status(port, seq: int = 200) -> dict:
         "frame_count": v[18],
         "version": v[19:22],
     }
+
+
+def status_when(port, condition, seq: int = 210, timeout: float = 10.0) -> dict:
+    """The first status that satisfies ``condition``, polled (seq, seq+1, ...); fails after ``timeout``."""
+    seqs = iter(range(seq, seq + 10_000))
+    last: list[dict] = []
+
+    def poll() -> dict | None:
+        last[:] = [status(port, next(seqs) % 256)]
+        return last[0] if condition(last[0]) else None
+
+    return wait_until(poll, timeout, lambda: f"the board's status met the condition; last {last}")
+
+
+def frames_later(port, frames: int, since: dict, seq: int = 220) -> dict:
+    """The first status at least ``frames`` of the board's 20 ms frames after ``since``."""
+    return status_when(port, lambda s: (s["frame_count"] - since["frame_count"]) & 0xFFFF >= frames, seq)
 
 
 def set_targets(port, seq: int, pulses: list[int], move_ms: int) -> None:
@@ -111,11 +129,12 @@ def test_corrupted_frame_gets_nak_and_the_next_frame_still_counts(port):
     assert s["pulses"] == [1100] * 6 and s["crc_errors"] == 1
 
 
+@pytest.mark.timing  # the move's duration, in wall-clock time
 def test_ssc32_group_with_t_ramps_and_arrives_together(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     with serial.Serial(arm.path, 115200, timeout=2) as port:
-        port.write(b"#0P1500 #1P1500\r")
-        time.sleep(0.1)
+        port.write(b"#0P1500 #1P1500\rQP0 QP1\r")
+        assert list(port.read(2)) == [150, 150]  # applied (no T: at once) before the timed move starts
         t0 = time.monotonic()
         port.write(b"#0P1000 #1P2300 T500\rQ\r")
         assert port.read(1) == b"+"
@@ -141,8 +160,7 @@ def test_ssc32_group_with_t_ramps_and_arrives_together(sim_arm_factory):
 def test_speed_limit_makes_the_group_slower(port):
     port.write(b"#2P1500\r")
     port.write(b"#2P2500S1000 #3P1600 T100\r")  # 1000 us at 1000 us/s: 1 s wins over T100
-    time.sleep(0.5)
-    s = status(port)
+    s = status_when(port, lambda s: s["pulses"][2] >= 1800)  # 0.3 s in: had T100 won, the group would be done
     assert s["flags"] & 0x01
     assert 1300 < s["pulses"][2] < 2300 and s["pulses"][3] < 1600 and s["pulses"][3] > 1500
 
@@ -163,12 +181,12 @@ def test_limp_and_stop(port):
     port.write(b"#5P0\r")
     assert status(port)["pulses"] == [1500] * 5 + [0]
     set_targets(port, 2, [2500] * 6, 2000)
-    time.sleep(0.2)
+    status_when(port, lambda s: s["pulses"][0] > 1500)  # under way
     port.write(frame(3, STOP))
     assert read_frame(port)[:2] == (3, ACK)
-    held = status(port)["pulses"]
-    time.sleep(0.1)
-    later = status(port, 4)
+    stopped = status(port)
+    held = stopped["pulses"]
+    later = frames_later(port, 5, since=stopped)
     assert later["pulses"] == held and later["targets"] == held and not later["flags"] & 1
     assert 1500 < held[0] < 2500
     port.write(frame(5, LIMP))
@@ -176,6 +194,7 @@ def test_limp_and_stop(port):
     assert status(port, 6)["pulses"] == [0] * 6
 
 
+@pytest.mark.timing  # the silences are the stimulus: any frame, a status request too, feeds the watchdog
 def test_watchdog_holds_and_reports_trip(port):
     port.write(frame(1, WATCHDOG_CFG, struct.pack("<H", 300)))
     assert read_frame(port)[:2] == (1, ACK)
@@ -193,6 +212,7 @@ def test_watchdog_holds_and_reports_trip(port):
     assert status(port, 6)["flags"] & 0x08  # tripped again with no traffic
 
 
+@pytest.mark.timing  # bytes per second on the wire, in wall-clock time
 def test_pacing_at_9600_baud(sim_arm_factory):
     arm = sim_arm_factory(baud=9600)
     with serial.Serial(arm.path, 9600, timeout=3) as port:
@@ -215,7 +235,7 @@ def test_port_survives_close_and_reopen_and_link_follows(sim_arm_factory, tmp_pa
         with serial.Serial(str(link), 115200, timeout=2) as port:
             port.write(b"#1P1%d00\rQP1\r" % (i + 1))
             assert list(port.read(1)) == [110 + 10 * i]
-        time.sleep(0.05)
+        time.sleep(0.05)  # paces the stimulus: the port stays closed a moment, as between two programs
     assert arm.stop() == 0
     assert not os.path.lexists(link)
     second = sim_arm_factory(link=link)  # the port comes back under the same name

@@ -8,10 +8,11 @@ import select
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 import serial
+
+from tests.helpers import wait_until
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -51,10 +52,7 @@ def test_sim_prints_a_pty_that_speaks_the_firmware_and_stops_on_ctrl_c(armsim_bi
             assert port.read_until(b"\r") == b"ARMFW 1.0.0\r"
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
-        deadline = time.monotonic() + 2
-        while link.is_symlink() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert not link.is_symlink(), "the simulator removed its link on exit"
+        wait_until(lambda: not link.is_symlink(), 5, "the simulator removed its link on exit")
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -18,8 +18,9 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
-from tests.link_helpers import running_link
-from tests.test_execution_sim import by_joint, flushed, power_up_at_home, settled, trace
+from tests.helpers import wait_until_async
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
+from tests.test_execution_sim import by_joint, power_up_at_home, trace
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -57,13 +58,13 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
         # On absolute deadlines: frame i never leaves before start + i frames.
         assert np.all(np.array(handle.send_times) - handle.start_at >= np.arange(50) * FRAME_S - 1e-4)
         await link.wait_idle()
-        status = await settled(link)
+        status = await status_when(link)
         assert list(status.pulses) == list(ramp[-1])
         # Framed, acknowledged frames like any other: one frame out per setpoint, each ACKed.
         assert link.stats.frames_out - frames_out >= 50
         assert link.stats.acks - acks >= 50
         assert link.in_flight == 0
-        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+        frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
     assert len(base) >= 40  # the servo followed frame by frame, it did not jump to the end
     assert np.all(np.diff(base) >= 0) and base[-1] == ramp[-1, BASE]
@@ -75,7 +76,7 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
         await power_up_at_home(link, arm)
         ramp = base_ramp(200, step_us=2)
         handle = link.stream(ramp, FRAME_S, 40)
-        await asyncio.sleep(0.6)
+        await wait_until_async(lambda: handle.frames_sent >= 30, 20, "0.6 s of the stream sent")
         link.stop()
         sent_at_stop = handle.frames_sent
         stopped_at = time.monotonic()
@@ -85,8 +86,7 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
         assert handle.send_times[-1] <= stopped_at
         await link.wait_idle()
         held = await link.request_status()
-        await asyncio.sleep(0.3)
-        later = await link.request_status()
+        later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
         assert not later.moving and later.pulses == held.pulses  # the arm holds still
         # It stopped where it was: at most the interpolation lead (two frames) behind the last frame sent.
         last = ramp[sent_at_stop - 1]
@@ -94,13 +94,14 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
         assert link.current_targets is None
 
 
+@pytest.mark.timing  # frames sent during an 80 ms block, gaps between sends
 async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         ramp = base_ramp(60)
         handle = link.stream(ramp, FRAME_S, 40)
-        await asyncio.sleep(0.3)
+        await wait_until_async(lambda: handle.frames_sent >= 15, 20, "0.3 s of the stream sent")
         start, end = await block_loop(0.08)  # four frames with the loop frozen
         assert await handle.wait() is True
         sent = np.array(handle.send_times)
@@ -110,9 +111,9 @@ async def test_a_blocked_event_loop_does_not_delay_the_frames(sim_arm_factory):
         assert np.max(np.diff(around)) < 3 * FRAME_S  # no gap of three frames while blocked for four
         assert handle.late_frames <= 2
         await link.wait_idle()
-        status = await settled(link)
+        status = await status_when(link)
         assert list(status.pulses) == list(ramp[-1])
-        frames, pulses = trace(await flushed(arm, status.pulses), skip)
+        frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     assert np.all(np.diff(by_joint(pulses)[:, 0]) >= 0)  # the ACKs handled late upset nothing on the wire
 
 
@@ -121,13 +122,13 @@ async def test_a_new_command_cancels_the_stream(sim_arm_factory):
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         handle = link.stream(base_ramp(100), FRAME_S, 40)
-        await asyncio.sleep(0.2)
+        await wait_until_async(lambda: handle.frames_sent >= 10, 20, "0.2 s of the stream sent")
         home = servo.joints_to_pulses(MODEL, MODEL.home)
         link.send_targets(home, 200)  # e.g. a jog key: it overrides the planned motion
         sent = handle.frames_sent
         assert await handle.wait() is False and handle.frames_sent == sent
         await link.wait_idle()
-        assert list((await settled(link)).pulses) == home
+        assert list((await status_when(link)).pulses) == home
 
 
 def test_stream_refuses_frames_it_cannot_send():
@@ -154,7 +155,7 @@ async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_
             start = [1000, 1100, 1200, 1300, 1400, 1500]
             link.send_targets(start, 0)
             await link.wait_idle()
-            await asyncio.sleep(0.1)
+            await trace_shows(arm, start)
             proxy.set_rates(TO_BOARD, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
             proxy.set_rates(TO_HOST, drop=0.04, corrupt=0.04, duplicate=0.04, delay=0.03)
             ramp = np.array(start) + 4 * np.arange(1, 151)[:, None]
@@ -164,7 +165,7 @@ async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_
             stats = link.stats
         assert list(status.pulses) == list(ramp[-1])
         assert proxy.total_injected() >= 20 and stats.retries + stats.superseded > 0
-        lines = [[int(v) for v in line.split("pulses=")[1].split(",")] for line in arm.debug_lines()]
+        lines = [pulses for _, pulses in arm.pulse_trace()]
         moved = np.array(lines[lines.index(start):], dtype=int)
         assert np.all(np.diff(moved, axis=0) >= 0), "a frame was applied out of order or twice"
     finally:
