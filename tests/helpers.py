@@ -75,9 +75,10 @@ def wait_until(predicate: Callable[[], T], timeout: float = 10.0, message: Messa
 
 
 async def wait_until_async(predicate: Callable[[], T | Awaitable[T]], timeout: float = 10.0,
-                           message: Message = "the condition held", interval: float = 0.01) -> T:
-    """``wait_until`` on the event loop: the loop keeps running between polls; ``predicate`` may be a
-    coroutine function (e.g. one that asks the board for its status)."""
+                           message: Message = "the condition held", interval: float = 0.01,
+                           pause: Callable[[float], Awaitable[object]] = asyncio.sleep) -> T:
+    """``wait_until`` on the event loop: the loop keeps running between polls (``pause``, e.g. a Textual
+    pilot's); ``predicate`` may be a coroutine function (e.g. one that asks the board for its status)."""
     deadline = time.monotonic() + timeout
     while True:
         value = predicate()
@@ -87,4 +88,4 @@ async def wait_until_async(predicate: Callable[[], T | Awaitable[T]], timeout: f
             return value  # type: ignore[return-value]
         if time.monotonic() > deadline:
             _timed_out(timeout, message)
-        await asyncio.sleep(interval)
+        await pause(interval)

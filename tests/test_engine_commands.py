@@ -11,6 +11,7 @@ import asyncio
 
 import pytest
 
+from tests.helpers import wait_until_async
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -21,7 +22,8 @@ async def test_a_key_jog_overrides_a_voice_motion_in_progress(make_engine) -> No
     voice = engine.submit_text("turn left 60 degrees", source="voice")
     queued = engine.submit_text("open the gripper", source="voice")
     await rec.wait_for(lambda e: e.type == "frame")
-    await asyncio.sleep(1.2)  # min-jerk starts gently: a few degrees by now
+    # min-jerk starts gently: let it get a few degrees in
+    await wait_until_async(lambda: engine.state.joints[0] >= 2.0, 20, "the voice motion turned the base 2 degrees")
     shoulder = engine.state.joints[1]
 
     key = engine.jog("shoulder", 5.0)
@@ -126,7 +128,7 @@ async def test_held_cartesian_key_streams_one_straight_line(make_engine) -> None
     presses = []
     for _ in range(8):  # autorepeat every 40 ms, 5 mm a press
         presses.append(engine.jog_cartesian(-5.0, 0.0, 0.0))
-        await asyncio.sleep(0.04)
+        await asyncio.sleep(0.04)  # paces the stimulus: a key's autorepeat
     assert all(await asyncio.gather(*presses))
     assert engine.state.tip.x == pytest.approx(tip.x - 40.0, abs=0.6)
     # Every frame sent lies on the line: y and z held (to the wire's 1 us resolution), x only decreasing.

@@ -11,7 +11,8 @@ import asyncio
 import pytest
 
 from console.arm import servo
-from tests.fixtures.engine import board_pulses
+from tests.fixtures.engine import board_pulses, state_shows_the_board
+from tests.helpers import wait_until_async
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -46,7 +47,7 @@ async def test_held_key_accumulates_into_one_streamed_motion(make_engine) -> Non
     presses = []
     for _ in range(6):  # autorepeat: a press every 40 ms
         presses.append(engine.jog("elbow", -2.0))
-        await asyncio.sleep(0.04)
+        await asyncio.sleep(0.04)  # paces the stimulus: a key's autorepeat
     results = await asyncio.gather(*presses)
     assert all(results)
     assert engine.state.joints[2] == pytest.approx(start - 12.0)
@@ -84,9 +85,8 @@ async def test_emergency_stop_latches_until_resume(make_engine) -> None:
     assert "emergency" in rec.last("rejected").data["reason"]
     assert not await engine.submit_text("open the gripper", source="voice")
     assert "emergency" in rec.last("rejected").data["reason"]
-    await asyncio.sleep(0.3)
     # After the stop the state is where the firmware holds (its interpolation lags the last setpoint).
-    assert (await board_pulses(engine))[engine.model.joint("base").channel] == engine.state.pulses_us["base"]
+    await state_shows_the_board(engine)
     stopped_at = engine.state.joints[0]
 
     assert engine.resume("keyboard")
@@ -128,7 +128,7 @@ async def test_stop_holds_and_limps_when_configured(make_engine, tmp_path) -> No
     sim = engine.sim_arm
     motion = engine.jog("base", 40.0)
     await rec.wait_for(lambda e: e.type == "frame")
-    await asyncio.sleep(0.3)  # well under way
+    await wait_until_async(lambda: len(rec.of("frame")) >= 15, 20, "0.3 s of frames: well under way")
     assert sim.last_pulses() is not None and all(sim.last_pulses())
     await engine.stop()
     assert await motion is False
@@ -141,7 +141,8 @@ async def test_stop_without_limp_holds_the_last_pose(make_engine) -> None:
     engine, rec = await make_engine()
     sim = engine.sim_arm
     assert await engine.jog("base", 10.0)
-    await asyncio.sleep(0.1)
+    board = await board_pulses(engine)
+    await wait_until_async(lambda: sim.last_pulses() == board, 10, "the firmware's trace reached the board's pulses")
     held = sim.last_pulses()
     assert held is not None and all(held)
     await engine.stop()

@@ -9,13 +9,14 @@ import asyncio
 
 import pytest
 
+from tests.helpers import wait_until_async
 
 pytestmark = pytest.mark.timeout(120)
 
 
 async def wait_player(player) -> None:
-    while player.poll() is None:
-        await asyncio.sleep(0.05)
+    """Until the clip has been played into the sink."""
+    await wait_until_async(lambda: player.poll() is not None, 60, "paplay finished the clip", interval=0.05)
 
 
 async def test_a_command_spoken_into_the_microphone_moves_the_arm(pulse_microphone, make_engine, clips) -> None:
@@ -29,11 +30,9 @@ async def test_a_command_spoken_into_the_microphone_moves_the_arm(pulse_micropho
     for _attempt in range(3):
         since = len(rec.events)
         await wait_player(pulse_microphone.play(clip))
-        heard = await rec.wait_for(
-            lambda e: e.type == "intent" or (e.type == "transcript" and e.data["kind"] == "final"),
-            timeout=20, since=since)
-        await asyncio.sleep(0.3)
-        intent = rec.last("intent")
+        # A final is parsed in the same call that publishes it: its intent or its refusal follows at once.
+        heard = await rec.wait_for(lambda e: e.type in ("intent", "rejected"), timeout=20, since=since)
+        intent = heard if heard.type == "intent" else None
         if intent is not None:
             break
     assert intent is not None, f"never understood; last heard {heard.data}"
@@ -49,6 +48,8 @@ async def test_push_to_talk_feeds_the_recognizer_only_while_talking(pulse_microp
     engine, rec = await make_engine(listen="push_to_talk")
     assert engine.state.listening == "push_to_talk", engine.state.voice_reason
     await wait_player(pulse_microphone.play(clip))
+    # Nothing marks what the recognizer did not hear: give it longer than it takes to answer a clip, then
+    # check that it heard nothing (the positive half below waits for its event).
     await asyncio.sleep(1.0)
     assert rec.of("transcript") == [] and rec.of("intent") == []
     assert rec.of("level"), "the microphone is open (level meter) even while not talking"
@@ -65,8 +66,8 @@ async def test_push_to_talk_feeds_the_recognizer_only_while_talking(pulse_microp
 async def test_listening_off_closes_the_microphone(pulse_microphone, make_engine, clips) -> None:
     engine, rec = await make_engine(listen="on")
     assert await engine.set_listening("off")
-    await asyncio.sleep(0.2)
+    await asyncio.sleep(0.2)  # level events already on their way from the closed stream land before clear()
     rec.clear()
     await wait_player(pulse_microphone.play(clips.clip("open the gripper")))
-    await asyncio.sleep(1.0)
+    await asyncio.sleep(1.0)  # a stretch in which nothing may arrive: no event marks a microphone that is off
     assert rec.of("level") == [] and rec.of("transcript") == []

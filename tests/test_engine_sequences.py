@@ -17,7 +17,7 @@ import pytest
 from console.arm import kinematics, safety, servo
 from console.arm.poses import SequenceStep
 from console.config import Config
-from tests.fixtures.engine import board_pulses, engine_config
+from tests.fixtures.engine import board_pulses, board_status, engine_config
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -121,7 +121,7 @@ async def test_loop_until_stopped_plays_on_until_stop(make_engine) -> None:
     assert await playing is True  # a stop is how "until stopped" ends
     stopped = rec.last("stopped")
     assert stopped is not None and not engine.state.moving
-    await asyncio.sleep(0.2)
+    await board_status(engine)  # the barrier: everything asked for is on the board, and it stands still
     assert [e for e in rec.of("frame") if e.t > stopped.t] == []
     assert not [e for e in rec.of("rejected") if e.data["text"] == "loop sequence five forever"]
     assert await engine.execute("open the gripper")  # not latched: the next command runs

@@ -8,8 +8,9 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import board_pulses
+from tests.fixtures.engine import state_shows_the_board
 from tests.helpers import require_tool
+from tests.link_helpers import frames_pass
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -20,6 +21,7 @@ def espeak_clip(clips):
     return lambda text: clips.clip(text, voice="espeak:en-us")
 
 
+@pytest.mark.timing  # the stop's latency, and at most two frames after it
 async def test_emergency_stop_from_a_partial_result_interrupts_a_move(make_engine, espeak_clip, clips) -> None:
     clip = espeak_clip("emergency stop")
     engine, rec = await make_engine()
@@ -45,11 +47,10 @@ async def test_emergency_stop_from_a_partial_result_interrupts_a_move(make_engin
     assert engine.state.estopped
     base_deg = engine.state.joints[0]
     assert 0.0 < base_deg < 80.0  # stopped on the way
-    # The firmware holds where it was stopped.
-    first = await board_pulses(engine)
-    await asyncio.sleep(0.2)
-    assert await board_pulses(engine, settle_s=0) == first
-    assert first[engine.model.joint("base").channel] == engine.state.pulses_us["base"]
+    # The firmware holds where it was stopped, and the state shows it.
+    first = await state_shows_the_board(engine)
+    later = await frames_pass(engine.link, 10, since=first)  # 200 ms of the board's clock
+    assert later.pulses == first.pulses
 
 
 async def test_a_spoken_command_flows_to_transcript_and_intent(make_engine, clips) -> None:

@@ -22,8 +22,9 @@ from console.tui.widgets.joints import JointsPanel
 from console.tui.widgets.link import LinkPanel
 from console.tui.widgets.voice import VoicePanel
 from tests.fixtures.app import wait_until
-from tests.fixtures.engine import board_pulses
+from tests.fixtures.engine import board_pulses, board_status, state_shows_the_board
 from tests.helpers import require_tool
+from tests.link_helpers import frames_pass
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -43,7 +44,7 @@ def channel(engine, joint: str) -> int:
 
 async def started(pilot, app) -> None:
     await wait_until(pilot, lambda: app.engine_started and app.engine.state.link.up, 20, "the engine and link up")
-    await pilot.pause(0.1)
+    await pilot.pause()  # until the app has handled what that brought
 
 
 async def idle(pilot, engine, timeout: float = 15) -> None:
@@ -63,12 +64,12 @@ async def test_a_jog_key_changes_the_target_and_the_pulse_on_the_armsim(live_eng
         await wait_until(pilot, lambda: abs(engine.state.targets[0] - (before_target + step)) < 1e-6, 5,
                          "the base target to move by one step")
         await idle(pilot, engine)
-        await pilot.pause(0.1)
 
         pulse = engine.state.pulses_us["base"]
         assert pulse != before_wire
         assert (await board_pulses(engine))[channel(engine, "base")] == pulse  # what the firmware outputs
-        assert engine.sim_arm.last_pulses()[channel(engine, "base")] == pulse  # its PWM trace agrees
+        await wait_until(pilot, lambda: engine.sim_arm.last_pulses()[channel(engine, "base")] == pulse, 5,
+                         "its PWM trace to agree")
         shown = text_of(app.screen.query_one(JointsPanel)).splitlines()[0]
         assert f"{before_target + step:+.1f}" in shown and str(pulse) in shown
 
@@ -85,7 +86,9 @@ async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_
         await wait_until(pilot, lambda: engine.state.last_final is not None, 30, "a final transcript")
         await wait_until(pilot, lambda: abs(engine.state.targets[0] - start) > 1, 10, "the base target to change")
         await idle(pilot, engine)
-        await pilot.pause(0.15)
+        joints = app.screen.query_one(JointsPanel)
+        await wait_until(pilot, lambda: f"{engine.state.joints[0]:+.1f}" in text_of(joints), 5,
+                         "the joints panel to show where the base stopped")
 
         assert "rotate the base right twenty degrees" in text_of(app.screen.query_one(VoicePanel))
         intent_text = text_of(app.screen.query_one(IntentPanel))
@@ -134,20 +137,19 @@ async def test_the_estop_key_stops_a_move_in_progress_even_from_the_command_line
         await pilot.press("ctrl+c")
         await wait_until(pilot, lambda: engine.state.estopped and not engine.state.moving, 3, "the e-stop")
 
-        await pilot.pause(0.3)  # the engine adopts the pose the board holds after a stop
+        held = await state_shows_the_board(engine)  # the engine adopts the pose the board holds after a stop
         stopped_at = engine.state.joints[0]
         assert 1 < abs(stopped_at - start) < 78  # stopped on the way
-        held = await board_pulses(engine)
-        await pilot.pause(0.3)
-        assert await board_pulses(engine, settle_s=0) == held  # the firmware holds
+        later = await frames_pass(engine.link, 15, since=held)
+        assert later.pulses == held.pulses  # the firmware holds
         assert "E-STOP" in str(app.screen.query_one("#status").render())
         # Motion keys are now disabled (greyed in the footer), and a press says why instead of moving.
         await pilot.press("escape")  # leave the command line
         assert not app.screen.active_bindings["q"].enabled
         await pilot.press("q")
-        await pilot.pause(0.2)
+        await wait_until(pilot, lambda: any("E-STOP is latched" in n.message for n in app._notifications), 3,
+                         "the refusal to say why")
         assert engine.state.joints[0] == stopped_at
-        assert any("E-STOP is latched" in n.message for n in app._notifications)
         # ctrl+r resumes; the key works again.
         await pilot.press("ctrl+r")
         await wait_until(pilot, lambda: not engine.state.estopped, 2, "resume")
@@ -158,15 +160,16 @@ async def test_estop_works_on_every_screen(live_engine) -> None:
     app = ArmConsoleApp(live_engine, demo=False)
     async with app.run_test(size=SIZE) as pilot:
         await started(pilot, app)
+        main = app.screen
         for open_keys in (["f1"], ["p"], ["P"], ["ctrl+p"]):  # help, pose editor, port chooser, palette
             await pilot.press(*open_keys)
-            await pilot.pause(0.1)
+            await wait_until(pilot, lambda: app.screen is not main, 3, f"{open_keys} to open its screen")
             screen = type(app.screen).__name__
             await pilot.press("f12")
             await wait_until(pilot, lambda: live_engine.state.estopped, 2, f"e-stop on {screen}")
             live_engine.resume()
             await pilot.press("escape")
-            await pilot.pause(0.1)
+            await wait_until(pilot, lambda: app.screen is main, 3, f"escape to close {screen}")
 
 
 async def test_a_pose_saved_in_the_editor_round_trips_through_the_pose_file(live_engine, console_config) -> None:
@@ -214,9 +217,9 @@ async def test_the_pose_editor_refuses_values_outside_the_limits(live_engine) ->
         base = app.screen.query_one("#pose-base")
         base.value = "170"  # the base's limit is far below
         await pilot.press("ctrl+s")
-        await pilot.pause(0.1)
-        message = str(app.screen.query_one("#pose-message").render())
-        assert "not saved" in message and "base" in message
+        message = await wait_until(pilot, lambda: (m := str(app.screen.query_one("#pose-message").render()))
+                                   and "not saved" in m and m, 3, "the editor to refuse")
+        assert "base" in message
         assert "bad" not in live_engine.poses.names()
 
 
@@ -250,6 +253,7 @@ async def test_leaving_the_app_stops_the_engine_and_the_simulated_arm(live_engin
     assert not live_engine.state.link.up
 
 
+@pytest.mark.timing  # the motion ends within 1.5 s of the last key
 async def test_a_held_jog_key_stops_when_its_autorepeat_stops(live_engine) -> None:
     app = ArmConsoleApp(live_engine, demo=False)
     async with app.run_test(size=SIZE) as pilot:
@@ -260,16 +264,16 @@ async def test_a_held_jog_key_stops_when_its_autorepeat_stops(live_engine) -> No
         # through the app's real key dispatch; pilot.press waits for the app to be idle, too slow here.
         for _ in range(12):
             app.post_message(events.Key("q", "q"))
-            await asyncio.sleep(0.04)
+            await asyncio.sleep(0.04)  # paces the stimulus: the autorepeat
         asked = 12 * app.steps.joint_deg
         released_at = asyncio.get_running_loop().time()
         await wait_until(pilot, lambda: app.deadman.releases == 1, 2, "the deadman")
         await idle(pilot, engine, 3)
         assert asyncio.get_running_loop().time() - released_at < 1.5
-        await pilot.pause(0.5)  # the engine adopts the pose the board holds after a stop
+        held = await state_shows_the_board(engine)  # the engine adopts the pose the board holds after a stop
         travelled = engine.state.joints[0] - start
         assert 5 < travelled < asked - 5  # it moved while held and stopped short of the piled-up steps
-        await pilot.pause(0.3)
+        await frames_pass(engine.link, 15, since=held)
         assert engine.state.joints[0] - start == pytest.approx(travelled, abs=0.01)  # and holds there
         assert (await board_pulses(engine))[channel(engine, "base")] == engine.state.pulses_us["base"]
 
@@ -280,16 +284,28 @@ async def test_the_command_palette_switches_theme_and_goes_to_a_pose(live_engine
         await started(pilot, app)
         await pilot.press("ctrl+p")
         await pilot.press(*"theme: light")
-        await pilot.pause(0.3)
+        await palette_found(pilot, app, "theme: light")
         await pilot.press("enter")
         await wait_until(pilot, lambda: app.theme == "light", 3, "the light theme")
 
         live_engine.poses.save("left", [40.0, 90.0, -90.0, 0.0, 0.0, 30.0])
         await pilot.press("ctrl+p")
         await pilot.press(*"go to pose left")
-        await pilot.pause(0.3)
+        await palette_found(pilot, app, "go to pose left")
         await pilot.press("enter")
         await wait_until(pilot, lambda: abs(live_engine.state.joints[0] - 40.0) < 0.5, 15, "the arm at pose left")
+
+
+async def palette_found(pilot, app, text: str) -> None:
+    """The command palette's search (it runs in the background) highlights the command named ``text``."""
+    from textual.command import CommandList
+
+    def found() -> bool:
+        commands = app.screen.query_one(CommandList)
+        index = commands.highlighted
+        return index is not None and (commands.get_option_at_index(index).hit.text or "").lower() == text
+
+    await wait_until(pilot, found, 5, f"the palette to highlight {text!r}")
 
 
 async def test_keys_remapped_in_the_config_take_effect(live_engine, console_config) -> None:
@@ -299,11 +315,11 @@ async def test_keys_remapped_in_the_config_take_effect(live_engine, console_conf
         await started(pilot, app)
         engine = live_engine
         start = engine.state.targets[0]
-        await pilot.press("q")  # no longer bound
-        await pilot.pause(0.3)
-        assert engine.state.targets[0] == start
+        await pilot.press("q")  # no longer bound ...
         await pilot.press("z")
         await wait_until(pilot, lambda: engine.state.targets[0] > start, 3, "z to jog the base")
+        await idle(pilot, engine)
+        assert engine.state.targets[0] == pytest.approx(start + app.steps.joint_deg)  # ... so one step, not two
         await pilot.press("f10")
         await wait_until(pilot, lambda: engine.state.estopped, 2, "f10 to e-stop")
 
@@ -325,7 +341,8 @@ async def test_a_large_fast_move_asks_first_and_the_dialog_answers(live_engine, 
         if answer == "y":
             await wait_until(pilot, lambda: abs(engine.state.joints[0] - start) > 70, 10, "the confirmed move")
         else:
-            await pilot.pause(0.5)
+            await wait_until(pilot, lambda: (engine.state.last_rejection or {}).get("reason") == "not confirmed", 5,
+                             "the move to be refused")
             assert engine.state.joints[0] == start
         assert not isinstance(app.screen, ConfirmScreen)
 
@@ -338,23 +355,20 @@ async def test_the_pose_editor_renames_and_deletes_poses_in_the_pose_file(frozen
     app = ArmConsoleApp(frozen_engine, start_engine=False, demo=False)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("p")
-        await pilot.pause(0.2)
-        pose_list = app.screen.query_one("#pose-list")
+        pose_list = await wait_until(pilot, lambda: app.screen.query("#pose-list").first(None), 3, "the pose editor")
         pose_list.highlighted = list(frozen_engine.poses.names()).index("ready")
-        await pilot.pause(0.1)
         name = app.screen.query_one("#pose-name")
-        assert name.value == "ready"  # highlighting fills the fields in
+        await wait_until(pilot, lambda: name.value == "ready", 3, "highlighting to fill the fields in")
         name.value = "parked"
         await pilot.press("f2")
-        await pilot.pause(0.2)
-        assert "parked" in frozen_engine.poses.names() and "ready" not in frozen_engine.poses.names()
+        await wait_until(pilot, lambda: "parked" in frozen_engine.poses.names(), 3, "the rename")
+        assert "ready" not in frozen_engine.poses.names()
         assert "parked" in pose_file.read_text() and "ready" not in pose_file.read_text()
 
         pose_list.highlighted = list(frozen_engine.poses.names()).index("parked")
         await pilot.press("f8")
         await wait_until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 3, "the delete question")
         await pilot.press("y")
-        await pilot.pause(0.2)
-        assert "parked" not in frozen_engine.poses.names()
+        await wait_until(pilot, lambda: "parked" not in frozen_engine.poses.names(), 3, "the delete")
         assert "parked" not in pose_file.read_text()
         assert "deleted parked" in str(app.screen.query_one("#pose-message").render())
