@@ -1,12 +1,12 @@
-"""Shared pytest configuration. Fixtures live in ``tests/fixtures/`` modules, one per layer."""
+"""Shared pytest configuration. Fixtures live in ``tests/fixtures/`` modules, one per layer.
+
+Each is listed plainly: a fixture module that moved or broke must fail the run, not quietly take its
+fixtures (and every test that uses them) with it.
+"""
 
 pytest_plugins = [
-    name
-    for name in (
-        "tests.fixtures.sim_arm",
-        "tests.fixtures.audio",
-        "tests.fixtures.app",
-        "tests.fixtures.engine",
-    )
-    if __import__("importlib.util").util.find_spec(name) is not None
+    "tests.fixtures.sim_arm",
+    "tests.fixtures.audio",
+    "tests.fixtures.app",
+    "tests.fixtures.engine",
 ]

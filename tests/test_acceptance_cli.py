@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import REPO, in_ci, require_tool
+from tests.helpers import REPO, in_ci, require_tool, wait_until
 
 JOINTS = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
@@ -531,7 +531,8 @@ def test_listen_recognizes_most_clean_spoken_commands(listened, clips):
 
 
 #: Clips known to be misheard the same way by both decoders, so agreement cannot catch them. Each is checked by
-#: its own non-strict xfail below so the rest stay strict; the day one is fixed, drop it from this set.
+#: its own xfail below so the rest stay exact; the xfail is strict (pyproject's xfail_strict): the day one is
+#: fixed, its test fails as XPASS, and then it leaves this set and loses its mark.
 KNOWN_MISHEARD = {"shoulder": "espeak's 'fifteen' is heard as 'fifty two' by the grammar AND the n-gram decoder"}
 
 
@@ -549,7 +550,7 @@ def test_listen_never_turns_clean_speech_into_a_wrong_command(listened, clips):
     assert not wrong, f"said -> heard, intent: {wrong}"
 
 
-@pytest.mark.xfail(strict=False, reason=KNOWN_MISHEARD["shoulder"] + " (open: amounts in steps of five would "
+@pytest.mark.xfail(reason=KNOWN_MISHEARD["shoulder"] + " (open: amounts in steps of five would "
                                         "take 'fifty two' out of the grammar)")
 def test_listen_does_not_hear_fifteen_degrees_as_fifty_two(listened, clips):
     assert not wrong_commands(listened, clips, "shoulder")
@@ -627,8 +628,7 @@ def test_sim_prints_a_pty_a_serial_client_can_drive_and_stops_on_sigint(home, ar
         with serial.Serial(path, 115200, timeout=2) as port:
             port.write(b"VER\r")
             assert re.fullmatch(rb"ARMFW \d+\.\d+\.\d+\r", port.read_until(b"\r")), "VER answers its version"
-            port.write(b"#0P1230 #1P3000 #2P100\r")
-            time.sleep(0.1)
+            port.write(b"#0P1230 #1P3000 #2P100\r")  # no T: applied at once, and bytes are handled in order
             port.write(b"QP0 QP1 QP2 Q\r")
             assert list(port.read(4)) == [123, 250, 50, ord(".")], "exact pulse, clamped to 500-2500, idle"
             port.write(b"#3P2000T1000 Q\r")
@@ -750,7 +750,13 @@ def test_headless_frames_are_exactly_what_the_arm_received(home, tmp_path, armsi
         assert proc.returncode == 0, proc.stderr
         assert_event_contract(events)
         last = of_type(events, "frame")[-1]["pulses_us"]
-        time.sleep(0.3)
+        wanted = "pulses=" + ",".join(str(last[name]) for name in JOINTS)
+
+        def logged() -> list[str]:
+            lines = [line for line in (tmp_path / "sim.log").read_text().splitlines() if line.startswith("frame=")]
+            return lines if lines and lines[-1].endswith(wanted) else []
+
+        wait_until(logged, 10, "the firmware's log reached the last frame's pulses")
     finally:
         sim.send_signal(signal.SIGINT)
         sim.wait(10)

@@ -208,7 +208,7 @@ def test_watchdog_holds_and_reports_trip(port):
     time.sleep(0.1)  # well inside the timeout
     s = status(port, 5)
     assert s["pulses"] == [2300] * 6 and not s["flags"] & 0x08  # the old move did not resume
-    time.sleep(0.6)
+    time.sleep(0.6)  # silent again, past the timeout
     assert status(port, 6)["flags"] & 0x08  # tripped again with no traffic
 
 

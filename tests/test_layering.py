@@ -1,6 +1,9 @@
 """The layering rules of docs/ARCHITECTURE.md, enforced: the pure core stays pure, the engine never imports
 the TUI. Each check imports modules in a fresh interpreter and inspects ``sys.modules``, so an indirect import
-(a helper that pulls in pyserial) is caught too."""
+(a helper that pulls in pyserial) is caught too.
+
+Every module named here must exist: one that moved fails its test (update the list), it never drops out of
+the check unseen."""
 
 from __future__ import annotations
 
@@ -41,24 +44,22 @@ def imported_by(modules: list[str]) -> set[str]:
     return {name.split(".")[0] for name in json.loads(out)}
 
 
-def existing(modules: list[str]) -> list[str]:
-    return [m for m in modules if importlib.util.find_spec(m) is not None]
+def exists(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:  # a parent package is missing too
+        return False
 
 
-def test_the_arm_foundation_exists():
-    # The rest of the list grows as layers land; these must always be there.
-    assert {"console.arm.kinematics", "console.arm.servo", "console.config"} <= set(existing(PURE_CORE))
-
-
-@pytest.mark.parametrize("module", existing(PURE_CORE))
+@pytest.mark.parametrize("module", PURE_CORE)
 def test_pure_core_module_imports_no_adapter_library(module):
+    assert exists(module), f"{module} is in the pure core's list but does not exist: did it move?"
     leaked = imported_by([module]) & set(FORBIDDEN_IN_CORE)
     assert not leaked, f"{module} pulls in {sorted(leaked)}"
 
 
 def test_engine_does_not_import_the_tui():
-    if importlib.util.find_spec("console.engine") is None:
-        pytest.skip("the engine has not been written yet")
+    assert exists("console.engine"), "console.engine does not exist: did it move?"
     out = subprocess.run(
         [sys.executable, "-c", "import console.engine, sys, json; print(json.dumps(sorted(sys.modules)))"],
         capture_output=True, text=True, check=True,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from console.voice.speech_out import Speaker, short
-from tests.helpers import require_tool
+from tests.helpers import require_tool, wait_until
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -65,9 +65,7 @@ def test_a_newer_reply_replaces_the_waiting_one(tmp_path):
     speaker = Speaker(enabled="on", command=command, tail_s=0.0)
     try:
         speaker.say("one")
-        deadline = time.monotonic() + 5
-        while not speaker.spoken and time.monotonic() < deadline:  # "one" is playing
-            time.sleep(0.005)
+        wait_until(lambda: speaker.spoken, 5, '"one" is playing', interval=0.005)
         speaker.say("two")
         speaker.say("three")  # replaces "two", which never played
         assert speaker.wait_quiet(10)
@@ -77,14 +75,13 @@ def test_a_newer_reply_replaces_the_waiting_one(tmp_path):
         speaker.close()
 
 
+@pytest.mark.timing  # inside the 0.3 s tail, in wall-clock time
 def test_tail_keeps_listening_paused_a_little_after_the_reply(tmp_path):
     speaker = Speaker(enabled="on", command=["true"], tail_s=0.3)
     try:
         speaker.say("done")
-        deadline = time.monotonic() + 5
-        while not speaker.spoken and time.monotonic() < deadline:
-            time.sleep(0.005)
-        time.sleep(0.1)  # `true` has long finished; the tail is still running
+        wait_until(lambda: speaker.spoken, 5, "the reply was handed to the synthesizer", interval=0.005)
+        time.sleep(0.1)  # `true` has long finished (no event says so); the tail is still running
         assert speaker.is_speaking
         assert speaker.wait_quiet(5)
     finally:

@@ -12,10 +12,9 @@ import os
 import pty
 import subprocess
 import sys
-import time
 
 from console.tui.hangup import HangupGuard
-from tests.helpers import REPO, require_tool
+from tests.helpers import REPO, require_tool, wait_until, wait_until_async
 
 
 async def test_a_closed_terminal_stops_the_engine_before_the_ui_exits():
@@ -28,13 +27,12 @@ async def test_a_closed_terminal_stops_the_engine_before_the_ui_exits():
     guard = HangupGuard(safe_stop, lambda: calls.append("exit"), tty_fd=slave)
     guard.install()
     try:
+        # A stretch in which nothing may happen: the guard checks the terminal every POLL_S (0.5 s), and no
+        # event marks a check that found it alive.
         await asyncio.sleep(0.7)
         assert calls == [], "a live terminal is left alone"
         os.close(master)
-        for _ in range(60):
-            if "exit" in calls:
-                break
-            await asyncio.sleep(0.05)
+        await wait_until_async(lambda: "exit" in calls, 5, "the guard stopped the engine and exited the UI")
         assert calls == ["stop", "exit"] and guard.reason == "terminal gone"
     finally:
         guard.close()
@@ -70,20 +68,21 @@ def test_console_behind_a_leader_that_swallows_sighup_still_stops_the_arm(tmp_pa
     try:
         leader_pid = int(subprocess.run(["tmux", "-L", socket, "list-panes", "-F", "#{pane_pid}"],
                                         capture_output=True, text=True, check=True).stdout.split()[0])
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and sim_pid is None:
-            time.sleep(0.3)
-            consoles = _children(leader_pid)
-            if consoles:
-                console_pid = consoles[0]
-                sims = [p for p in _children(console_pid) if "armsim" in open(f"/proc/{p}/cmdline").read()]
-                sim_pid = sims[0] if sims else None
-        assert sim_pid is not None, "the console never started its simulated arm"
-        time.sleep(1.0)
+        def console_and_sim() -> tuple[int, int] | None:
+            for console in _children(leader_pid)[:1]:
+                sims = [p for p in _children(console) if "armsim" in open(f"/proc/{p}/cmdline").read()]
+                return (console, sims[0]) if sims else None
+            return None
+
+        console_pid, sim_pid = wait_until(console_and_sim, 60, "the console started its simulated arm", 0.3)
+        wait_until(lambda: "simulated arm" in subprocess.run(["tmux", "-L", socket, "capture-pane", "-p"],
+                                                             capture_output=True, text=True).stdout,
+                   60, "the console's screen showed the simulated arm up", 0.3)
         subprocess.run(["tmux", "-L", socket, "kill-server"], check=False)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and (_alive(console_pid) or _alive(sim_pid)):
-            time.sleep(0.2)
+        wait_until(lambda: not (_alive(console_pid) or _alive(sim_pid)), 10,
+                   lambda: f"the console (alive: {_alive(console_pid)}) and its simulated arm (alive: "
+                           f"{_alive(sim_pid)}) ended: an arm outliving the console means the engine never stopped",
+                   0.2)
         assert not _alive(sim_pid), "the simulated arm outlived the console: the engine never stopped"
         assert not _alive(console_pid), "the console kept running with no terminal"
     finally:

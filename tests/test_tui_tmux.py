@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from tests.fixtures.sim_arm import build_armsim
-from tests.helpers import REPO, require_tool
+from tests.helpers import REPO, require_tool, wait_until
 
 pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]
 
@@ -57,14 +57,13 @@ class Tmux:
         return int(self.run("display-message", "-p", "-t", self.session, "#{pane_pid}").strip())
 
     def wait_for(self, pattern: str, timeout: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout
-        screen = ""
-        while time.monotonic() < deadline:
-            screen = self.screen()
-            if re.search(pattern, screen):
-                return screen
-            time.sleep(0.2)
-        pytest.fail(f"{pattern!r} did not appear within {timeout} s; the screen was:\n{screen}")
+        last = [""]
+
+        def shown() -> str | None:
+            last[0] = self.screen()
+            return last[0] if re.search(pattern, last[0]) else None
+
+        return wait_until(shown, timeout, lambda: f"{pattern!r} appeared; the screen was:\n{last[0]}", 0.2)
 
     def settle(self, quiet_s: float = 3.0, timeout: float = 60.0) -> str:
         """Wait until the screen has not changed for quiet_s (ignoring the RTT sparkline and counters)."""
@@ -165,7 +164,5 @@ def test_the_console_in_tmux_shows_live_values_and_stops_the_arm_when_the_termin
     family = [console, *descendants(console)]
     assert len(family) >= 2, "expected the console and its armsim"
     os.kill(console, signal.SIGHUP)
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and any(alive(pid) for pid in family):
-        time.sleep(0.1)
-    assert not [pid for pid in family if alive(pid)], "a process outlived the terminal"
+    wait_until(lambda: not any(alive(pid) for pid in family), 15,
+               lambda: f"every process ended with the terminal; alive: {[pid for pid in family if alive(pid)]}", 0.1)

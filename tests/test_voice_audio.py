@@ -152,7 +152,6 @@ asyncio.run(main())
 
 
 async def test_a_missing_device_is_audio_unavailable_with_advice():
-    pytest.importorskip("sounddevice")
     with pytest.raises(audio.AudioUnavailable, match="no input device"):
         async for _ in audio.MicrophoneSource(device="no such microphone 4711"):
             pass

@@ -9,12 +9,12 @@ under the clip). The recognizer adapters have their own, larger tests.
 from __future__ import annotations
 
 import numpy as np
+import pocketsphinx
 import pytest
 
 from console.voice import intents
 from console.voice.grammar import default_grammar
 from tests.fixtures.audio import read_clip
-from tests.helpers import missing
 
 SENTENCES = [
     ("turn the base left thirty five degrees", "jog", {"joint": "base", "direction": "left", "degrees": 35}),
@@ -30,10 +30,6 @@ SENTENCES = [
 
 @pytest.fixture(scope="module")
 def grammar_decoder():
-    try:
-        import pocketsphinx
-    except ImportError:
-        missing("the pocketsphinx package")
     pocketsphinx.set_loglevel("ERROR")
     decoder = pocketsphinx.Decoder(lm=None, bestpath=False)
     decoder.add_jsgf_string("commands", default_grammar().to_jsgf())

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import REPO, missing, require_tool
+from tests.helpers import REPO, missing, require_tool, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -46,11 +46,7 @@ def pulse(tmp_path_factory):
          f"--load=module-native-protocol-unix socket={socket} auth-anonymous=1"],
         env=env, check=True, capture_output=True, timeout=20)
     pid_file = runtime / "pulse" / "pid"
-    deadline = time.monotonic() + 10
-    while not (socket.exists() and pid_file.exists()):
-        if time.monotonic() > deadline:
-            pytest.fail("PulseAudio did not start")
-        time.sleep(0.05)
+    wait_until(lambda: socket.exists() and pid_file.exists(), 10, "PulseAudio started")
     pid = int(pid_file.read_text().split()[0])
     subprocess.run(["pactl", "set-default-source", "virtual_mic.monitor"], env=env, capture_output=True)
     yield env
@@ -113,13 +109,11 @@ def stop(process: subprocess.Popen) -> str:
 
 def wait_until_capturing(env, timeout: float = 15.0) -> None:
     """The listener has opened the stream when PulseAudio shows a recording client."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    def recording() -> bool:
         out = subprocess.run(["pactl", "list", "short", "source-outputs"], env=env, capture_output=True, text=True)
-        if out.stdout.strip():
-            return
-        time.sleep(0.1)
-    pytest.fail("the listener never opened the microphone")
+        return bool(out.stdout.strip())
+
+    wait_until(recording, timeout, "the listener opened the microphone", interval=0.1)
 
 
 def test_a_spoken_command_into_the_virtual_microphone_comes_out_as_its_intent(pulse, clips):
@@ -195,10 +189,7 @@ def test_a_device_that_goes_away_mid_stream_is_a_clear_error(pulse, tmp_path_fac
                     f"--load=module-native-protocol-unix socket={socket} auth-anonymous=1"],
                    env=env, check=True, capture_output=True, timeout=20)
     pid_file = runtime / "pulse" / "pid"
-    for _ in range(200):
-        if pid_file.exists() and socket.exists():
-            break
-        time.sleep(0.05)
+    wait_until(lambda: pid_file.exists() and socket.exists(), 10, "the doomed PulseAudio started")
     pid = int(pid_file.read_text().split()[0])
     proc = subprocess.Popen([sys.executable, "-c", CAPTURE.format(rate=None)], env=env, cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
