@@ -36,13 +36,13 @@ sys.path.insert(0, str(REPO))
 
 from benchmarks.engine_benchmark import (  # noqa: E402
     measure_cpu,
-    percentile,
     planned_phase,
     report_jitter,
     report_planned,
     room_noise_wav,
     stream_phase,
 )
+from benchmarks.stats import percentile  # noqa: E402
 from console.config import Config  # noqa: E402
 from console.engine import Engine  # noqa: E402
 from console.tui.app import ArmConsoleApp  # noqa: E402

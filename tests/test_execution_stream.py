@@ -19,6 +19,7 @@ from console.arm.model import ArmModel
 from console.arm.plan import Plan, PlanStep
 from console.execution import Executor, Progress, UnsafePlan
 from console.link.streamer import start_stream
+from tests.helpers import wait_until_async
 
 MODEL = ArmModel.lynx6()
 HOME = np.array(MODEL.home)
@@ -80,7 +81,7 @@ async def test_wire_pulses_respect_the_limits_within_the_rounding_tolerance():
     link = RecordingLink()
     ex = Executor(link, MODEL, segment_s=0.02)
     ex_task = asyncio.create_task(ex.run(plan))
-    await asyncio.sleep(3.0)  # three seconds of the dance are plenty; stop the rest
+    await wait_until_async(lambda: len(link.sent) >= 150, 30, "3 s of the dance sent")  # plenty; stop the rest
     ex.stop()
     assert await ex_task is False
     pulses = sent_pulses(link)
@@ -110,12 +111,13 @@ async def test_stop_halts_within_one_frame_and_sends_nothing_after():
     np.testing.assert_array_equal(servo.joints_to_pulses(MODEL, ex.last_joints), link.sent[-1][1])
 
 
+@pytest.mark.timing  # the stop ends the run well within 0.5 s
 async def test_stop_wakes_a_sleeping_run_at_once():
     plan = Plan([PlanStep("wait", motion.hold(HOME, 5.0))], "hold still")
     link = RecordingLink()
     ex = Executor(link, MODEL)
     task = asyncio.create_task(ex.run(plan))
-    await asyncio.sleep(0.1)
+    await wait_until_async(lambda: link.sent, 5, "the run started (its first frame sent)")
     with pytest.raises(RuntimeError, match="already running"):
         await ex.run(plan)  # one plan at a time
     t0 = time.monotonic()
