@@ -49,7 +49,7 @@ fuzz: $(HOSTBUILD)/fuzz_parser
 		-artifact_prefix=$(HOSTBUILD)/ $(HOSTBUILD)/fuzz_corpus host/fuzz_seeds \
 		> $(HOSTBUILD)/fuzz.log 2>&1; then \
 		echo "fuzz: $$(sed -n 's/^stat::number_of_executed_units: *//p' $(HOSTBUILD)/fuzz.log) inputs," \
-		     "no crash, no sanitizer report, every pulse within its limits"; \
+		     "no crash, no sanitizer report, every pulse within its limits and slew limits"; \
 	else tail -40 $(HOSTBUILD)/fuzz.log; echo "fuzz: FAILED (reproducer in $(HOSTBUILD)/)"; exit 1; fi
 
 host-clean:

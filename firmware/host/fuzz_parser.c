@@ -7,9 +7,10 @@
  *         into binary frames with a correct CRC (random bytes almost never pass
  *         a CRC, so this is how the fuzzer reaches the message handlers),
  *         optionally followed by raw bytes taken from the record.
- * After every byte and tick the invariant is checked: no output ever leaves
- * its channel's limits (0 = off is allowed). A violation aborts, so libFuzzer
- * reports it like a crash. The core needs no reset between inputs to be
+ * After every byte and tick the invariants are checked: no output ever leaves
+ * its channel's limits (0 = off is allowed), and no output that stays on
+ * changes by more than its channel's slew limit (when one is set) from one
+ * check to the next. A violation aborts, so libFuzzer reports it like a crash. The core needs no reset between inputs to be
  * correct, but core_init() makes every input reproducible on its own.
  */
 #include <stdint.h>
@@ -28,15 +29,24 @@ void hal_tx_byte(uint8_t b)
     tx_count++;
 }
 
+static uint16_t last_out[CORE_NUM_CHANNELS];
+
 static void check_limits(void)
 {
     uint8_t ch;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         uint16_t pw = core_pulse_us(ch);
+        uint16_t was = last_out[ch];
+        uint16_t slew = limits_slew(ch);
         if (pw != 0 && (pw < limits_min(ch) || pw > limits_max(ch))) {
             fprintf(stderr, "channel %u output %u us is outside %u..%u\n", ch, pw, limits_min(ch), limits_max(ch));
             abort();
         }
+        if (pw != 0 && was != 0 && slew != 0 && (pw > was ? pw - was : was - pw) > slew) {
+            fprintf(stderr, "channel %u output %u -> %u us exceeds its slew limit %u\n", ch, was, pw, slew);
+            abort();
+        }
+        last_out[ch] = pw;
     }
     if (core_pulse_us(CORE_NUM_CHANNELS) != 0)
         abort();
@@ -81,6 +91,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         return 0;
     mode = data[0];
     core_init();
+    check_limits(); /* all off: the slew check starts afresh */
     if ((mode & 1) == 0) {
         unsigned every = ((unsigned)(mode >> 1) & 15u) + 1u;
         for (; i < size; i++) {
@@ -92,7 +103,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         while (i + 4 <= size) {
             uint8_t len = (uint8_t)(data[i] % 49u);
             uint8_t seq = data[i + 1];
-            uint8_t type = (uint8_t)(data[i + 2] % 8u);
+            uint8_t type = (uint8_t)(data[i + 2] % 8u); /* 0 (unknown) and every host type 1..7 */
             uint8_t nticks = data[i + 3];
             uint8_t t;
             i += 4;

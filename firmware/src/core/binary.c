@@ -1,10 +1,21 @@
 /*
- * binary.c - what each binary message does, duplicates, ACK/NAK/STATUS.
+ * binary.c - what each binary message does, the sequence rule, ACK/NAK/STATUS.
  *
- * Duplicate rule: a frame with the same SEQ and TYPE as the last accepted one
- * is a host retry after a lost ACK: it is answered again but not applied
- * again. STOP and LIMP are the exception: they are idempotent and safety
- * wins, so they are applied every time.
+ * Sequence rule (PROTOCOL.md, "Sequence rule"). The reference is the SEQ of
+ * the newest motion frame applied. A SET_TARGETS is applied only when it is
+ * newer: (uint8_t)(seq - reference) is 1..127. 0 is a retry of that very
+ * frame after a lost ACK: ACKed again, not applied again. 128..255 is an
+ * older frame arriving late (a host retry written after a newer frame):
+ * NAK STALE, not applied, because an older target must never replace a newer
+ * one. STOP and LIMP are always applied (safety wins) and move the reference
+ * forward when they are newer, never back. Every other frame carries the
+ * reference along: one more than SEQ_CARRY ahead of it moves it to
+ * seq - SEQ_CARRY, so no run of heartbeats and status requests between two
+ * motion frames can make the next one look older than the reference.
+ * The reference is forgotten at boot, on WATCHDOG_CFG (a host sends one at
+ * every connect) and by a watchdog trip: the next motion frame is then
+ * applied whatever its SEQ and becomes the reference, so a new host session
+ * whose SEQ count restarted is not refused.
  */
 #include "binary.h"
 #include "frame.h"
@@ -15,15 +26,35 @@
 #include "config.h"
 #include "core.h"
 
-static uint8_t last_seq;
-static uint8_t last_type;
-static uint8_t have_last;
+static uint8_t ref_seq;
+static uint8_t ref_set;
 
 void binary_init(void)
 {
-    have_last = 0;
-    last_seq = 0;
-    last_type = 0;
+    ref_set = 0;
+    ref_seq = 0;
+}
+
+/* How far seq is ahead of the reference, modulo 256. */
+static uint8_t seq_ahead(uint8_t seq) { return (uint8_t)(seq - ref_seq); }
+
+static uint8_t motion_is_newer(uint8_t seq)
+{
+    uint8_t d = seq_ahead(seq);
+    return !ref_set || (d != 0 && d <= SEQ_NEWER_MAX);
+}
+
+static void take_reference(uint8_t seq)
+{
+    ref_seq = seq;
+    ref_set = 1;
+}
+
+static void carry_reference(uint8_t seq)
+{
+    uint8_t d = seq_ahead(seq);
+    if (ref_set && d > SEQ_CARRY && d <= SEQ_NEWER_MAX)
+        ref_seq = (uint8_t)(seq - SEQ_CARRY);
 }
 
 static uint16_t get_u16(uint8_t *p, uint8_t at)
@@ -31,7 +62,8 @@ static uint16_t get_u16(uint8_t *p, uint8_t at)
     return (uint16_t)(p[at] | ((uint16_t)p[at + 1u] << 8));
 }
 
-/* SET_TARGETS: 6 x u16 pulse (0 = limp), u16 move_ms; all channels together. */
+/* SET_TARGETS: 6 x u16 pulse (0 = limp), u16 move_ms; all channels
+ * together, stretched to the slowest channel's slew limit. */
 static void set_targets(uint8_t *p)
 {
     uint8_t ch;
@@ -39,11 +71,25 @@ static void set_targets(uint8_t *p)
     uint16_t n = motion_ms_to_frames(get_u16(p, 12));
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         pw = get_u16(p, (uint8_t)(ch * 2u));
+        if (pw != 0)
+            n = motion_slew_frames(ch, limits_clamp(ch, pw), n);
+    }
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        pw = get_u16(p, (uint8_t)(ch * 2u));
         if (pw == 0)
             motion_limp(ch);
         else
             motion_start(ch, limits_clamp(ch, pw), n);
     }
+}
+
+/* SLEW_CFG: 6 x u16 us per frame (0 = no limit); moves in progress obey it at once. */
+static void set_slew(uint8_t *p)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        limits_set_slew(ch, get_u16(p, (uint8_t)(ch * 2u)));
+    motion_retime();
 }
 
 static void send_status(uint8_t seq)
@@ -76,6 +122,7 @@ static void send_status(uint8_t seq)
     frame_send_byte(FW_VERSION_MAJOR);
     frame_send_byte(FW_VERSION_MINOR);
     frame_send_byte(FW_VERSION_PATCH);
+    frame_send_u16(ref_set ? (uint16_t)ref_seq : STATUS_NO_SEQ_REF);
     frame_send_end();
 }
 
@@ -92,37 +139,52 @@ static uint8_t expected_len(uint8_t type)
         return 0;
     case MSG_WATCHDOG_CFG:
         return 2;
+    case MSG_SLEW_CFG:
+        return 12;
     default:
         return 0xFF;
     }
 }
 
-static void apply(uint8_t type, uint8_t *p)
+/* Applies a well-formed frame; returns 0 when it was refused as stale. */
+static uint8_t apply(uint8_t seq, uint8_t type, uint8_t *p)
 {
     uint8_t ch;
     switch (type) {
     case MSG_SET_TARGETS:
-        set_targets(p);
-        break;
+        if (motion_is_newer(seq)) {
+            set_targets(p);
+            take_reference(seq);
+        } else if (seq_ahead(seq) != 0)
+            return 0;
+        break; /* seq == reference: a retry, answered again only */
     case MSG_STOP:
-        motion_hold_all();
-        break;
     case MSG_LIMP:
-        for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
-            motion_limp(ch);
+        if (type == MSG_STOP)
+            motion_hold_all();
+        else
+            for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+                motion_limp(ch);
+        if (motion_is_newer(seq))
+            take_reference(seq);
         break;
     case MSG_WATCHDOG_CFG:
         watchdog_configure(get_u16(p, 0));
         break;
+    case MSG_SLEW_CFG:
+        set_slew(p);
+        carry_reference(seq);
+        break;
     default: /* STATUS_REQ, HEARTBEAT: nothing to change */
+        carry_reference(seq);
         break;
     }
+    return 1;
 }
 
 void binary_handle(uint8_t seq, uint8_t type, uint8_t *p, uint8_t len)
 {
     uint8_t want = expected_len(type);
-    uint8_t duplicate;
 
     if (want == 0xFF) {
         stats.other_errors++;
@@ -135,14 +197,13 @@ void binary_handle(uint8_t seq, uint8_t type, uint8_t *p, uint8_t len)
         return;
     }
     stats.frames_ok++;
+    /* a new host session, or one whose frames were lost: forget the reference */
+    if (type == MSG_WATCHDOG_CFG || watchdog_tripped())
+        ref_set = 0;
     watchdog_feed();
-    duplicate = have_last && seq == last_seq && type == last_type;
-    if (!duplicate || type == MSG_STOP || type == MSG_LIMP)
-        apply(type, p);
-    have_last = 1;
-    last_seq = seq;
-    last_type = type;
-    if (type == MSG_STATUS_REQ)
+    if (!apply(seq, type, p))
+        frame_send_nak(seq, NAK_STALE);
+    else if (type == MSG_STATUS_REQ)
         send_status(seq);
     else {
         frame_send_begin(seq, MSG_ACK, 0);

@@ -1,4 +1,4 @@
-/* binary.h - message types of the binary protocol and their handler. */
+/* binary.h - message types of the binary protocol, the sequence rule and their handler. */
 #ifndef CORE_BINARY_H
 #define CORE_BINARY_H
 
@@ -11,12 +11,14 @@
 #define MSG_STATUS_REQ 0x04u
 #define MSG_HEARTBEAT 0x05u
 #define MSG_WATCHDOG_CFG 0x06u
+#define MSG_SLEW_CFG 0x07u
 /* board -> host */
 #define MSG_ACK 0x80u
 #define MSG_NAK 0x81u
 #define MSG_STATUS 0x82u
 
-#define STATUS_LEN 40u
+#define STATUS_LEN 42u
+#define STATUS_NO_SEQ_REF 0xFFFFu /* STATUS seq_ref when there is no reference */
 
 /* STATUS flags */
 #define FLAG_MOVING 0x01u

@@ -6,7 +6,7 @@
 #define CORE_CONFIG_H
 
 #define FW_VERSION_MAJOR 1
-#define FW_VERSION_MINOR 0
+#define FW_VERSION_MINOR 1
 #define FW_VERSION_PATCH 0
 
 /* Frame period in milliseconds (CORE_FRAME_US / 1000). */
@@ -18,6 +18,14 @@
 
 /* Longest binary payload accepted. */
 #define FRAME_MAX_PAYLOAD 48u
+
+/* Sequence rule: a SET_TARGETS is newer than the reference when
+ * (uint8_t)(seq - reference) is 1..SEQ_NEWER_MAX. Other frames carry the
+ * reference along so that it never falls more than SEQ_CARRY behind the
+ * newest frame accepted: any number of heartbeats between two motion frames
+ * cannot make the next one look old (see PROTOCOL.md, "Sequence rule"). */
+#define SEQ_NEWER_MAX 127u
+#define SEQ_CARRY 64u
 
 /* SSC-32 queries remembered per line (Q, QP<n>, VER), answered at CR. */
 #define SSC_MAX_QUERIES 8u

@@ -8,6 +8,7 @@
  */
 #include "core.h"
 #include "motion.h"
+#include "limits.h"
 #include "frame.h"
 #include "binary.h"
 #include "ssc32.h"
@@ -17,6 +18,7 @@
 void core_init(void)
 {
     stats_init();
+    limits_init();
     motion_init();
     watchdog_init();
     frame_init();

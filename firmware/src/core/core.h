@@ -16,7 +16,8 @@
 #define CORE_FRAME_US 20000
 
 /* All channels at park (1500 us default), outputs off until the first valid
- * motion command. Also resets every parser, counter and the watchdog. */
+ * motion command. Also resets every parser, counter, the watchdog, the slew
+ * limits (0: none) and the binary sequence reference (none). */
 void core_init(void);
 
 /* Feed one received byte (main loop context, never from an ISR). */

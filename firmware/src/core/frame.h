@@ -15,6 +15,7 @@
 #define NAK_TYPE 3u
 #define NAK_PAYLOAD 4u
 #define NAK_TIMEOUT 5u
+#define NAK_STALE 6u /* a SET_TARGETS older than the newest applied one */
 
 void frame_init(void);
 uint8_t frame_busy(void);   /* 1 while a frame is partly received */

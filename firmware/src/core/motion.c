@@ -3,6 +3,14 @@
  *
  * Arrays, not a struct per channel: SDCC copes better with flat arrays and no
  * struct assignment is ever needed. RAM: about 80 bytes.
+ *
+ * Slew limit: a move never changes a channel's pulse by more than
+ * limits_slew(ch) us in one frame, whatever duration it was asked for: a move
+ * that would be faster is stretched to ceil(|delta| / limit) frames (a jump,
+ * 0 frames, becomes a ramp). motion_start() enforces it for every move, and
+ * the two command parsers first stretch a whole group to its slowest channel
+ * with motion_slew_frames(), so channels moved together still arrive together
+ * on the path the host planned, only later.
  */
 #include "motion.h"
 #include "limits.h"
@@ -33,11 +41,31 @@ void motion_init(void)
     started = 0;
 }
 
+static uint16_t distance(uint8_t ch, uint16_t to)
+{
+    return (to > pos[ch]) ? (uint16_t)(to - pos[ch]) : (uint16_t)(pos[ch] - to);
+}
+
+uint16_t motion_slew_frames(uint8_t ch, uint16_t to, uint16_t n)
+{
+    uint16_t limit = limits_slew(ch);
+    uint16_t delta;
+    uint16_t need;
+    if (limit == 0)
+        return n;
+    delta = distance(ch, to);
+    need = (uint16_t)(delta / limit);
+    if (delta % limit)
+        need++;
+    return need > n ? need : n;
+}
+
 void motion_start(uint8_t ch, uint16_t to, uint16_t n)
 {
     uint16_t delta;
     uint8_t bit = (uint8_t)(1u << ch);
 
+    n = motion_slew_frames(ch, to, n);
     on_mask |= bit;
     started = 1;
     target[ch] = to;
@@ -46,18 +74,24 @@ void motion_start(uint8_t ch, uint16_t to, uint16_t n)
         left[ch] = 0;
         return;
     }
-    if (to < pos[ch]) {
-        delta = (uint16_t)(pos[ch] - to);
+    delta = distance(ch, to);
+    if (to < pos[ch])
         down_mask |= bit;
-    } else {
-        delta = (uint16_t)(to - pos[ch]);
+    else
         down_mask &= (uint8_t)~bit;
-    }
     step[ch] = (uint16_t)(delta / n);
     rem[ch] = (uint16_t)(delta % n);
     acc[ch] = 0;
     frames[ch] = n;
     left[ch] = n;
+}
+
+void motion_retime(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        if (left[ch] != 0)
+            motion_start(ch, target[ch], left[ch]);
 }
 
 void motion_hold(uint8_t ch)

@@ -12,8 +12,15 @@
 
 void motion_init(void);
 /* Start moving ch from its current pulse to target (already clamped) over
- * frames ticks (0 = jump now). Turns the output on. */
+ * frames ticks (0 = jump now), or more when its slew limit needs more. Turns
+ * the output on. */
 void motion_start(uint8_t ch, uint16_t target, uint16_t frames);
+/* frames, or the frames ch's slew limit needs from where it is to target
+ * when that is more: a group takes the largest over its channels. */
+uint16_t motion_slew_frames(uint8_t ch, uint16_t target, uint16_t frames);
+/* Re-time the moves in progress after a slew limit changed: a move that is
+ * now too fast for its channel continues from where it is, stretched. */
+void motion_retime(void);
 void motion_hold(uint8_t ch);      /* stop where it is now, output unchanged */
 void motion_hold_all(void);
 void motion_limp(uint8_t ch);      /* output off, motion cancelled */

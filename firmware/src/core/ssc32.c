@@ -10,7 +10,7 @@
  * outside 7-bit text) the whole line is discarded at CR and counted, with no
  * reply, like the SSC-32. At CR a valid line runs in this order: STOPs, then
  * the group move (all its channels start and end together; the slowest of
- * T and each channel's S wins), then the replies to Q / QP / VER in the order
+ * T, each channel's S and each channel's slew limit wins), then the replies to Q / QP / VER in the order
  * they were typed.
  */
 #include "ssc32.h"
@@ -186,6 +186,7 @@ static void run_group(void)
     uint16_t ms = time_ms;
     uint16_t t;
     uint16_t n;
+    uint16_t slew_n = 0; /* frames the slowest channel's slew limit needs */
 
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         bit = (uint8_t)(1u << ch);
@@ -194,9 +195,12 @@ static void run_group(void)
             t = speed_ms(ch, pw[ch], speed[ch]);
             if (t > ms)
                 ms = t;
+            slew_n = motion_slew_frames(ch, pw[ch], slew_n);
         }
     }
     n = motion_ms_to_frames(ms);
+    if (slew_n > n)
+        n = slew_n;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         bit = (uint8_t)(1u << ch);
         if (!(move_mask & bit))
