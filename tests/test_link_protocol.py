@@ -21,6 +21,7 @@ messages = st.one_of(
     st.just(p.StatusRequest()),
     st.just(p.Heartbeat()),
     st.builds(p.WatchdogConfig, u16),
+    st.builds(p.SlewConfig, six),
     st.just(p.Ack()),
     st.builds(p.Nak, byte),
     st.builds(
@@ -35,6 +36,7 @@ messages = st.one_of(
         ascii_errors=u16,
         frame_count=u16,
         version=st.tuples(byte, byte, byte),
+        seq_ref=st.one_of(st.none(), byte),
     ),
 )
 frames = st.builds(p.Frame, st.integers(0, 255), messages)
@@ -73,6 +75,57 @@ def test_status_payload_fits_the_length_limit():
     assert status.limp and status.version_text == "1.2.3"
 
 
+def test_slew_config_layout_and_round_trip():
+    message = p.SlewConfig((20, 0, 30, 65535, 1, 2))
+    wire = p.encode(message, seq=9)
+    assert wire[:4] == bytes([0xA5, 12, 9, 0x07])
+    assert wire[4:16] == b"".join(v.to_bytes(2, "little") for v in (20, 0, 30, 65535, 1, 2))
+    assert p.FrameDecoder().feed(wire) == [p.Frame(9, message)]
+    assert p.MsgType.SLEW_CFG not in p.MOTION_TYPES  # a setting: it moves nothing by itself
+
+
+def test_status_carries_the_sequence_reference_and_reads_firmware_1_0():
+    status = p.Status((1500,) * 6, (1500,) * 6, 0x02, 500, 1, 2, 3, 4, 5, (1, 1, 0), seq_ref=200)
+    payload = status.payload()
+    assert len(payload) == p.STATUS_PAYLOAD_SIZE == 42
+    assert payload[40:] == (200).to_bytes(2, "little")
+    assert p.Status.from_payload(payload) == status and status.to_json()["seq_ref"] == 200
+    none = p.Status.from_payload(payload[:40] + p.NO_SEQ_REF.to_bytes(2, "little"))
+    assert none.seq_ref is None and none.payload() == payload[:40] + b"\xff\xff"
+    # firmware 1.0.0 sent 40 bytes: same fields, no reference
+    assert p.Status.from_payload(payload[:40]).seq_ref is None
+
+
+def test_stale_is_a_nak_reason():
+    assert p.Nak(6).reason_name == "stale" and p.NakReason.STALE == 6
+
+
+def test_slew_us_per_frame_from_calibration_and_speed_limits():
+    # 10 us/deg at 120 deg/s is 24 us per 20 ms frame; 25 % margin: 30 (not 31 from float rounding)
+    assert p.slew_us_per_frame([10.0] * 6, [120.0] * 6) == (30,) * 6
+    got = p.slew_us_per_frame([10, -10, 8.3, 10, 10, 10], [120, 120, 90, None, float("inf"), 0.01])
+    assert got == (30, 30, 19, 0, 0, 1)  # direction does not matter; no limit is 0; never below 1 us
+    assert p.slew_us_per_frame([10] * 6, [120] * 6, margin=1.0) == (24,) * 6
+    assert p.slew_us_per_frame([10] * 6, [120] * 6, frame_s=0.04) == (60,) * 6
+    assert p.slew_us_per_frame([50] * 6, [1e6] * 6) == (65535,) * 6
+    assert p.SlewConfig(p.slew_us_per_frame([10] * 6, [120] * 6)).us_per_frame == (30,) * 6
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ([10] * 5, [120] * 6),
+        ([10] * 6, [120] * 5),
+        ([10] * 6, [120, 120, 120, 120, 120, -1]),
+        ([10] * 6, [120, 120, 120, 120, 120, float("nan")]),
+        ([10, 10, 10, 10, 10, 0], [120] * 6),
+    ],
+)
+def test_slew_us_per_frame_refuses_nonsense(args):
+    with pytest.raises(ValueError):
+        p.slew_us_per_frame(*args)
+
+
 @pytest.mark.parametrize(
     "build",
     [
@@ -81,6 +134,9 @@ def test_status_payload_fits_the_length_limit():
         lambda: p.SetTargets((1500, 1500, 1500, 1500, 1500, -1), 0),
         lambda: p.WatchdogConfig(-5),
         lambda: p.Nak(300),
+        lambda: p.SlewConfig((20,) * 5),
+        lambda: p.SlewConfig((20, 20, 20, 20, 20, 70000)),
+        lambda: p.Status((1500,) * 6, (1500,) * 6, 0, 0, 0, 0, 0, 0, 0, (1, 1, 0), seq_ref=256),
     ],
 )
 def test_messages_refuse_values_the_wire_cannot_carry(build):

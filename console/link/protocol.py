@@ -12,7 +12,9 @@ length byte cannot swallow the good frames that follow.
 
 from __future__ import annotations
 
+import math
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import ClassVar, Union
@@ -34,6 +36,7 @@ class MsgType(IntEnum):
     STATUS_REQ = 0x04
     HEARTBEAT = 0x05
     WATCHDOG_CFG = 0x06
+    SLEW_CFG = 0x07
     ACK = 0x80
     NAK = 0x81
     STATUS = 0x82
@@ -47,6 +50,7 @@ class NakReason(IntEnum):
     TYPE = 3
     PAYLOAD = 4
     TIMEOUT = 5
+    STALE = 6  # a SET_TARGETS older than the newest one applied: not applied (the sequence rule)
 
 
 class StatusFlag(IntEnum):
@@ -168,6 +172,60 @@ class WatchdogConfig:
 
 
 @dataclass(frozen=True)
+class SlewConfig:
+    """The most each channel's pulse may change per 20 ms servo frame (us per frame, 0 = no limit).
+
+    The firmware stretches any move that would be faster, whatever ``move_ms`` said, so no backlog of frames
+    can move a servo faster than this. It keeps the values in RAM until the next SLEW_CFG or a reset (0 at
+    boot): send it at every connect, with values from ``slew_us_per_frame``.
+    """
+
+    us_per_frame: tuple[int, ...]
+    TYPE: ClassVar[MsgType] = MsgType.SLEW_CFG
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "us_per_frame", _pulses(self.us_per_frame, "us_per_frame"))
+
+    def payload(self) -> bytes:
+        return struct.pack("<6H", *self.us_per_frame)
+
+    @classmethod
+    def from_payload(cls, payload: bytes) -> SlewConfig:
+        return cls(_unpack("<6H", payload))
+
+
+def slew_us_per_frame(
+    us_per_deg: Sequence[float],
+    max_deg_s: Sequence[float | None],
+    frame_s: float = 0.02,
+    margin: float = 1.25,
+) -> tuple[int, ...]:
+    """The six SLEW_CFG values for per-channel calibrations (us/deg) and joint speed limits (deg/s).
+
+    Each value is ``ceil(|us_per_deg| * max_deg_s * frame_s * margin)`` us per frame, at least 1 and at most
+    65535. Give the configured joint limits, not the speed-scaled ones: this is the arm's ceiling, the
+    firmware's own line of defence, not the pace of one motion. The margin (25 % by default) keeps planned
+    motion, which is already within the limits, from ever being stretched by pulse rounding or a frame that
+    the host writes a little late; only a burst that would replay motion faster than the arm may move (a
+    stalled link flushing its backlog) is slowed. A limit of ``None`` or infinity gives 0: no limit.
+    """
+    if len(us_per_deg) != CHANNELS or len(max_deg_s) != CHANNELS:
+        raise ValueError(f"need {CHANNELS} calibrations and {CHANNELS} speed limits")
+    if not frame_s > 0 or not margin > 0:
+        raise ValueError(f"frame_s and margin must be positive, got {frame_s!r} and {margin!r}")
+    out = []
+    for ch, (scale, speed) in enumerate(zip(us_per_deg, max_deg_s)):
+        if speed is None or speed == math.inf:
+            out.append(0)
+            continue
+        if not (speed > 0 and math.isfinite(speed)) or not (abs(scale) > 0 and math.isfinite(scale)):
+            raise ValueError(f"channel {ch}: us/deg {scale!r} and deg/s {speed!r} must be finite and non-zero")
+        us = abs(scale) * speed * frame_s * margin
+        out.append(min(0xFFFF, max(1, math.ceil(us - 1e-9))))  # 1e-9: 30.000000000000004 is 30
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class Ack(_Empty):
     """The frame whose SEQ this frame carries was accepted (or was a duplicate of the last one)."""
 
@@ -201,7 +259,10 @@ class Nak:
         return cls(reason)
 
 
-_STATUS_FORMAT = "<6H6HBH5H3B"
+_STATUS_FORMAT = "<6H6HBH5H3BH"
+_STATUS_FORMAT_1_0 = "<6H6HBH5H3B"  # firmware 1.0 had no seq_ref: decoded with seq_ref None
+NO_SEQ_REF = 0xFFFF  # seq_ref on the wire when the board has no sequence reference
+STATUS_PAYLOAD_SIZE = struct.calcsize(_STATUS_FORMAT)
 
 
 @dataclass(frozen=True)
@@ -218,6 +279,9 @@ class Status:
     ascii_errors: int
     frame_count: int
     version: tuple[int, int, int]
+    # The board's sequence reference (the SEQ of the newest motion frame it applied, see PROTOCOL.md), or
+    # None when it has none (after boot, WATCHDOG_CFG or a watchdog trip) or is firmware 1.0.
+    seq_ref: int | None = None
     TYPE: ClassVar[MsgType] = MsgType.STATUS
 
     def __post_init__(self) -> None:
@@ -231,6 +295,8 @@ class Status:
         if len(version) != 3 or not all(isinstance(v, int) and 0 <= v <= 0xFF for v in version):
             raise ValueError(f"version must be three bytes, got {self.version!r}")
         object.__setattr__(self, "version", version)
+        if self.seq_ref is not None and not (isinstance(self.seq_ref, int) and 0 <= self.seq_ref <= 0xFF):
+            raise ValueError(f"seq_ref must be a SEQ 0..255 or None, got {self.seq_ref!r}")
 
     @property
     def moving(self) -> bool:
@@ -269,11 +335,15 @@ class Status:
             self.ascii_errors,
             self.frame_count,
             *self.version,
+            NO_SEQ_REF if self.seq_ref is None else self.seq_ref,
         )
 
     @classmethod
     def from_payload(cls, payload: bytes) -> Status:
-        v = _unpack(_STATUS_FORMAT, payload)
+        if len(payload) == struct.calcsize(_STATUS_FORMAT_1_0):
+            v = _unpack(_STATUS_FORMAT_1_0, payload) + (NO_SEQ_REF,)
+        else:
+            v = _unpack(_STATUS_FORMAT, payload)
         return cls(
             pulses=tuple(v[0:6]),
             targets=tuple(v[6:12]),
@@ -285,6 +355,7 @@ class Status:
             ascii_errors=v[17],
             frame_count=v[18],
             version=(v[19], v[20], v[21]),
+            seq_ref=None if v[22] == NO_SEQ_REF else v[22],
         )
 
     def to_json(self) -> dict:
@@ -303,14 +374,15 @@ class Status:
             "ascii_errors": self.ascii_errors,
             "frame_count": self.frame_count,
             "version": self.version_text,
+            "seq_ref": self.seq_ref,
         }
 
 
-Message = Union[SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, Ack, Nak, Status]
+Message = Union[SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, Ack, Nak, Status]
 
 MESSAGE_CLASSES: dict[int, type] = {
     cls.TYPE: cls
-    for cls in (SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, Ack, Nak, Status)
+    for cls in (SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, Ack, Nak, Status)
 }
 
 # Messages that change what the servos do. The transport orders and retries these specially.

@@ -20,8 +20,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from gpsimlib import (Scenario, frame, u16, parse_frames, CYCLES_PER_MS,  # noqa: E402
                       CYCLES_PER_US, FRAME_CYCLES)
 
-MSG_SET, MSG_STOP, MSG_LIMP, MSG_STATUS_REQ, MSG_HB, MSG_WD = 1, 2, 3, 4, 5, 6
+MSG_SET, MSG_STOP, MSG_LIMP, MSG_STATUS_REQ, MSG_HB, MSG_WD, MSG_SLEW = 1, 2, 3, 4, 5, 6, 7
 MSG_ACK, MSG_NAK, MSG_STATUS = 0x80, 0x81, 0x82
+NAK_STALE = 6
+STATUS_REPLY = 6 + 42           # bytes of a STATUS frame on the wire
 MS = CYCLES_PER_MS
 
 
@@ -84,7 +86,7 @@ def sc_pulses(ctx, C):
         s.wait_ms(100)                       # five frames on a quiet bus
         windows.append((ws, t0, s.now))
     t_st, _ = s.send(frame(7, MSG_STATUS_REQ))
-    s.after(20, 46)
+    s.after(20, STATUS_REPLY)
     r = s.run()
     all_starts = []
     for i, (ws, t0, t1) in enumerate(windows):
@@ -281,13 +283,13 @@ def sc_watchdog(ctx, C):
     s.after(700, 6)
     t_st = s.now
     s.send(frame(4, MSG_STATUS_REQ))
-    s.after(10, 46)
+    s.after(10, STATUS_REPLY)
     t_hb = s.now
     s.send(frame(5, MSG_HB))
     s.after(10, 6)
     t_st2 = s.now
     s.send(frame(6, MSG_STATUS_REQ))
-    s.after(20, 46)
+    s.after(20, STATUS_REPLY)
     r = s.run()
     rows = r.widths_per_frame(t_go, s.now)
     ch0 = [(c, row[0]) for c, row in rows]
@@ -346,7 +348,7 @@ def sc_burst(ctx, C):
     s.after(30, 4)
     t2 = s.now
     s.send(frame(200, MSG_STATUS_REQ))
-    s.after(20, 46)
+    s.after(20, STATUS_REPLY)
     r = s.run()
     fr, other = parse_frames(r.tx_between(t0, t1))
     seqs = [f[0] for f in fr if f[1] == MSG_ACK and f[3]]
@@ -370,7 +372,64 @@ def sc_burst(ctx, C):
             "max fill %d of 128 bytes, %d overflow writes" % (fill, len(ovf)))
 
 
-SCENARIOS = [sc_boot, sc_pulses, sc_ramp, sc_qp, sc_clamp, sc_garbage, sc_watchdog, sc_burst]
+def sc_seq_slew(ctx, C):
+    """The sequence rule refuses an older SET_TARGETS; the slew limit shapes a jump."""
+    limits = [20, 10, 0, 20, 20, 20]
+    start = [1200] * 6
+    goal = [2000, 1600, 2000, 2000, 2000, 2000]
+    s = ctx.scenario("seq_slew")
+    s.wait_ms(5)
+    s.send(frame(10, MSG_SET, u16(*[1000] * 6, 0)))
+    s.after(40, 6)
+    s.send(frame(12, MSG_SET, u16(*start, 0)))
+    s.after(10, 6)
+    t_old = s.now
+    s.send(frame(11, MSG_SET, u16(*[1800] * 6, 0)))      # older, arrives after the newer one
+    s.after(10, 7)
+    t_quiet = s.now
+    s.wait_ms(60)
+    t_slew = s.now
+    s.send(frame(13, MSG_SLEW, u16(*limits)))
+    s.after(10, 6)
+    _, t_jump = s.send(frame(14, MSG_SET, u16(*goal, 0)))  # a jump: move_ms 0
+    s.after(5, 6)                                         # ACKed about 2 ms after its last byte
+    t_ramp = s.now                                        # the bus is quiet from here on
+    s.wait_ms(900)
+    t_st = s.now
+    s.send(frame(15, MSG_STATUS_REQ))
+    s.after(20, STATUS_REPLY)
+    r = s.run()
+    fr, other = parse_frames(r.tx_between(t_old, t_quiet))
+    C.check("an older SET_TARGETS after a newer one gets NAK STALE",
+            [(f[0], f[1], f[2], f[3]) for f in fr] == [(11, MSG_NAK, bytes([NAK_STALE]), True)] and not other,
+            "%s %r" % (fr, other))
+    rows = r.widths_per_frame(t_quiet, t_slew)
+    C.check("... and is not applied: the newer targets stay on the pins",
+            len(rows) >= 2 and all(row == [float(w) for w in start] for _, row in rows),
+            "%d frames, distinct %s" % (len(rows), sorted(set(tuple(row) for _, row in rows))))
+    fr, _ = parse_frames(r.tx_between(t_slew, t_ramp))
+    C.check("SLEW_CFG and the jump are ACKed", [(f[0], f[1]) for f in fr] == [(13, MSG_ACK), (14, MSG_ACK)],
+            "%s (%.1f..%.1f ms)" % (fr, t_slew / MS, t_ramp / MS))
+    rows = r.widths_per_frame(t_ramp, t_st)
+    steps = {ch: [b[1][ch] - a[1][ch] for a, b in zip(rows, rows[1:])] for ch in range(6)}
+    worst = {ch: max(abs(x) for x in steps[ch]) if steps[ch] else None for ch in range(6)}
+    C.check("the jump is a ramp: no step above the slow channels' limits (20, 10 us/frame)",
+            all(worst[ch] is not None and worst[ch] <= limits[ch] + 0.1 for ch in (0, 1, 3, 4, 5)),
+            "largest step per channel %s us" % worst)
+    moving = [sum(1 for x in steps[ch] if x != 0) for ch in range(6)]
+    C.check("the group takes 800 us / 20 us = 40 frames on every channel, the unlimited one too",
+            moving == [40] * 6 and worst[0] == 20.0 and worst[1] == 10.0 and worst[2] == 20.0,
+            "frames with a change per channel %s, largest steps %s" % (moving, worst))
+    C.check("every channel arrives at its target", rows and rows[-1][1] == [float(w) for w in goal],
+            str(rows[-1][1] if rows else None))
+    fr, _ = parse_frames(r.tx_between(t_st))
+    st = [f for f in fr if f[1] == MSG_STATUS and f[3]]
+    ref = st[0][2][40] | st[0][2][41] << 8 if st and len(st[0][2]) == 42 else None
+    C.check("STATUS reports the sequence reference (the newest applied SET_TARGETS)", ref == 14,
+            "seq_ref %s" % ref)
+
+
+SCENARIOS = [sc_boot, sc_pulses, sc_ramp, sc_qp, sc_clamp, sc_garbage, sc_watchdog, sc_burst, sc_seq_slew]
 
 
 class Ctx:

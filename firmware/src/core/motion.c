@@ -46,30 +46,37 @@ static uint16_t distance(uint8_t ch, uint16_t to)
     return (to > pos[ch]) ? (uint16_t)(to - pos[ch]) : (uint16_t)(pos[ch] - to);
 }
 
+/* ceil(delta / limit) for limit > 0: the fewest frames that keep every step
+ * within limit. One 16-bit division: they are slow on the PIC (software). */
+static uint16_t frames_at(uint16_t delta, uint16_t limit)
+{
+    uint16_t n = (uint16_t)(delta / limit);
+    if ((uint16_t)(n * limit) != delta)
+        n++;
+    return n;
+}
+
 uint16_t motion_slew_frames(uint8_t ch, uint16_t to, uint16_t n)
 {
     uint16_t limit = limits_slew(ch);
-    uint16_t delta;
     uint16_t need;
     if (limit == 0)
         return n;
-    delta = distance(ch, to);
-    need = (uint16_t)(delta / limit);
-    if (delta % limit)
-        need++;
+    need = frames_at(distance(ch, to), limit);
     return need > n ? need : n;
 }
 
 void motion_start(uint8_t ch, uint16_t to, uint16_t n)
 {
     uint16_t delta;
+    uint16_t s;
+    uint16_t limit = limits_slew(ch);
     uint8_t bit = (uint8_t)(1u << ch);
 
-    n = motion_slew_frames(ch, to, n);
     on_mask |= bit;
     started = 1;
     target[ch] = to;
-    if (n == 0 || to == pos[ch]) {
+    if (to == pos[ch] || (n == 0 && limit == 0)) {
         pos[ch] = to;
         left[ch] = 0;
         return;
@@ -79,8 +86,16 @@ void motion_start(uint8_t ch, uint16_t to, uint16_t n)
         down_mask |= bit;
     else
         down_mask &= (uint8_t)~bit;
-    step[ch] = (uint16_t)(delta / n);
-    rem[ch] = (uint16_t)(delta % n);
+    if (n == 0)
+        n = frames_at(delta, limit);
+    s = (uint16_t)(delta / n);
+    /* a frame moves s or s + 1 us (s + 1 when n does not divide delta) */
+    if (limit != 0 && (s > limit || (s == limit && (uint16_t)(s * n) != delta))) {
+        n = frames_at(delta, limit);
+        s = (uint16_t)(delta / n);
+    }
+    step[ch] = s;
+    rem[ch] = (uint16_t)(delta - (uint16_t)(s * n));
     acc[ch] = 0;
     frames[ch] = n;
     left[ch] = n;
