@@ -21,9 +21,10 @@ import pytest
 serial = pytest.importorskip("serial")
 
 SYNC = 0xA5
-SET_TARGETS, STOP, LIMP, STATUS_REQ, HEARTBEAT, WATCHDOG_CFG = 1, 2, 3, 4, 5, 6
+SET_TARGETS, STOP, LIMP, STATUS_REQ, HEARTBEAT, WATCHDOG_CFG, SLEW_CFG = 1, 2, 3, 4, 5, 6, 7
 ACK, NAK, STATUS = 0x80, 0x81, 0x82
-STATUS_FORMAT = "<6H6HBHHHHHHBBB"  # 40 bytes, see firmware/PROTOCOL.md
+NAK_STALE = 6
+STATUS_FORMAT = "<6H6HBHHHHHHBBBH"  # 42 bytes, see firmware/PROTOCOL.md
 
 
 def crc16(data: bytes) -> int:
@@ -56,7 +57,7 @@ def read_frame(port) -> tuple[int, int, bytes]:
 def status(port, seq: int = 200) -> dict:
     port.write(frame(seq, STATUS_REQ))
     rseq, kind, payload = read_frame(port)
-    assert (rseq, kind, len(payload)) == (seq, STATUS, 40)
+    assert (rseq, kind, len(payload)) == (seq, STATUS, 42)
     v = struct.unpack(STATUS_FORMAT, payload)
     return {
         "pulses": list(v[0:6]),
@@ -69,6 +70,7 @@ def status(port, seq: int = 200) -> dict:
         "ascii_errors": v[17],
         "frame_count": v[18],
         "version": v[19:22],
+        "seq_ref": None if v[22] == 0xFFFF else v[22],
     }
 
 
@@ -87,7 +89,7 @@ def test_boot_state_is_park_with_outputs_off(port):
     s = status(port)
     assert s["pulses"] == [0] * 6 and s["targets"] == [0] * 6
     assert s["flags"] == 0x10  # limp only: not started, no watchdog
-    assert s["version"] == (1, 0, 0)
+    assert s["version"] == (1, 1, 0)
     port.write(b"#0P1500\r")  # no T: jumps, starting from park
     assert status(port, 201)["pulses"] == [1500, 0, 0, 0, 0, 0]
 
@@ -107,6 +109,36 @@ def test_duplicate_is_acked_but_not_applied_again(port):
     assert status(port)["pulses"][0] == 2000
     set_targets(port, 8, [1000] * 6, 0)  # a new seq is applied
     assert status(port, 9)["pulses"][0] == 1000
+
+
+def test_an_older_set_targets_after_a_newer_one_is_refused_as_stale(port):
+    set_targets(port, 20, [1000] * 6, 0)
+    set_targets(port, 22, [1200] * 6, 0)
+    port.write(frame(21, SET_TARGETS, struct.pack("<7H", *[1800] * 6, 0)))  # a retry that lost the race
+    assert read_frame(port) == (21, NAK, bytes([NAK_STALE]))
+    s = status(port, 23)
+    assert s["pulses"] == [1200] * 6 and s["seq_ref"] == 22
+    port.write(frame(24, WATCHDOG_CFG, struct.pack("<H", 0)))  # a new session: the reference is forgotten
+    assert read_frame(port)[:2] == (24, ACK)
+    set_targets(port, 1, [1300] * 6, 0)
+    assert status(port, 2)["pulses"] == [1300] * 6
+
+
+def test_slew_cfg_turns_a_jump_into_a_ramp_at_the_limit(sim_arm_factory):
+    arm = sim_arm_factory(debug=True)
+    with serial.Serial(arm.path, 115200, timeout=2) as port:
+        set_targets(port, 1, [1000] * 6, 0)
+        port.write(frame(2, SLEW_CFG, struct.pack("<6H", 20, 20, 20, 20, 20, 20)))
+        assert read_frame(port)[:2] == (2, ACK)
+        set_targets(port, 3, [1500] * 6, 0)  # asks for a jump of 500 us
+        deadline = time.monotonic() + 5
+        while status(port)["pulses"][0] != 1500:
+            assert time.monotonic() < deadline, "the ramp never arrived"
+            time.sleep(0.05)
+    ch0 = [int(line.split("pulses=")[1].split(",")[0]) for line in arm.debug_lines()]
+    ramp = [1000] + [v for v in ch0 if v > 1000]  # the frame at 1000 may pass before the jump arrives
+    steps = [b - a for a, b in zip(ramp, ramp[1:])]
+    assert steps == [20] * 25, steps  # one line per frame: 25 frames of exactly 20 us
 
 
 def test_corrupted_frame_gets_nak_and_the_next_frame_still_counts(port):
@@ -158,7 +190,7 @@ def test_speed_limit_makes_the_group_slower(port):
 
 def test_q_qp_ver_and_invalid_lines(port):
     port.write(b"ver\r")
-    assert port.read_until(b"\r") == b"ARMFW 1.0.0\r"
+    assert port.read_until(b"\r") == b"ARMFW 1.1.0\r"
     port.write(b"#0p1230\r qp0\r")
     assert list(port.read(1)) == [123]
     port.write(b"#0P2000 #9P1000\r#0P900#1P\x1b#0P800 QP0\r")  # bad line, ESC-cancelled line
@@ -265,7 +297,7 @@ def test_fd_mode_on_a_socketpair_and_sigint(armsim_binary):
             got = b""
             while len(got) < 13:
                 got += ours.recv(64)
-            assert got == b"ARMFW 1.0.0\r" + bytes([170])
+            assert got == b"ARMFW 1.1.0\r" + bytes([170])
             proc.send_signal(signal.SIGINT)
             assert proc.wait(5) == 0
         finally:

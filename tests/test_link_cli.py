@@ -48,7 +48,7 @@ def test_sim_prints_a_pty_that_speaks_the_firmware_and_stops_on_ctrl_c(armsim_bi
         assert path == str(link) and os.path.realpath(path).startswith("/dev/pts/")
         with serial.Serial(path, 115200, timeout=1) as port:
             port.write(b"VER\r")
-            assert port.read_until(b"\r") == b"ARMFW 1.0.0\r"
+            assert port.read_until(b"\r") == b"ARMFW 1.1.0\r"
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
         deadline = time.monotonic() + 2

@@ -37,7 +37,7 @@ async def test_moves_are_confirmed_by_polling(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     events: list[LinkEvent] = []
     async with running(arm.path, events) as link:
-        assert link.version == "ARMFW 1.0.0"
+        assert link.version == "ARMFW 1.1.0"
         link.send_targets(A, 300)
         assert await confirmed(events, 1) == A
         link.send_targets(B, 0)

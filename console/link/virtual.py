@@ -3,6 +3,11 @@
 ``start_sim()`` spawns it, reads the pty path it prints on its first stdout line and hands back a ``SimArm``
 to connect an ``ArmLink`` to (``sim.path``) and to stop. Nothing here imitates the firmware: the console talks
 to the same C code that runs on the PIC, at the same frame rate, optionally paced at a real baud rate.
+
+The simulated arm dies with the process that started it, however that process ends (SIGKILL included):
+armsim's stdin is a pipe whose only writer is this process (``--control-fd 0``), and armsim exits when the
+kernel closes that pipe. A pipe rather than ``PR_SET_PDEATHSIG``, whose signal follows the *thread* that
+forked: the engine starts the arm from a worker thread (``asyncio.to_thread``).
 """
 
 from __future__ import annotations
@@ -78,8 +83,7 @@ class SimArm:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(timeout)
-        if self.process.stdout is not None:
-            self.process.stdout.close()
+        self._close_pipes()
         if self._stderr_thread is not None:
             self._stderr_thread.join(1.0)
         return self.process.returncode
@@ -89,6 +93,11 @@ class SimArm:
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait(3.0)
+
+    def _close_pipes(self) -> None:
+        for pipe in (self.process.stdin, self.process.stdout):
+            if pipe is not None:
+                pipe.close()
 
     def __enter__(self) -> SimArm:
         return self
@@ -121,7 +130,7 @@ def start_sim(
             f"the simulated arm is not built ({binary}). Build it with `make -C firmware virtual` "
             f"(or set {ENV_VAR} to an armsim binary)."
         )
-    argv = [str(binary)]
+    argv = [str(binary), "--control-fd", "0"]  # exits when our end of its stdin closes, even if we are killed
     if link_path is not None:
         argv += ["--link", os.fspath(link_path)]
     if baud is not None:
@@ -130,7 +139,7 @@ def start_sim(
         argv.append("--debug")
     process = subprocess.Popen(
         argv,
-        stdin=subprocess.DEVNULL,
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE if debug and capture_debug else None,
     )

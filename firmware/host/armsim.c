@@ -1,7 +1,7 @@
 /*
  * armsim.c - the simulated arm: the real firmware core on the host, on a pty.
  *
- *   armsim [--link PATH] [--baud N] [--debug] [--fd N]
+ *   armsim [--link PATH] [--baud N] [--debug] [--fd N] [--control-fd N]
  *
  * Prints the pty slave path alone on the first line of stdout, then runs the
  * core with real 20 ms frames on CLOCK_MONOTONIC. Every event (a byte
@@ -16,6 +16,16 @@
  * new pty (prints its tty name, or "fd:N"; EOF on it ends the program).
  * --debug prints "frame=<n> pulses=p0,...,p5" on stderr for every frame in
  * which an output changed (0 = off).
+ *
+ * --control-fd N ties armsim's life to whoever holds the other end of that
+ * pipe: when the last writer closes it (the console exits, or is SIGKILLed and
+ * the kernel closes its files) armsim ends as if it got SIGTERM. This is how
+ * console/link/virtual.py starts it, so a killed console never leaves an
+ * orphaned arm behind. A pipe, not prctl(PR_SET_PDEATHSIG): the death signal
+ * follows the thread that forked, and the console starts armsim from a worker
+ * thread (asyncio.to_thread) that may end long before the console does; and a
+ * parent that died before armsim got going is seen too (the pipe is already
+ * closed: POLLHUP at once).
  *
  * With no client on the slave, Linux fails master reads with EIO and poll
  * reports POLLHUP forever: armsim then retries once per frame and drops its
@@ -90,11 +100,12 @@ static void on_signal(int sig)
 
 static void usage(void)
 {
-    fprintf(stderr, "usage: armsim [--link PATH] [--baud N] [--debug] [--fd N]\n"
-                    "  --link PATH  also make PATH a symlink to the pty slave\n"
-                    "  --baud N     pace the wire at N/10 bytes/s (default 115200, 0 = unpaced)\n"
-                    "  --debug      print changed pulses per frame on stderr\n"
-                    "  --fd N       use the open file descriptor N instead of a new pty\n");
+    fprintf(stderr, "usage: armsim [--link PATH] [--baud N] [--debug] [--fd N] [--control-fd N]\n"
+                    "  --link PATH       also make PATH a symlink to the pty slave\n"
+                    "  --baud N          pace the wire at N/10 bytes/s (default 115200, 0 = unpaced)\n"
+                    "  --debug           print changed pulses per frame on stderr\n"
+                    "  --fd N            use the open file descriptor N instead of a new pty\n"
+                    "  --control-fd N    exit when the pipe on fd N is closed by its writer\n");
 }
 
 static int parse_uint(const char *s, long max, long *out)
@@ -154,6 +165,16 @@ static void remove_link(const char *link, const char *target)
     }
 }
 
+/* Drain the control pipe; 1 once its writer has closed it (EOF or an error). */
+static int control_closed(int cfd)
+{
+    char buf[64];
+    ssize_t n;
+    while ((n = read(cfd, buf, sizeof buf)) > 0)
+        ;
+    return n == 0 || (errno != EAGAIN && errno != EINTR);
+}
+
 static void debug_frame(unsigned long frame)
 {
     static uint16_t last[CORE_NUM_CHANNELS];
@@ -173,7 +194,7 @@ static void debug_frame(unsigned long frame)
 int main(int argc, char **argv)
 {
     const char *link = NULL;
-    long baud = 115200, given_fd = -1, v;
+    long baud = 115200, given_fd = -1, control_fd = -1, v;
     int debug = 0, fd, i, hup = 0, own_pty = 0;
     char path[4096];
     int64_t next_tick, retry_at = 0, now, wake;
@@ -188,6 +209,8 @@ int main(int argc, char **argv)
             baud = v, i++;
         else if (!strcmp(argv[i], "--fd") && i + 1 < argc && parse_uint(argv[i + 1], 1000000L, &v))
             given_fd = v, i++;
+        else if (!strcmp(argv[i], "--control-fd") && i + 1 < argc && parse_uint(argv[i + 1], 1000000L, &v))
+            control_fd = v, i++;
         else if (!strcmp(argv[i], "--debug"))
             debug = 1;
         else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
@@ -217,6 +240,13 @@ int main(int argc, char **argv)
             return 1;
         own_pty = 1;
     }
+    if (control_fd >= 0) {
+        if (fcntl((int)control_fd, F_GETFD) < 0) {
+            fprintf(stderr, "armsim: --control-fd %ld is not an open file descriptor\n", control_fd);
+            return 2;
+        }
+        fcntl((int)control_fd, F_SETFL, fcntl((int)control_fd, F_GETFL) | O_NONBLOCK);
+    }
     if (isatty(fd))
         make_raw(fd);
     fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
@@ -242,9 +272,9 @@ int main(int argc, char **argv)
     next_tick = now_ns() + FRAME_NS;
 
     while (!stop_requested) {
-        struct pollfd pfd;
+        struct pollfd pfds[2];
+        struct pollfd *pfd = &pfds[0];
         struct timespec ts;
-        int nfds = 0;
 
         now = now_ns();
         /* read what the client sent */
@@ -315,23 +345,30 @@ int main(int argc, char **argv)
             wake = txq.ready[txq.head % QUEUE_SIZE];
         if (hup && retry_at < wake)
             wake = retry_at;
-        pfd.fd = fd;
-        pfd.events = 0;
-        pfd.revents = 0;
+        pfd->fd = fd;
+        pfd->events = 0;
+        pfd->revents = 0;
         if (!hup && queue_count(&rxq) < QUEUE_SIZE)
-            pfd.events |= POLLIN;
+            pfd->events |= POLLIN;
         if (!hup && queue_count(&txq) && txq.ready[txq.head % QUEUE_SIZE] <= now)
-            pfd.events |= POLLOUT; /* the client is slow to read: wait for room */
-        if (pfd.events)
-            nfds = 1;
+            pfd->events |= POLLOUT; /* the client is slow to read: wait for room */
+        if (!pfd->events)
+            pfd->fd = -1; /* nothing to wait for on the port (poll skips it) */
+        pfds[1].fd = (int)control_fd; /* -1 without --control-fd: skipped */
+        pfds[1].events = POLLIN;
+        pfds[1].revents = 0;
         now = now_ns();
         if (wake < now)
             wake = now;
         ts.tv_sec = (time_t)((wake - now) / NS_PER_S);
         ts.tv_nsec = (long)((wake - now) % NS_PER_S);
-        if (ppoll(&pfd, (nfds_t)nfds, &ts, &orig) > 0 && (pfd.revents & POLLHUP) && !(pfd.revents & POLLIN)) {
-            hup = 1;
-            retry_at = now_ns() + FRAME_NS;
+        if (ppoll(pfds, 2, &ts, &orig) > 0) {
+            if ((pfd->revents & POLLHUP) && !(pfd->revents & POLLIN)) {
+                hup = 1;
+                retry_at = now_ns() + FRAME_NS;
+            }
+            if (pfds[1].revents && control_closed((int)control_fd))
+                stop_requested = 1;
         }
     }
 
