@@ -67,19 +67,20 @@ static uint16_t get_u16(uint8_t *p, uint8_t at)
 static void set_targets(uint8_t *p)
 {
     uint8_t ch;
-    uint16_t pw;
+    uint16_t to[CORE_NUM_CHANNELS]; /* clamped, 0 = limp */
     uint16_t n = motion_ms_to_frames(get_u16(p, 12));
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
-        pw = get_u16(p, (uint8_t)(ch * 2u));
-        if (pw != 0)
-            n = motion_slew_frames(ch, limits_clamp(ch, pw), n);
+        to[ch] = get_u16(p, (uint8_t)(ch * 2u));
+        if (to[ch] != 0) {
+            to[ch] = limits_clamp(ch, to[ch]);
+            n = motion_slew_frames(ch, to[ch], n);
+        }
     }
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
-        pw = get_u16(p, (uint8_t)(ch * 2u));
-        if (pw == 0)
+        if (to[ch] == 0)
             motion_limp(ch);
         else
-            motion_start(ch, limits_clamp(ch, pw), n);
+            motion_start(ch, to[ch], n);
     }
 }
 

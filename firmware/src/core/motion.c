@@ -59,10 +59,15 @@ static uint16_t frames_at(uint16_t delta, uint16_t limit)
 uint16_t motion_slew_frames(uint8_t ch, uint16_t to, uint16_t n)
 {
     uint16_t limit = limits_slew(ch);
+    uint16_t delta;
     uint16_t need;
     if (limit == 0)
         return n;
-    need = frames_at(distance(ch, to), limit);
+    delta = distance(ch, to);
+    if (delta <= limit) /* a streamed step: one frame is enough, no division */
+        need = delta ? 1u : 0u;
+    else
+        need = frames_at(delta, limit);
     return need > n ? need : n;
 }
 
@@ -88,14 +93,19 @@ void motion_start(uint8_t ch, uint16_t to, uint16_t n)
         down_mask &= (uint8_t)~bit;
     if (n == 0)
         n = frames_at(delta, limit);
-    s = (uint16_t)(delta / n);
+    /* one-frame moves (a stream at 50 Hz) need no division: the PIC divides in software */
+    s = delta;
+    if (n != 1)
+        s = (uint16_t)(delta / n);
     /* a frame moves s or s + 1 us (s + 1 when n does not divide delta) */
     if (limit != 0 && (s > limit || (s == limit && (uint16_t)(s * n) != delta))) {
         n = frames_at(delta, limit);
         s = (uint16_t)(delta / n);
     }
     step[ch] = s;
-    rem[ch] = (uint16_t)(delta - (uint16_t)(s * n));
+    rem[ch] = 0;
+    if (n != 1)
+        rem[ch] = (uint16_t)(delta - (uint16_t)(s * n));
     acc[ch] = 0;
     frames[ch] = n;
     left[ch] = n;
