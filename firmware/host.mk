@@ -25,9 +25,11 @@ $(BUILD)/armsim: host/armsim.c $(CORE_SRC) $(CORE_HDR) host.mk
 	@mkdir -p $(BUILD)
 	$(HOST_CC) $(CORE_WARN) -O2 -o $@ host/armsim.c $(CORE_SRC)
 
-$(HOSTBUILD)/test_core: host/test_core.c host/test_util.h $(CORE_SRC) $(CORE_HDR) host.mk
+TEST_SRC  := host/test_core.c host/test_defences.c host/harness.c
+
+$(HOSTBUILD)/test_core: $(TEST_SRC) host/harness.h host/test_util.h $(CORE_SRC) $(CORE_HDR) host.mk
 	@mkdir -p $(HOSTBUILD)
-	$(HOST_CC) $(CORE_WARN) -g -O1 $(SAN) -o $@ host/test_core.c $(CORE_SRC)
+	$(HOST_CC) $(CORE_WARN) -g -O1 $(SAN) -o $@ $(TEST_SRC) $(CORE_SRC)
 
 $(HOSTBUILD)/fuzz_parser: host/fuzz_parser.c $(CORE_SRC) $(CORE_HDR) host.mk
 	@mkdir -p $(HOSTBUILD)

@@ -2,9 +2,11 @@
  * test_util.h - a plain C test runner: no framework, no dependencies.
  *
  * CHECK(cond) records a failure with its line and goes on; a test passes when
- * none of its checks failed. run_tests() prints the failures and, as its last
- * line, "N passed, N failed" (the format every test runner of the project
- * prints), and returns the process exit status.
+ * none of its checks failed. run_tests() runs lists of tests and prints the
+ * failures and, as its last line, "N passed, N failed" (the format every test
+ * runner of the project prints), and returns the process exit status.
+ * Tests may live in several files of one program: exactly one of them (the
+ * one with main) defines TEST_UTIL_MAIN before including this header.
  */
 #ifndef TEST_UTIL_H
 #define TEST_UTIL_H
@@ -16,8 +18,13 @@ struct test_case {
     void (*fn)(void);
 };
 
-static int test_failed_checks;
-static const char *test_current;
+#ifdef TEST_UTIL_MAIN
+int test_failed_checks;
+const char *test_current;
+#else
+extern int test_failed_checks;
+extern const char *test_current;
+#endif
 
 #define CHECK(cond) check_at((cond) ? 1 : 0, #cond, __FILE__, __LINE__)
 #define CHECK_EQ(a, b) check_eq_at((long)(a), (long)(b), #a " == " #b, __FILE__, __LINE__)
@@ -38,20 +45,24 @@ static void check_eq_at(long a, long b, const char *what, const char *file, int 
     }
 }
 
-static int run_tests(const struct test_case *tests, int n)
+#ifdef TEST_UTIL_MAIN
+/* Runs nlists lists of tests (lists[i] has counts[i] tests), prints the summary. */
+static int run_tests(const struct test_case *const *lists, const int *counts, int nlists)
 {
-    int i, passed = 0, failed = 0;
-    for (i = 0; i < n; i++) {
-        int before = test_failed_checks;
-        test_current = tests[i].name;
-        tests[i].fn();
-        if (test_failed_checks == before)
-            passed++;
-        else
-            failed++;
-    }
+    int l, i, passed = 0, failed = 0;
+    for (l = 0; l < nlists; l++)
+        for (i = 0; i < counts[l]; i++) {
+            int before = test_failed_checks;
+            test_current = lists[l][i].name;
+            lists[l][i].fn();
+            if (test_failed_checks == before)
+                passed++;
+            else
+                failed++;
+        }
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }
+#endif
 
 #endif
