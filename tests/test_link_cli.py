@@ -49,7 +49,7 @@ def test_sim_prints_a_pty_that_speaks_the_firmware_and_stops_on_ctrl_c(armsim_bi
         assert path == str(link) and os.path.realpath(path).startswith("/dev/pts/")
         with serial.Serial(path, 115200, timeout=1) as port:
             port.write(b"VER\r")
-            assert port.read_until(b"\r") == b"ARMFW 1.0.0\r"
+            assert port.read_until(b"\r") == b"ARMFW 1.1.0\r"
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
         wait_until(lambda: not link.is_symlink(), 5, "the simulator removed its link on exit")

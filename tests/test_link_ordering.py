@@ -26,8 +26,7 @@ from console.link import protocol
 from console.link.link_types import LinkStats
 from console.link.streamer import PlannedSetpoints
 from tests.fixtures.protocol_tap import WireTap
-from tests.link_helpers import running_link
-from tests.test_execution_sim import flushed
+from tests.link_helpers import running_link, trace_shows
 
 pytestmark = [pytest.mark.timeout(60), pytest.mark.slow]
 
@@ -88,7 +87,7 @@ async def up_at_start(link, arm) -> None:
     await link.wait_idle()
     status = await link.request_status()
     assert list(status.pulses) == START
-    lines = await flushed(arm, START)
+    lines = await trace_shows(arm, START)
     assert lines and lines[-1].endswith("pulses=" + ",".join(map(str, START))), lines[-3:]
 
 
@@ -108,7 +107,7 @@ async def finished(link, arm, last: list[int]) -> np.ndarray:
     await link.wait_idle()
     status = await link.request_status()
     assert list(status.pulses) == last
-    await flushed(arm, last)
+    await trace_shows(arm, last)
     return applied(arm)
 
 

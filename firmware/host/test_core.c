@@ -1,172 +1,18 @@
 /*
- * test_core.c - host unit tests of the portable firmware core.
- *
- * Everything goes through the public API of core.h (bytes in, ticks, pulses
- * out, reply bytes captured from hal_tx_byte), so these tests hold for the
- * PIC build too. Binary frames are built here with an independent CRC so the
- * core's CRC is checked against a second implementation.
+ * test_core.c - host unit tests of the portable firmware core: both parsers,
+ * timing, the watchdog, NAKs and rescans, a random soak. The sequence rule and
+ * the slew limit (issue 11) are in test_defences.c; the harness (bytes in,
+ * replies out, frames with an independent CRC) in harness.c.
  */
 #include <stdint.h>
 #include <string.h>
 
+#define TEST_UTIL_MAIN
 #include "../src/core/core.h"
 #include "../src/core/crc16.h"
 #include "../src/core/limits.h"
+#include "harness.h"
 #include "test_util.h"
-
-/* ---- harness ---- */
-
-static uint8_t tx[8192];
-static unsigned tx_len;
-
-void hal_tx_byte(uint8_t b)
-{
-    if (tx_len < sizeof tx)
-        tx[tx_len++] = b;
-}
-
-static void reset(void)
-{
-    core_init();
-    tx_len = 0;
-}
-
-static void feed(const uint8_t *b, unsigned n)
-{
-    unsigned i;
-    for (i = 0; i < n; i++)
-        core_rx_byte(b[i]);
-}
-
-static void send(const char *s) { feed((const uint8_t *)s, (unsigned)strlen(s)); }
-
-static void ticks(unsigned n)
-{
-    while (n--)
-        core_frame_tick();
-}
-
-/* reference CRC-16/CCITT-FALSE, written differently from the core's */
-static uint16_t ref_crc(const uint8_t *p, unsigned n)
-{
-    uint16_t crc = 0xFFFF;
-    unsigned i, bit;
-    for (i = 0; i < n; i++)
-        for (bit = 0; bit < 8; bit++) {
-            unsigned in = (p[i] >> (7 - bit)) & 1u;
-            unsigned top = (crc >> 15) & 1u;
-            crc = (uint16_t)(crc << 1);
-            if (in ^ top)
-                crc ^= 0x1021;
-        }
-    return crc;
-}
-
-static unsigned make_frame(uint8_t *out, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
-{
-    uint16_t crc;
-    out[0] = 0xA5;
-    out[1] = len;
-    out[2] = seq;
-    out[3] = type;
-    if (len)
-        memcpy(out + 4, payload, len);
-    crc = ref_crc(out + 1, (unsigned)len + 3u);
-    out[4 + len] = (uint8_t)crc;
-    out[5 + len] = (uint8_t)(crc >> 8);
-    return (unsigned)len + 6u;
-}
-
-static void send_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
-{
-    uint8_t f[64];
-    feed(f, make_frame(f, seq, type, payload, len));
-}
-
-static void put16(uint8_t *p, uint16_t v)
-{
-    p[0] = (uint8_t)v;
-    p[1] = (uint8_t)(v >> 8);
-}
-
-static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
-
-static void set_targets(uint8_t seq, const uint16_t pw[6], uint16_t ms)
-{
-    uint8_t p[14];
-    int i;
-    for (i = 0; i < 6; i++)
-        put16(p + 2 * i, pw[i]);
-    put16(p + 12, ms);
-    send_frame(seq, 0x01, p, 14);
-}
-
-static void set_all(uint8_t seq, uint16_t pw, uint16_t ms)
-{
-    uint16_t v[6];
-    int i;
-    for (i = 0; i < 6; i++)
-        v[i] = pw;
-    set_targets(seq, v, ms);
-}
-
-/* Is tx[at..] a well formed board frame of this seq/type? Returns its payload length or -1. */
-static int reply_at(unsigned at, uint8_t seq, uint8_t type)
-{
-    uint8_t len;
-    if (tx_len < at + 6 || tx[at] != 0xA5)
-        return -1;
-    len = tx[at + 1];
-    if (tx_len < at + len + 6u || tx[at + 2] != seq || tx[at + 3] != type)
-        return -1;
-    if (get16(tx + at + 4 + len) != ref_crc(tx + at + 1, (unsigned)len + 3u))
-        return -1;
-    return len;
-}
-
-static int is_ack(unsigned at, uint8_t seq) { return reply_at(at, seq, 0x80) == 0; }
-
-static int is_nak(unsigned at, uint8_t seq, uint8_t reason)
-{
-    return reply_at(at, seq, 0x81) == 1 && tx[at + 4] == reason;
-}
-
-struct status {
-    uint16_t pulse[6], target[6];
-    uint8_t flags;
-    uint16_t wd_ms, frames_ok, crc_errors, other_errors, ascii_errors, frame_count;
-    uint8_t ver[3];
-};
-
-static struct status st;
-
-/* Ask for STATUS and decode it into st; returns 1 when a valid STATUS came back. */
-static int get_status(void)
-{
-    unsigned at = tx_len;
-    const uint8_t *p;
-    int i;
-    send_frame(0xEE, 0x04, NULL, 0);
-    if (reply_at(at, 0xEE, 0x82) != 40)
-        return 0;
-    p = tx + at + 4;
-    for (i = 0; i < 6; i++) {
-        st.pulse[i] = get16(p + 2 * i);
-        st.target[i] = get16(p + 12 + 2 * i);
-    }
-    st.flags = p[24];
-    st.wd_ms = get16(p + 25);
-    st.frames_ok = get16(p + 27);
-    st.crc_errors = get16(p + 29);
-    st.other_errors = get16(p + 31);
-    st.ascii_errors = get16(p + 33);
-    st.frame_count = get16(p + 35);
-    memcpy(st.ver, p + 37, 3);
-    tx_len = at; /* the status reply is not part of what the test looks at */
-    return 1;
-}
-
-/* ---- tests ---- */
 
 static void test_crc_check_value(void)
 {
@@ -190,9 +36,9 @@ static void test_boot_outputs_off_at_park(void)
     CHECK(get_status());
     CHECK_EQ(st.flags, 0x10);
     CHECK_EQ(st.frame_count, 10);
-    CHECK(st.ver[0] == 1 && st.ver[1] == 0 && st.ver[2] == 0);
+    CHECK(st.ver[0] == 1 && st.ver[1] == 1 && st.ver[2] == 0);
     /* the first command starts the output from park: a ramp begins at 1500 */
-    send("#3P1700T100\r");
+    send_text("#3P1700T100\r");
     CHECK_EQ(core_pulse_us(3), 1500);
     ticks(1);
     CHECK_EQ(core_pulse_us(3), 1540);
@@ -204,9 +50,9 @@ static void test_boot_outputs_off_at_park(void)
 static void test_ascii_jump_and_clamp(void)
 {
     reset();
-    send("#0P1200\r");
+    send_text("#0P1200\r");
     CHECK_EQ(core_pulse_us(0), 1200);
-    send("#0P3000\r#1P100\r#2P99999\r#3P500\r#4P2500\r#5P1\r");
+    send_text("#0P3000\r#1P100\r#2P99999\r#3P500\r#4P2500\r#5P1\r");
     CHECK_EQ(core_pulse_us(0), 2500);
     CHECK_EQ(core_pulse_us(1), 500);
     CHECK_EQ(core_pulse_us(2), 2500);
@@ -238,9 +84,9 @@ static void test_group_slowest_wins(void)
 {
     int k;
     reset();
-    send("#0P1500 #1P1500\r");
+    send_text("#0P1500 #1P1500\r");
     /* ch1: 1000 us at 500 us/s = 2 s = 100 frames, beats T1000 and ch0 */
-    send("#0P1000 #1P2500S500 T1000\r");
+    send_text("#0P1000 #1P2500S500 T1000\r");
     ticks(50);
     CHECK_EQ(core_pulse_us(0), 1250);
     CHECK_EQ(core_pulse_us(1), 2000);
@@ -250,20 +96,20 @@ static void test_group_slowest_wins(void)
     CHECK_EQ(core_pulse_us(0), 1000);
     CHECK_EQ(core_pulse_us(1), 2500);
     /* T slower than S: T wins */
-    send("#0P1100S1000 T2000\r"); /* S alone would take 100 ms */
+    send_text("#0P1100S1000 T2000\r"); /* S alone would take 100 ms */
     for (k = 0; k < 99; k++)
         core_frame_tick();
     CHECK(core_pulse_us(0) < 1100);
     ticks(1);
     CHECK_EQ(core_pulse_us(0), 1100);
     /* S alone (no T): rounded up to whole frames, 333 us at 1000 us/s = 333 ms = 17 frames */
-    send("#2P1500\r#2P1833S1000\r");
+    send_text("#2P1500\r#2P1833S1000\r");
     ticks(16);
     CHECK(core_pulse_us(2) < 1833);
     ticks(1);
     CHECK_EQ(core_pulse_us(2), 1833);
     /* S0 means no limit: jumps */
-    send("#2P900S0\r");
+    send_text("#2P900S0\r");
     CHECK_EQ(core_pulse_us(2), 900);
 }
 
@@ -272,8 +118,8 @@ static void test_linear_interpolation_exact(void)
     int k;
     int ok = 1;
     reset();
-    send("#0P1500 #1P1500\r");
-    send("#0P2499 #1P500 T140\r"); /* 7 frames: +999 and -1000 */
+    send_text("#0P1500 #1P1500\r");
+    send_text("#0P2499 #1P500 T140\r"); /* 7 frames: +999 and -1000 */
     for (k = 1; k <= 7; k++) {
         core_frame_tick();
         if (core_pulse_us(0) != 1500 + (999 * k) / 7)
@@ -303,11 +149,11 @@ static void test_linear_interpolation_exact(void)
 static void test_q_qp_ver(void)
 {
     reset();
-    send("Q\r");
+    send_text("Q\r");
     CHECK(tx_len == 1 && tx[0] == '.');
-    send("#0P1000 #1P2000 T100\r");
+    send_text("#0P1000 #1P2000 T100\r");
     tx_len = 0;
-    send("Q QP0 QP1 qp2\r");
+    send_text("Q QP0 QP1 qp2\r");
     CHECK_EQ(tx_len, 4);
     CHECK_EQ(tx[0], '+');
     CHECK_EQ(tx[1], 150); /* still at 1500 until the first frame */
@@ -315,35 +161,35 @@ static void test_q_qp_ver(void)
     CHECK_EQ(tx[3], 0);   /* channel 2 is off */
     ticks(5);
     tx_len = 0;
-    send("QP0QP1Q\r");
+    send_text("QP0QP1Q\r");
     CHECK(tx_len == 3 && tx[0] == 100 && tx[1] == 200 && tx[2] == '.');
     /* queries are answered after the line's move */
     tx_len = 0;
-    send("#0P2000 T1000 Q\r");
+    send_text("#0P2000 T1000 Q\r");
     CHECK(tx_len == 1 && tx[0] == '+');
     tx_len = 0;
-    send("ver\r");
-    CHECK(tx_len == 12 && memcmp(tx, "ARMFW 1.0.0\r", 12) == 0);
+    send_text("ver\r");
+    CHECK(tx_len == 12 && memcmp(tx, "ARMFW 1.1.0\r", 12) == 0);
     /* the 9th query overflows the line: discarded */
     tx_len = 0;
-    send("Q Q Q Q Q Q Q Q Q\r");
+    send_text("Q Q Q Q Q Q Q Q Q\r");
     CHECK_EQ(tx_len, 0);
-    send("Q Q Q Q Q Q Q Q\r");
+    send_text("Q Q Q Q Q Q Q Q\r");
     CHECK_EQ(tx_len, 8);
 }
 
 static void test_esc_lf_case_spaces(void)
 {
     reset();
-    send("#0P1000\x1b\r");
+    send_text("#0P1000\x1b\r");
     CHECK_EQ(core_pulse_us(0), 0);
-    send("#0P1000\x1b#0P1100\r");
+    send_text("#0P1000\x1b#0P1100\r");
     CHECK_EQ(core_pulse_us(0), 1100);
-    send("# 0 p 1200 \t t 0\r\n");
+    send_text("# 0 p 1200 \t t 0\r\n");
     CHECK_EQ(core_pulse_us(0), 1200);
-    send("#0P13\n00\r"); /* LF is ignored, even inside a number */
+    send_text("#0P13\n00\r"); /* LF is ignored, even inside a number */
     CHECK_EQ(core_pulse_us(0), 1300);
-    send("\r\r\n");
+    send_text("\r\r\n");
     CHECK(get_status());
     CHECK_EQ(st.ascii_errors, 0);
 }
@@ -358,10 +204,10 @@ static void test_invalid_lines_discarded_whole(void)
     };
     unsigned i, n = sizeof bad / sizeof bad[0];
     reset();
-    send("#0P1500\r");
+    send_text("#0P1500\r");
     for (i = 0; i < n; i++) {
         tx_len = 0;
-        send(bad[i]);
+        send_text(bad[i]);
         if (core_pulse_us(0) != 1500 || tx_len != 0)
             printf("  line %u was not discarded\n", i);
         CHECK_EQ(core_pulse_us(0), 1500);
@@ -370,37 +216,37 @@ static void test_invalid_lines_discarded_whole(void)
     CHECK(get_status());
     CHECK_EQ(st.ascii_errors, n);
     /* the parser recovers at once */
-    send("#0P1600\r");
+    send_text("#0P1600\r");
     CHECK_EQ(core_pulse_us(0), 1600);
 }
 
 static void test_stop_channel_and_limp(void)
 {
     reset();
-    send("#0P1000 #1P1000\r");
-    send("#0P2000 #1P2000 T1000\r");
+    send_text("#0P1000 #1P1000\r");
+    send_text("#0P2000 #1P2000 T1000\r");
     ticks(10);
-    send("STOP 0\r");
+    send_text("STOP 0\r");
     CHECK_EQ(core_pulse_us(0), 1200);
     ticks(10);
     CHECK_EQ(core_pulse_us(0), 1200);
     CHECK_EQ(core_pulse_us(1), 1400);
-    send("stop1\r");
+    send_text("stop1\r");
     tx_len = 0;
-    send("Q\r");
+    send_text("Q\r");
     CHECK(tx_len == 1 && tx[0] == '.');
-    send("#1P0\r");
+    send_text("#1P0\r");
     CHECK_EQ(core_pulse_us(1), 0);
     CHECK_EQ(core_pulse_us(0), 1200);
     /* limp then move again: starts from the remembered position */
-    send("#1P1600T100\r");
+    send_text("#1P1600T100\r");
     CHECK_EQ(core_pulse_us(1), 1400);
     ticks(5);
     CHECK_EQ(core_pulse_us(1), 1600);
     /* STOP and a group on one line: STOP first, then the group */
-    send("#2P1000\r#2P2000T1000\r");
+    send_text("#2P1000\r#2P2000T1000\r");
     ticks(5);
-    send("STOP 2 #3P1800\r");
+    send_text("STOP 2 #3P1800\r");
     ticks(5);
     CHECK_EQ(core_pulse_us(2), 1100);
     CHECK_EQ(core_pulse_us(3), 1800);
@@ -435,31 +281,28 @@ static void test_duplicates(void)
 {
     reset();
     set_all(9, 1000, 0);
-    send("#0P2000\r");
+    send_text("#0P2000\r");
     tx_len = 0;
     set_all(9, 1000, 0); /* retry after a lost ACK: answered, not applied */
     CHECK(is_ack(0, 9));
     CHECK_EQ(core_pulse_us(0), 2000);
     set_all(10, 1100, 0);
     CHECK_EQ(core_pulse_us(0), 1100);
-    /* same SEQ, other TYPE: not a duplicate */
-    send_frame(10, 0x05, NULL, 0);
-    set_all(10, 1200, 0);
-    CHECK_EQ(core_pulse_us(0), 1200);
     /* STOP is always applied, even as a duplicate */
     send_frame(11, 0x02, NULL, 0);
-    send("#0P2000T1000\r");
+    send_text("#0P2000T1000\r");
     ticks(5);
     send_frame(11, 0x02, NULL, 0);
     ticks(5);
-    CHECK_EQ(core_pulse_us(0), 1280); /* held at 1200 + 800 * 5 / 50 */
-    /* a NAKed frame does not become "the last accepted one" */
+    CHECK_EQ(core_pulse_us(0), 1190); /* held at 1100 + 900 * 5 / 50 */
+    /* a NAKed frame does not become the reference */
     set_all(12, 1300, 0);
-    send_frame(12, 0x7F, NULL, 0);
-    set_all(12, 1300, 0);
-    send("#0P2000\r");
+    send_frame(13, 0x7F, NULL, 0);
+    send_text("#0P2000\r");
     set_all(12, 1300, 0);
     CHECK_EQ(core_pulse_us(0), 2000);
+    set_all(13, 1400, 0);
+    CHECK_EQ(core_pulse_us(0), 1400);
 }
 
 static void test_naks(void)
@@ -504,7 +347,7 @@ static void test_naks(void)
     CHECK(is_nak(0, 0, 5));
     /* parser is idle again: ASCII works */
     tx_len = 0;
-    send("Q\r");
+    send_text("Q\r");
     CHECK(tx_len == 1 && tx[0] == '.');
     CHECK(get_status());
     CHECK_EQ(st.crc_errors, 1);
@@ -573,9 +416,9 @@ static void test_rescan_after_bad_frames(void)
 static void test_ascii_line_survives_binary_frame(void)
 {
     reset();
-    send("#0P1");
+    send_text("#0P1");
     send_frame(5, 0x05, NULL, 0);
-    send("234\r");
+    send_text("234\r");
     CHECK(is_ack(0, 5));
     CHECK_EQ(core_pulse_us(0), 1234);
 }
@@ -600,7 +443,7 @@ static void test_watchdog(void)
     CHECK_EQ(core_pulse_us(0), 1600);
     /* ASCII cannot move while tripped, but can still query */
     tx_len = 0;
-    send("#0P2000\rQ\r");
+    send_text("#0P2000\rQ\r");
     CHECK_EQ(core_pulse_us(0), 1600);
     CHECK(tx_len == 1 && tx[0] == '.');
     /* the STATUS_REQ that clears the trip still reports it, once */
@@ -673,6 +516,10 @@ static void test_random_soak_stays_in_limits(void)
     CHECK(ok);
 }
 
+/* test_defences.c */
+extern const struct test_case defence_tests[];
+extern const int defence_test_count;
+
 int main(void)
 {
     static const struct test_case tests[] = {
@@ -694,5 +541,7 @@ int main(void)
         { "watchdog", test_watchdog },
         { "random_soak_stays_in_limits", test_random_soak_stays_in_limits },
     };
-    return run_tests(tests, (int)(sizeof tests / sizeof tests[0]));
+    const struct test_case *const lists[2] = { tests, defence_tests };
+    const int counts[2] = { (int)(sizeof tests / sizeof tests[0]), defence_test_count };
+    return run_tests(lists, counts, 2);
 }

@@ -3,6 +3,14 @@
  *
  * Arrays, not a struct per channel: SDCC copes better with flat arrays and no
  * struct assignment is ever needed. RAM: about 80 bytes.
+ *
+ * Slew limit: a move never changes a channel's pulse by more than
+ * limits_slew(ch) us in one frame, whatever duration it was asked for: a move
+ * that would be faster is stretched to ceil(|delta| / limit) frames (a jump,
+ * 0 frames, becomes a ramp). motion_start() enforces it for every move, and
+ * the two command parsers first stretch a whole group to its slowest channel
+ * with motion_slew_frames(), so channels moved together still arrive together
+ * on the path the host planned, only later.
  */
 #include "motion.h"
 #include "limits.h"
@@ -33,31 +41,82 @@ void motion_init(void)
     started = 0;
 }
 
+static uint16_t distance(uint8_t ch, uint16_t to)
+{
+    return (to > pos[ch]) ? (uint16_t)(to - pos[ch]) : (uint16_t)(pos[ch] - to);
+}
+
+/* ceil(delta / limit) for limit > 0: the fewest frames that keep every step
+ * within limit. One 16-bit division: they are slow on the PIC (software). */
+static uint16_t frames_at(uint16_t delta, uint16_t limit)
+{
+    uint16_t n = (uint16_t)(delta / limit);
+    if ((uint16_t)(n * limit) != delta)
+        n++;
+    return n;
+}
+
+uint16_t motion_slew_frames(uint8_t ch, uint16_t to, uint16_t n)
+{
+    uint16_t limit = limits_slew(ch);
+    uint16_t delta;
+    uint16_t need;
+    if (limit == 0)
+        return n;
+    delta = distance(ch, to);
+    if (delta <= limit) /* a streamed step: one frame is enough, no division */
+        need = delta ? 1u : 0u;
+    else
+        need = frames_at(delta, limit);
+    return need > n ? need : n;
+}
+
 void motion_start(uint8_t ch, uint16_t to, uint16_t n)
 {
     uint16_t delta;
+    uint16_t s;
+    uint16_t limit = limits_slew(ch);
     uint8_t bit = (uint8_t)(1u << ch);
 
     on_mask |= bit;
     started = 1;
     target[ch] = to;
-    if (n == 0 || to == pos[ch]) {
+    if (to == pos[ch] || (n == 0 && limit == 0)) {
         pos[ch] = to;
         left[ch] = 0;
         return;
     }
-    if (to < pos[ch]) {
-        delta = (uint16_t)(pos[ch] - to);
+    delta = distance(ch, to);
+    if (to < pos[ch])
         down_mask |= bit;
-    } else {
-        delta = (uint16_t)(to - pos[ch]);
+    else
         down_mask &= (uint8_t)~bit;
+    if (n == 0)
+        n = frames_at(delta, limit);
+    /* one-frame moves (a stream at 50 Hz) need no division: the PIC divides in software */
+    s = delta;
+    if (n != 1)
+        s = (uint16_t)(delta / n);
+    /* a frame moves s or s + 1 us (s + 1 when n does not divide delta) */
+    if (limit != 0 && (s > limit || (s == limit && (uint16_t)(s * n) != delta))) {
+        n = frames_at(delta, limit);
+        s = (uint16_t)(delta / n);
     }
-    step[ch] = (uint16_t)(delta / n);
-    rem[ch] = (uint16_t)(delta % n);
+    step[ch] = s;
+    rem[ch] = 0;
+    if (n != 1)
+        rem[ch] = (uint16_t)(delta - (uint16_t)(s * n));
     acc[ch] = 0;
     frames[ch] = n;
     left[ch] = n;
+}
+
+void motion_retime(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        if (left[ch] != 0)
+            motion_start(ch, target[ch], left[ch]);
 }
 
 void motion_hold(uint8_t ch)
