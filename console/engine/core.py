@@ -32,13 +32,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 from console.arm import motion, safety
-from console.arm.model import ArmModel
+from console.arm.model import FRAME_US, ArmModel
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
 from console.engine.dispatch import Dispatcher, Refused
@@ -48,7 +49,8 @@ from console.engine.recording import SequenceRecording
 from console.engine.reporting import StatePublisher
 from console.errors import UserError
 from console.events import Event, EventBus
-from console.state import ArmState
+from console.link import protocol
+from console.state import JOINTS, ArmState
 from console.voice.grammar import load_grammar
 from console.voice.interpreter import Interpreter
 
@@ -57,6 +59,7 @@ log = logging.getLogger(__name__)
 __all__ = ["ArmState", "Engine", "Event", "Refused"]
 
 LISTEN_MODES = ("on", "off", "push_to_talk")
+SERVO_FRAME_S = FRAME_US / 1e6  # the firmware's servo frame (the PWM period): what SLEW_CFG limits count in
 
 
 class Engine:
@@ -294,12 +297,22 @@ class Engine:
         port could not be opened at all. Failures are ``error`` events with the reason.
         """
         self.motion.detach()
-        if not await self._links.open(port or self.port, simulate=self.sim):
+        if not await self._links.open(port or self.port, simulate=self.sim, slew_us_per_frame=self._slew_limits()):
             return False
         self.motion.attach()
         if self._links.up:
             await self.motion.adopt_board_pose()
         return True
+
+    def _slew_limits(self) -> tuple[int, ...]:
+        """The firmware's per-channel speed ceiling (SLEW_CFG) from each joint's configured top speed (not the
+        speed setting) and its calibration, so a replayed backlog can never outrun a servo."""
+        assert self.model is not None
+        top = motion.MotionLimits.from_config(self.config.motion).max_speed_deg_s
+        us_per_deg, deg_s = [1.0] * len(JOINTS), [math.inf] * len(JOINTS)
+        for spec, speed in zip(self.model.joints, top):
+            us_per_deg[spec.channel], deg_s[spec.channel] = spec.servo.us_per_deg, float(speed)
+        return protocol.slew_us_per_frame(us_per_deg, deg_s, frame_s=SERVO_FRAME_S)
 
     async def disconnect(self) -> None:
         """Stop motion, hold, and close the link (the simulated arm too). Motion is refused until connect()."""

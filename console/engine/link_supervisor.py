@@ -63,7 +63,7 @@ class LinkSupervisor:
     def up(self) -> bool:
         return self.state_name in ("up", "degraded")
 
-    async def open(self, url: str | None, simulate: bool) -> bool:
+    async def open(self, url: str | None, simulate: bool, slew_us_per_frame: Any = None) -> bool:
         """Connect to ``url``, or start and connect the simulated arm when it is None and ``simulate``.
 
         True when the link runs (up, or retrying by itself); False when it could not be opened at all,
@@ -78,7 +78,8 @@ class LinkSupervisor:
             if url is None:
                 return False
         try:
-            self.link = ArmLink.from_config(self._config.link, url=url, on_event=self._on_link_event)
+            self.link = ArmLink.from_config(self._config.link, url=url, on_event=self._on_link_event,
+                                            slew_us_per_frame=slew_us_per_frame)
         except Exception as err:  # noqa: BLE001 - a UserError naming the port, or worse: tell the operator
             self._fail(f"cannot open the link to {url}: {err}")
             await self._close_sim()

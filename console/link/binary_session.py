@@ -101,6 +101,8 @@ class BinarySession(Session):
     async def on_connect(self) -> None:
         self.decoder.reset()
         self._control.append(protocol.WatchdogConfig(self.link.watchdog_ms))
+        if self.link.slew_us_per_frame is not None:
+            self._control.append(protocol.SlewConfig(self.link.slew_us_per_frame))
         self.want_status = True
         self.queue.restate()
 
@@ -182,6 +184,12 @@ class BinarySession(Session):
             return  # seq 0: the board could not read the frame; its ack timeout will resend it
         if nak.reason in (protocol.NakReason.CRC, protocol.NakReason.TIMEOUT, protocol.NakReason.LENGTH):
             pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
+        elif nak.reason == protocol.NakReason.STALE:
+            # An older motion frame reached the board after a newer one (a late retry): the board kept the
+            # newer one, as it should. Superseded, like a retry the host itself drops.
+            with self.lock:
+                self.outstanding.pop(seq, None)
+            self.stats.superseded += 1
         else:
             # TYPE / PAYLOAD: the board will never take this frame; resending is pointless.
             with self.lock:
@@ -277,7 +285,7 @@ class BinarySession(Session):
 
     def _reply_size(self, message: protocol.Message) -> int:
         if isinstance(message, protocol.StatusRequest):
-            return protocol.OVERHEAD + 40
+            return protocol.OVERHEAD + protocol.STATUS_PAYLOAD_SIZE
         return protocol.OVERHEAD
 
     def _deadline(self, now: float, message: protocol.Message) -> float:
@@ -468,7 +476,7 @@ class BinarySession(Session):
 
     def _requeue(self, message: protocol.Message, setpoint: QueuedTargets | None) -> None:
         """Put a message that never got through back in line, as a fresh frame."""
-        if isinstance(message, protocol.WatchdogConfig):
+        if isinstance(message, (protocol.WatchdogConfig, protocol.SlewConfig)):
             self._control.append(message)
         else:
             self.queue.requeue(message, setpoint)

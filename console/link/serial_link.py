@@ -85,6 +85,7 @@ class ArmLink:
         window: int = 16,
         max_in_flight_ms: float = 30.0,
         reconnect_max_s: float = RECONNECT_MAX_S,
+        slew_us_per_frame: Sequence[int] | None = None,
     ) -> None:
         if board not in ("binary", "ssc32"):
             raise UserError(f"unknown board {board!r}: use 'binary' (the project's PIC board) or 'ssc32'")
@@ -96,6 +97,9 @@ class ArmLink:
         self.retries = retries
         self.heartbeat_s = heartbeat_ms / 1000
         self.watchdog_ms = watchdog_ms
+        # The firmware's own speed ceiling per channel (SLEW_CFG, sent at every connect; None: not sent):
+        # no host backlog can then move a servo faster than its limit (firmware/PROTOCOL.md).
+        self.slew_us_per_frame = tuple(int(v) for v in slew_us_per_frame) if slew_us_per_frame is not None else None
         self.status_poll_s = status_poll_ms / 1000
         self.stream_period_s = 1 / stream_hz if stream_hz > 0 else 0.0
         self.window = max(1, window)
