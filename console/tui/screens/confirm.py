@@ -31,7 +31,7 @@ class ConfirmScreen(ModalScreen[bool | None]):
         self.timeout_s = timeout_s
         self.watch_engine = watch_engine
         self._opened = time.monotonic()
-        self._closed = False
+        self._answered = False
 
     def compose(self) -> ComposeResult:
         with Vertical(id="dialog"):
@@ -48,7 +48,7 @@ class ConfirmScreen(ModalScreen[bool | None]):
 
     def _tick(self) -> None:
         engine: Any = getattr(self.app, "engine", None)
-        if self._closed:
+        if self._answered:
             return
         if self.watch_engine and engine is not None and engine.state.pending_confirmation is None:
             self._close(None)
@@ -65,6 +65,6 @@ class ConfirmScreen(ModalScreen[bool | None]):
 
     def _close(self, answer: bool | None) -> None:
         """Dismiss once: an answer and the engine's own "answered" tick can both arrive before the pop."""
-        if not self._closed:
-            self._closed = True
+        if not self._answered:
+            self._answered = True
             self.dismiss(answer)
