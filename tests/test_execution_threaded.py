@@ -64,6 +64,12 @@ async def run_with_blocked_loop(ex: Executor, motion, block_s: float = 0.08) -> 
     return start, end, await ticker
 
 
+async def assert_a_blocked_loop_does_not_reach_the_wire(ex: Executor, motion) -> None:
+    start, end, ticks = await run_with_blocked_loop(ex, motion)
+    assert max_gap_while(ex.send_times, start, end) < 3 * FRAME_S  # blocked for four frames
+    assert max_gap_while(ticks, start, end) >= end - start - 0.005  # the block shows on the loop
+
+
 def test_slow_links_stream_timed_segments():
     assert Executor(ArmLink("loop://", 115200), MODEL).streaming
     assert Executor(ArmLink("loop://", 115200, board="ssc32"), MODEL).streaming
@@ -143,9 +149,7 @@ async def test_a_blocked_loop_does_not_delay_plan_frames(sim_arm_factory):
         await power_up_at_home(link, arm)
         ex = Executor(link, MODEL)
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "left", 40)
-        start, end, ticks = await run_with_blocked_loop(ex, ex.run(plan))
-        assert max_gap_while(ex.send_times, start, end) < 3 * FRAME_S  # blocked for four frames
-        assert max_gap_while(ticks, start, end) >= end - start - 0.005  # the block shows on the loop
+        await assert_a_blocked_loop_does_not_reach_the_wire(ex, ex.run(plan))
 
 
 @pytest.mark.timing  # gaps between sends, in wall-clock time
@@ -157,9 +161,7 @@ async def test_a_held_jog_streams_on_the_thread_and_arrives_exactly(sim_arm_fact
         home = np.array(MODEL.home)
         goal = home + [60, 0, 0, 0, 0, 0]
         tracker = JogTracker(MODEL, home, goal, LIMITS.speed, LIMITS.accel, FRAME_S)
-        start, end, ticks = await run_with_blocked_loop(ex, ex.follow(tracker))
-        assert max_gap_while(ex.send_times, start, end) < 3 * FRAME_S
-        assert max_gap_while(ticks, start, end) >= end - start - 0.005
+        await assert_a_blocked_loop_does_not_reach_the_wire(ex, ex.follow(tracker))
         np.testing.assert_allclose(ex.last_joints, goal)
         await link.wait_idle()
         status = await status_when(link)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from console.arm import poses
@@ -56,6 +56,8 @@ angles = st.tuples(*[st.floats(lo, hi, allow_nan=False) for lo, hi in zip(MODEL.
 
 @settings(max_examples=60, deadline=None)
 @given(entries=st.dictionaries(names, angles, max_size=6))
+@example(entries={"0": (0.0, 5.0, 0.0, 0.0, 0.0, 0.0), "1000000": (0.0, 5.0, 0.0, 0.0, 0.0, 0.0)})  # too big to say
+@example(entries={"¹": (0.0, 5.0, 0.0, 0.0, 0.0, 0.0)})  # a digit that int() refuses
 def test_any_names_and_angles_survive_the_file(tmp_path_factory, entries):
     path = tmp_path_factory.mktemp("p") / "poses.toml"
     store = PoseStore(path)  # no model: any finite angles

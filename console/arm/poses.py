@@ -34,6 +34,7 @@ Safety of the file itself:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -577,7 +578,8 @@ def _number_variants(name: str) -> list[str]:
     words = name.split()
     out = []
     if words and words[-1].isdecimal():  # isdigit() takes "¹", which int() refuses
-        out.append(" ".join(words[:-1] + [numbers.int_to_words(int(words[-1]))]))
+        with contextlib.suppress(ValueError):  # too large to say ("pose 1000000"): no spoken variant
+            out.append(" ".join(words[:-1] + [numbers.int_to_words(int(words[-1]))]))
     for start in range(len(words)):
         try:
             value = numbers.words_to_int(" ".join(words[start:]))

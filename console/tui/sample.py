@@ -64,10 +64,18 @@ def fill_sample_state(engine: Any) -> None:
 
 
 def sample_engine(config: Any) -> Any:
-    """A never-started Engine showing the sample picture, with two poses in the config's pose file."""
+    """A never-started Engine showing the sample picture, with two poses in the config's pose file.
+
+    It has no link, so the real engine would refuse motion ("the link is down"); the picture shows a link
+    that is up, so this engine answers ``motion_refusal()`` from its picture: the e-stop latch only.
+    """
     from console.engine import Engine
 
-    engine = Engine(config, sim=True, listen="off", interactive=False)
+    class SampleEngine(Engine):
+        def motion_refusal(self) -> str | None:
+            return super().motion_refusal() if self.state.estopped else None  # the latch comes first
+
+    engine = SampleEngine(config, sim=True, listen="off", interactive=False)
     engine.prepare()  # the pure parts only; start() would also open the link and the microphone
     engine.poses.save("home", list(engine.model.home))
     engine.poses.save("ready", [0.0, 45.0, -60.0, -30.0, 0.0, 30.0])
