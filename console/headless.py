@@ -179,6 +179,7 @@ async def _work(
         engine.emit("done", text=line, ok=ok)
         if not ok and not keep_going:
             return EXIT_FAILED
+        await asyncio.sleep(0)  # a refused line completes at once: let the loop breathe between lines
     for wav in wav_files:
         watcher = _Watcher()
         unsubscribe = engine.subscribe(watcher)

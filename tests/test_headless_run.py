@@ -167,3 +167,34 @@ def test_a_port_that_does_not_exist_is_a_clear_error_and_exit_2(tmp_path: Path) 
     errors = [e["message"] for e in events if e["type"] == "error"]
     assert any("does not exist" in m for m in errors), errors
     assert not any(e["type"] == "intent" for e in events)
+
+
+async def test_a_script_of_refused_lines_lets_the_loop_run_between_lines(armsim_binary, tmp_path: Path) -> None:
+    """Every refused line completes at once; without a yield between lines, 2,000 of them would hold the event
+    loop (and the link's heartbeats with it) until the last. A probe task on the same loop counts its turns."""
+    import asyncio
+
+    script = tmp_path / "junk.txt"
+    script.write_text("".join(f"wibble {n}\n" for n in range(2000)) + "x" * 1_000_000 + "\n")
+    turns: list[int] = []
+    seen_while_running: list[int] = []
+
+    async def probe() -> None:
+        while True:
+            turns.append(1)
+            await asyncio.sleep(0)
+
+    def keep(engine) -> None:
+        engine.subscribe(lambda event: event.type == "done" and seen_while_running.append(len(turns)))
+
+    task = asyncio.create_task(probe())
+    try:
+        out = io.StringIO()
+        status = await run_headless(engine_config(tmp_path), script=script, out=out, keep_going=True, on_engine=keep)
+    finally:
+        task.cancel()
+    events = parse_lines(out.getvalue())
+    assert status == 1 and events[-1]["type"] == "summary" and events[-1]["failed"] == 2001
+    assert seen_while_running[-1] - seen_while_running[0] >= 2000  # the probe ran between every two lines
+    too_long = [e for e in events if e["type"] == "rejected" and "too long to be a command" in e["reason"]]
+    assert len(too_long) == 1 and len(too_long[0]["text"]) < 400

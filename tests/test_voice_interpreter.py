@@ -16,7 +16,7 @@ import pytest
 
 from console.voice import grammar as grammar_module
 from console.voice import intents
-from console.voice.interpreter import NO_PARSER, Interpreter
+from console.voice.interpreter import MAX_LINE_CHARS, NO_PARSER, Interpreter
 from console.voice.listening import Listener
 from console.voice.recognizers import SpeechResult
 
@@ -228,3 +228,16 @@ def test_listen_reports_an_intent_with_its_slots_and_nothing_for_no_utterance(bu
     assert _kinds(events) == [("final", None, False), ("intent", "gripper", False), ("final", None, False)]
     intent = events[1]
     assert intent.slots == {"action": "open"} and intent.confidence == 0.8 and intent.intent.name == "gripper"
+
+
+def test_a_line_too_long_to_be_a_command_is_refused_before_matching(builtin) -> None:
+    """A megabyte pasted into a script is refused with its length, and nothing in it acts (not even a stop:
+    it is no command at all); the matcher never sees it."""
+    line = ("turn left ten degrees and then stop " * 30_000)[: 1_000_000]
+    heard = Interpreter(builtin).typed(line)
+    assert heard.intent is None and heard.stop is None
+    assert heard.rejection is not None and "too long to be a command (1000000 characters" in heard.rejection.reason
+    assert len(heard.text) <= MAX_LINE_CHARS + 3  # what is shown is cut, not the megabyte
+    longest = max((text for text, _ in builtin.examples(2000, seed=1)), key=len)
+    assert len(longest) < MAX_LINE_CHARS  # the bound is far above any real command
+    assert Interpreter(builtin).typed(longest).intent is not None

@@ -35,10 +35,14 @@ from console.voice import intents
 if TYPE_CHECKING:  # pragma: no cover
     from console.voice.grammar import Grammar
 
-__all__ = ["NO_PARSER", "STOP_INTENTS", "Heard", "Interpreter", "Result"]
+__all__ = ["MAX_LINE_CHARS", "NO_PARSER", "STOP_INTENTS", "Heard", "Interpreter", "Result"]
 
 STOP_INTENTS = ("stop", "emergency_stop")  # weakest first
 NO_PARSER = "the command parser is not available"
+#: The longest line taken as a command. The longest sentence the grammar can say is about 80 characters;
+#: a megabyte pasted into a script would otherwise hold the event loop (and the link's heartbeats) for
+#: over a second while the matcher works through it.
+MAX_LINE_CHARS = 300
 
 Kind = Literal["partial", "final", "typed"]
 
@@ -138,6 +142,10 @@ class Interpreter:
         text = text.strip()
         if not text:
             return Heard("typed", text, confidence)
+        if len(text) > MAX_LINE_CHARS:  # not a command: refused before any matching (a stop in it too)
+            reason = f"too long to be a command ({len(text)} characters; a command has at most {MAX_LINE_CHARS})"
+            return Heard("typed", text[:MAX_LINE_CHARS] + "...", confidence,
+                         rejection=intents.Rejection(text[:MAX_LINE_CHARS] + "...", reason))
         word = intents.stop_word(text, self.grammar)
         if word == "emergency_stop":
             return Heard("typed", text, confidence, stop=word)  # acts alone: nothing else on the line matters
