@@ -140,10 +140,7 @@ def test_slew_cfg_turns_a_jump_into_a_ramp_at_the_limit(sim_arm_factory):
         port.write(frame(2, SLEW_CFG, struct.pack("<6H", 20, 20, 20, 20, 20, 20)))
         assert read_frame(port)[:2] == (2, ACK)
         set_targets(port, 3, [1500] * 6, 0)  # asks for a jump of 500 us
-        deadline = time.monotonic() + 5
-        while status(port)["pulses"][0] != 1500:
-            assert time.monotonic() < deadline, "the ramp never arrived"
-            time.sleep(0.05)
+        wait_until(lambda: status(port)["pulses"][0] == 1500, 5, "the ramp to arrive", interval=0.05)
     ch0 = [int(line.split("pulses=")[1].split(",")[0]) for line in arm.debug_lines()]
     ramp = [1000] + [v for v in ch0 if v > 1000]  # the frame at 1000 may pass before the jump arrives
     steps = [b - a for a, b in zip(ramp, ramp[1:])]

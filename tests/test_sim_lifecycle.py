@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import REPO
+from tests.helpers import REPO, wait_until
 
 serial = pytest.importorskip("serial")
 
@@ -45,15 +45,6 @@ def _alive(pid: int) -> bool:
     except (FileNotFoundError, ProcessLookupError):
         return False
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-def _wait_gone(pid: int) -> bool:
-    deadline = time.monotonic() + GONE_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if not _alive(pid):
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _start_console(armsim_binary: Path, *args: str) -> tuple[subprocess.Popen, int, str]:
@@ -92,7 +83,8 @@ def test_sigkilled_console_leaves_no_simulated_arm(armsim_binary: Path, tmp_path
         assert _alive(pid) and _answers_status(path)
         child.send_signal(signal.SIGKILL)
         child.wait(10)
-        assert _wait_gone(pid), f"armsim {pid} outlived its SIGKILLed console"
+        wait_until(lambda: not _alive(pid), GONE_TIMEOUT_S, f"armsim {pid} to die with its SIGKILLed console",
+                   interval=0.02)
         assert not link.is_symlink(), "armsim exited without removing its link"
     finally:
         if child.poll() is None:
