@@ -65,7 +65,7 @@ async def quiet_status(link: ArmLink, proxy: FaultProxy) -> protocol.Status:
 
 async def test_random_faults_both_ways_are_all_detected_and_the_arm_ends_where_commanded(proxied):
     arm, proxy, url = proxied
-    async with running(url) as link:
+    async with running(url, stall_ms=1000) as link:  # the relay's compounding delays are not stalls here
         link.send_targets(A, 0)
         await link.wait_idle()
         await trace_shows(arm, A)
@@ -209,7 +209,10 @@ async def test_a_stop_asked_while_the_port_is_gone_is_sent_first_when_it_returns
     assert all(min(a, b) < p < max(a, b) for a, b, p in zip(A, B, held.pulses)), "it stopped mid-move"
 
 
-async def test_a_board_that_goes_silent_degrades_the_link_and_its_move_still_applies_once(proxied):
+async def test_a_board_that_goes_silent_is_a_stall_that_stops_the_motion_and_resumes_from_status(proxied):
+    """Every answer lost (the board looks dead): within the stall deadline the link stops streaming, tells the
+    arm to hold (the STOP, resent until answered) and says so; once answers flow again it reports the resume and
+    the board holds where the STOP caught it. The move is never resent after the stall, so it is not finished."""
     arm, proxy, url = proxied
     states: list[str] = []
     faults: list[str] = []
@@ -227,13 +230,15 @@ async def test_a_board_that_goes_silent_degrades_the_link_and_its_move_still_app
         await trace_shows(arm, A)
         proxy.set_rates(TO_HOST, drop=1.0)  # every answer lost for a while
         link.send_targets(B, 400)
-        await wait_until_async(lambda: "lost" in faults, 10, "the link reported the frame lost (retries spent)")
-        assert link.state == LinkState.DEGRADED
-        assert link.in_flight == 1, "the move is still being resent, not given up"
+        await wait_until_async(lambda: "stall" in faults, 10, "the link reported the stall")
+        assert link.state == LinkState.DEGRADED and link.stalled
+        assert link.current_targets is None, "the move was replaced by a stop"
+        await wait_until_async(lambda: link.stats.retries > link.retries, 10, "the STOP resent while unanswered")
         proxy.clear()
-        await link.wait_idle(timeout=5)
-        await link.wait_state(LinkState.UP, timeout=3)  # no faults for a second: up again
+        await wait_until_async(lambda: "resumed" in faults, 10, "the link reported the resume")
+        assert not link.stalled
         status = await quiet_status(link, proxy)
-    assert list(status.pulses) == B
-    assert move_span(arm, A, B) == 20, "resent many times, applied once (a 400 ms move is 20 frames)"
-    assert link.stats.retries > link.retries
+    assert link.stats.stalls == 1
+    assert not status.moving
+    assert all(min(a, b) <= p <= max(a, b) for a, b, p in zip(A, B, status.pulses)), "held on the way"
+    assert list(status.pulses) != B, "the STOP caught the move: it is not finished after the stall"

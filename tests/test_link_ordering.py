@@ -51,8 +51,8 @@ class HoldUntilOvertaken:
     ``which``, hold it there until the streamer thread has written a later ramp frame and the firmware's
     outputs show it (so a frame written after it would last a servo frame and show in the trace too)."""
 
-    def __init__(self, tap: WireTap, arm, kind: str, which: int) -> None:
-        self.tap, self.arm, self.kind, self.which = tap, arm, kind, which
+    def __init__(self, tap: WireTap, arm, kind: str, which: int, hold_s: float = HOLD_S) -> None:
+        self.tap, self.arm, self.kind, self.which, self.hold_s = tap, arm, kind, which, hold_s
         self.forced = threading.Event()  # the streamer's newer frame went out while this one was held
         self.timed_out = False
         self._armed = True
@@ -62,10 +62,10 @@ class HoldUntilOvertaken:
                 and index_of(message.pulses) == self.which):
             return
         self._armed = False
-        deadline = time.monotonic() + HOLD_S
+        deadline = time.monotonic() + self.hold_s
         newer = self.tap.wait_for(lambda w: w.thread == STREAMER and not w.lost
                                   and isinstance(w.message, protocol.SetTargets) and index_of(w.message.pulses) > self.which,
-                                  HOLD_S)
+                                  self.hold_s)
         while newer and not self._firmware_shows_newer():
             if time.monotonic() > deadline:
                 newer = False
@@ -135,24 +135,30 @@ def tapped_arm(sim_arm_factory):
     tap.close()
 
 
-async def test_a_retry_is_dropped_when_a_newer_streamed_frame_went_out_first(tapped_arm):
+async def test_the_stream_never_overtakes_a_retry(tapped_arm):
     """Frame 2 is lost; its retry is decided while it is still the newest frame, then held in the writer
-    thread until the streamer has written frame 3. Written now, the retry would follow frame 3 and the
-    firmware would apply frame 2 last: the re-check inside the write's critical section drops it instead."""
+    thread for 0.6 s, past frames 3 and 4's due times. Written after a newer frame, the retry would be applied
+    last. The streamer does not get past it: while an answer is overdue it writes nothing (its frames wait in
+    the queue, latest wins), so no streamed frame reaches the wire before the retry, and the ramp only rises.
+    (Were one to get there anyway, the retry's own re-check in the write's critical section would drop it.)"""
     arm, tap = tapped_arm
     frames = ramp(5)
-    async with running_link(tap.url, watchdog_ms=0) as link:
+    # The hook holds the retry on purpose for longer than the stall deadline, which is not what this tests.
+    async with running_link(tap.url, watchdog_ms=0, stall_ms=5000) as link:
         await up_at_start(link, arm)
-        hook = HoldUntilOvertaken(tap, arm, "resend", which=2)
+        hook = HoldUntilOvertaken(tap, arm, "resend", which=2, hold_s=0.6)
         link.writer_hook = hook
         lose_frame(tap, 2)
-        superseded = link.stats.superseded
+        retries = link.stats.retries
         # 40 ms ACK timeout: frame 2's retry is decided ~150 ms before frame 3 is due.
         handle = link.stream(PlannedSetpoints.from_pulses(frames, 0.2, 0), 0.2)
         assert await handle.wait() is True
         trace = await finished(link, arm, list(frames[-1]))
-    assert_in_order(hook, tap, trace)
-    assert link.stats.superseded > superseded
+    assert hook.timed_out and not hook.forced.is_set(), "a streamed frame passed the held retry"
+    order = wire_order(tap)
+    assert order == sorted(order) and order[-1] == len(frames) - 1, order
+    assert np.all(np.diff(trace, axis=0) >= 0), "the firmware applied an older frame after a newer one"
+    assert link.stats.retries > retries
 
 
 async def test_a_fallback_frame_is_dropped_when_the_stream_already_sent_a_later_one(tapped_arm):
@@ -162,7 +168,7 @@ async def test_a_fallback_frame_is_dropped_when_the_stream_already_sent_a_later_
     arm, tap = tapped_arm
     frames = ramp(5)
     times = np.array([0.0, 0.2, 0.21, 1.5, 1.7])  # frame 3 long after frame 1's retry has been answered
-    async with running_link(tap.url, watchdog_ms=0, window=1) as link:
+    async with running_link(tap.url, watchdog_ms=0, window=1, stall_ms=5000) as link:  # held on purpose
         await up_at_start(link, arm)
         hook = HoldUntilOvertaken(tap, arm, "send", which=2)
         link.writer_hook = hook

@@ -108,6 +108,26 @@ async def test_setpoints_coalesce_latest_wins(sim_arm_factory):
         assert link.stats.frames_out < 50
 
 
+async def test_a_blocked_event_loop_does_not_trip_the_watchdog(sim_arm_factory):
+    """Heartbeats come from the link's own thread and ACKs are matched in the reader thread, so a loop that is
+    busy for 1.5 s (a huge script line once did this) neither starves the board's 500 ms watchdog nor makes a
+    live board look stalled."""
+    arm = sim_arm_factory(debug=True)
+    faults: list[str] = []
+    async with running(arm.path, watchdog_ms=500, on_event=lambda e: e.type == "fault" and faults.append(
+            e.data.get("kind"))) as link:
+        link.send_targets(A, 0)
+        await link.wait_idle()
+        before = link.stats.frames_out
+        time.sleep(1.5)  # the event loop blocked on purpose: nothing on it runs meanwhile
+        written = link.stats.frames_out - before
+        status = await link.request_status()
+    assert written >= 10, f"only {written} heartbeats while the loop was blocked"
+    assert not status.watchdog_tripped, "the firmware held the arm: no frame reached it"
+    assert "watchdog" not in faults and "stall" not in faults, faults
+    assert list(status.pulses) == A
+
+
 async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     faults: list[str] = []

@@ -157,7 +157,9 @@ async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_
     arm = sim_arm_factory(debug=True)
     proxy = FaultProxy(arm.path, tmp_path / "ttyPROXY", seed=4321)
     try:
-        async with running(str(proxy.link_path)) as link:
+        # The relay's delays (80 ms, compounding when two come close) are not the stalls this test is about
+        # (tests/test_link_stall.py has those): a stall deadline above them.
+        async with running(str(proxy.link_path), stall_ms=1000) as link:
             start = [1000, 1100, 1200, 1300, 1400, 1500]
             link.send_targets(start, 0)
             await link.wait_idle()

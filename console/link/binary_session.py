@@ -2,20 +2,46 @@
 
 Rules this session keeps:
 
-- **A window of frames in flight.** Several frames may be unacknowledged at once: at most ``window``, and no
-  more than ``max_in_flight_ms`` of wire time (but always ``MIN_IN_FLIGHT``, so the wire does not idle while
-  ACKs travel back). Bounding by wire time keeps the queue short at 9600 baud while 115200 still gets a pipe
-  deep enough for full speed. Stop and limp ignore these limits.
+- **Bytes in flight are bounded by what the board acknowledged.** At most ``window`` frames are
+  unanswered, and no more than ``max_in_flight_ms`` of wire time (but always ``MIN_IN_FLIGHT``, so the wire
+  does not idle while ACKs travel back). A frame given up as superseded still counts until the board answers
+  it or a frame written after it (the board handles frames in order, so an answer to a later frame proves
+  the earlier bytes left the wire): a board that stops answering fills the window and writing stops, whatever
+  is superseded. Stop and limp ignore these limits.
+- **A late answer pauses new setpoints.** While an awaited answer is overdue (or its frame had to be resent),
+  no new SET_TARGETS is written: they wait in the queue, the latest winning, until the board answers. A
+  board that falls silent is fed only what was written before its first ACK deadline passed (two or three
+  frames at 50 Hz), not a backlog to replay when it wakes: on a pty, and in a USB adapter's FIFO, bytes
+  once handed over cannot be recalled.
+- **A silent board is a stall, handled at once.** When no answer at all arrives for ``stall_s`` after a frame
+  was due to be answered (default: three stream frames plus the ACK timeout, plus the wire time of what was
+  ahead), the link thread marks the session stalled: nothing but stop and limp is written any more, a
+  setpoint asked meanwhile is discarded (``discarded``), and the link stops the motion (``ArmLink.on_stall``:
+  the stream is cancelled, a STOP goes first). The board's next answer ends the stall and the link asks for
+  a STATUS so the engine starts again from where the arm really is (``on_resume``). Nothing written before
+  the stall is resent after it: every motion frame before the STOP is superseded by it.
+- **Stop first.** Writing a STOP or LIMP (new or resent) first discards what the OS still holds for the wire
+  (``reset_output_buffer``: a USB serial driver's buffer; a pty has handed its bytes over already, which is
+  why the pause above matters). A frame cut in two by that is dropped by the firmware's receiver (its CRC
+  fails; it rescans for the next sync byte).
+- **Answers are matched in the reader thread**, under ``lock``, as they arrive, and only then handed to the
+  loop for the events: a loop busy for a second (a huge script line, a burst of rejections) cannot make a
+  live board look silent, nor fill the window with frames whose ACKs already arrived.
+- **Heartbeats come from the link thread** (``_keep_alive``), not the loop, so the board's watchdog is fed
+  whatever the loop is doing. Status polls stay on the loop (a busy loop only delays the picture).
+- **An answer to a SEQ never sent is a protocol error** (``protocol_errors``, a fault; the link goes DEGRADED
+  after ``PROTOCOL_ERRORS_DEGRADE``): it proves nothing about our frames, so it never brings the link UP.
 - **Host writes are ordered.** A frame is registered (SEQ, ACK deadline, its place as the newest written)
   and its bytes written in one critical section under ``write_lock``, in the writer thread for frames the
-  loop sends and in the streamer thread for ``send_now``; so the order frames were registered in is the order
-  they are on the wire, and "the newest frame written" means what it says. In that same critical section a
-  setpoint asked before the last one written is dropped (``SendQueue.may_write``), and a retry checks once
-  more that it is still the newest frame written before its bytes go out (``_resend``). The loop never takes
-  ``write_lock``: a stalled port blocks the writer thread, never the event loop.
+  loop sends, in the streamer thread for ``send_now`` and in the link thread for heartbeats; so the order
+  frames were registered in is the order they are on the wire, and "the newest frame written" means what it
+  says. In that same critical section a setpoint asked before the last one written is dropped
+  (``SendQueue.may_write``), and a retry checks once more that it is still the newest frame written before its
+  bytes go out (``_resend``). The loop never takes ``write_lock``: a stalled port blocks the writer thread,
+  never the event loop.
 - **Retries never reorder motion.** A motion frame (targets, stop, limp) whose ACK is overdue is resent, with
   the same SEQ so the board's duplicate check drops it if it had in fact arrived, only while it is the newest
-  frame written; if a newer motion frame followed, it is obsolete and dropped (``superseded``). Keep-alive
+  frame written; if a newer motion frame followed, it is obsolete and not resent (``superseded``). Keep-alive
   frames (heartbeat, status request) are not sent while a motion frame awaits its ACK, which is what keeps
   the awaited frame the newest, and they are not retried themselves (the next is due soon).
 - **A frame is never given up.** After ``retries`` unanswered resends the link reports DEGRADED, but the frame
@@ -27,6 +53,9 @@ Rules this session keeps:
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -42,6 +71,9 @@ MIN_IN_FLIGHT = 3  # frames always allowed in flight, whatever the baud rate
 RESEND_MAX_S = 1.0  # slowest resend of a frame the board keeps not answering
 GRACE_S = 0.005  # an overdue ACK with unread input waiting gets this much longer ...
 MAX_GRACE = 4  # ... this many times
+KEEPALIVE_TICK_S = 0.01  # how often the link thread checks for a stall and a heartbeat due
+RECENT_SEQS = 128  # an answer to a SEQ written within the last this many frames is ours (late, maybe)
+PROTOCOL_ERRORS_DEGRADE = 3  # answers to SEQs never sent before the link is called DEGRADED
 
 # What ``_resend`` did with a frame whose ACK was overdue.
 WRITTEN, ANSWERED, SUPERSEDED, OVERTAKEN = "written", "answered", "superseded", "overtaken"
@@ -76,9 +108,26 @@ class Outstanding:
     last_sent: float
     deadline: float
     order: int  # increasing with every write, to know which frame is the newest
+    stall_at: float = math.inf  # no answer at all by then (and since ``stall_s``): the board stalled
+    answer_by: float = math.inf  # the first ACK deadline (``deadline`` moves with resends; this does not)
     setpoint: QueuedTargets | None = None  # what a SET_TARGETS was asked as (to requeue it in its place)
     attempts: int = 1
     grace: int = 0  # times the deadline was extended because unread input was waiting
+    superseded: bool = False  # given up for a newer motion frame: not resent, still counted in flight
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A frame from the board as the reader thread matched it: what it answers and how it was judged.
+
+    ``verdict``: ``"answer"`` (to a frame awaited), ``"late"`` (to one sent recently but no longer awaited:
+    resent, superseded, a duplicate), ``"unknown"`` (a SEQ never sent: a protocol error), ``"nak"``,
+    ``"other"`` (a frame type the board should not send).
+    """
+
+    frame: protocol.Frame
+    pending: Outstanding | None
+    verdict: str
 
 
 class BinarySession(Session):
@@ -87,36 +136,160 @@ class BinarySession(Session):
     def __init__(self, link: LinkOwner, port: serial.SerialBase, seqs: SequenceNumbers) -> None:
         super().__init__(link, port)
         self.seqs = seqs
-        self.decoder = protocol.FrameDecoder()
+        self.decoder = protocol.FrameDecoder()  # fed in the reader thread, under ``lock``
         self._seen = protocol.DecoderStats()
         self.outstanding: dict[int, Outstanding] = {}
         self._order = 0
         self._newest_motion = -1  # order of the newest motion frame written
-        self._control: deque[protocol.Message] = deque()  # watchdog config, queued at connect
+        self._sent_seqs: dict[int, int] = {}  # SEQ -> order of the frame last written with it
+        self._control: deque[protocol.Message] = deque()  # watchdog and slew config, queued at connect
+        #: Why nothing but stop and limp is written now (the board fell silent); None while it answers.
+        self.stalled: str | None = None
+        self._stalled_since = 0.0
+        self._answered = False  # the board answered in this session: only then can it stall
         now = time.monotonic()
         self._last_write = now
         self._last_poll = now
         self._last_rx = now
+        self._last_answer = now  # the board's latest answer to a frame of ours
+        self._keeper_stop = threading.Event()
+        self._keeper = threading.Thread(target=self._keep_alive, name="armlink-keepalive", daemon=True)
+
+    def start_threads(self) -> None:
+        super().start_threads()
+        self._keeper.start()
+
+    async def shutdown(self) -> None:
+        self._keeper_stop.set()
+        await super().shutdown()
 
     async def on_connect(self) -> None:
-        self.decoder.reset()
+        with self.lock:
+            self.decoder.reset()
         self._control.append(protocol.WatchdogConfig(self.link.watchdog_ms))
         if self.link.slew_us_per_frame is not None:
             self._control.append(protocol.SlewConfig(self.link.slew_us_per_frame))
         self.want_status = True
         self.queue.restate()
 
-    # receiving
+    # receiving: matched in the reader thread, reported on the loop
 
-    def on_bytes(self, data: bytes) -> None:
-        self._last_rx = time.monotonic()
-        self._deliver(self.decoder.feed(data))
+    def received(self, data: bytes) -> None:
+        now = time.monotonic()
+        with self.lock:
+            self.stats.bytes_in += len(data)
+            self._last_rx = now
+            answers = [self._match(frame, now) for frame in self.decoder.feed(data)]
+            silent = self._end_stall(now, answers)
+        self.loop.call_soon_threadsafe(self._on_answers, answers, silent)
 
-    def _deliver(self, frames: list[protocol.Frame]) -> None:
-        for frame in frames:
-            self.stats.frames_in += 1
-            self._on_frame(frame)
+    def _match(self, frame: protocol.Frame, now: float) -> Answer:
+        """Pair a frame from the board with the frame of ours it answers (reader thread, holding ``lock``)."""
+        self.stats.frames_in += 1
+        message = frame.message
+        if isinstance(message, protocol.Nak):
+            self.stats.naks += 1
+            pending = self.outstanding.get(frame.seq) if frame.seq else None
+            if frame.seq and pending is None and not self._recently_sent(frame.seq):
+                return self._unknown(frame)
+            self._last_answer, self._answered = now, True
+            if pending is not None:
+                self._decide_nak(pending, message)
+            return Answer(frame, pending, "nak")
+        if not isinstance(message, (protocol.Ack, protocol.Status)):
+            self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
+            return Answer(frame, None, "other")
+        if isinstance(message, protocol.Ack):
+            self.stats.acks += 1
+        pending = self.outstanding.pop(frame.seq, None)
+        if pending is None and not self._recently_sent(frame.seq):
+            return self._unknown(frame)
+        self._last_answer = now
+        if pending is None or pending.superseded:
+            self.stats.late_acks += 1
+            verdict = "late"
+        else:
+            verdict = "answer"
+            if pending.attempts == 1:  # Karn: a resent frame's RTT is ambiguous
+                self.stats.record_rtt((now - pending.first_sent) * 1000)
+        self._answered = True
+        if pending is not None:
+            self._forget_superseded_before(pending.order)
+        return Answer(frame, pending, verdict)
+
+    def _unknown(self, frame: protocol.Frame) -> Answer:
+        self.stats.protocol_errors += 1
+        return Answer(frame, None, "unknown")
+
+    def _recently_sent(self, seq: int) -> bool:
+        return self._sent_seqs.get(seq, -RECENT_SEQS) > self._order - RECENT_SEQS
+
+    def _forget_superseded_before(self, order: int) -> None:
+        """The board answered the frame written ``order``-th: every superseded frame before it is behind it."""
+        for seq in [s for s, e in self.outstanding.items() if e.superseded and e.order < order]:
+            del self.outstanding[seq]
+
+    def _decide_nak(self, pending: Outstanding, nak: protocol.Nak) -> None:
+        """What a NAK means for the frame it names (reader thread, holding ``lock``)."""
+        if nak.reason in (protocol.NakReason.CRC, protocol.NakReason.TIMEOUT, protocol.NakReason.LENGTH):
+            pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
+            return
+        # STALE: an older motion frame reached the board after a newer one (a late retry) and the board kept
+        # the newer one, as it should: superseded. TYPE / PAYLOAD: the board will never take this frame.
+        del self.outstanding[pending.seq]
+        if nak.reason == protocol.NakReason.STALE:
+            self.stats.superseded += 1
+
+    def _end_stall(self, now: float, answers: list[Answer]) -> float | None:
+        """The board answered while stalled: writing may go on. How long it was silent; None if not stalled."""
+        if self.stalled is None or not any(a.verdict in ("answer", "late", "nak") for a in answers):
+            return None
+        self.stalled = None
+        return now - self._stalled_since
+
+    def _on_answers(self, answers: list[Answer], silent_s: float | None) -> None:
+        """Back on the loop: the events and the state changes the answers call for."""
+        if self.lost is not None:
+            return
+        link = self.link
+        for answer in answers:
+            message = answer.frame.message
+            if answer.verdict == "unknown":
+                link.report_fault("protocol", f"the board answered SEQ {answer.frame.seq} with a "
+                                  f"{type(message).__name__}, but no frame was sent with it",
+                                  degrade=self.stats.protocol_errors >= PROTOCOL_ERRORS_DEGRADE)
+                continue
+            if answer.verdict == "other":
+                link.report_fault("decode", f"unexpected {type(message).__name__} frame from the board")
+                continue
+            link.board_answered()
+            if isinstance(message, protocol.Nak):
+                self._report_nak(answer.frame.seq, message, answer.pending)
+            elif isinstance(message, protocol.Status):
+                self._on_status(message, answer.pending)
+        if silent_s is not None:
+            link.on_resume(silent_s)
         self._count_decoder()
+        link.kick()
+
+    def _on_status(self, status: protocol.Status, pending: Outstanding | None) -> None:
+        link = self.link
+        link.version = status.version_text
+        if status.watchdog_tripped:
+            # Not resumed automatically: the arm holds until the engine (or the user) moves it again.
+            link.report_fault("watchdog", f"the firmware held the arm: no frame for {status.watchdog_ms} ms")
+        link.publish_status(status, pending.first_sent if pending is not None else None)
+        if link.status_wanted:
+            self.want_status = True  # that one was asked before the caller's request: ask again
+
+    def _report_nak(self, seq: int, nak: protocol.Nak, pending: Outstanding | None) -> None:
+        self.link.report_fault("nak", f"board refused frame {seq}: {nak.reason_name}")
+        if pending is None or nak.reason not in (protocol.NakReason.TYPE, protocol.NakReason.PAYLOAD):
+            return
+        name = type(pending.message).__name__
+        self.link.emit("fault", kind="refused", detail=f"{name}: {nak.reason_name}")
+        self.link.emit("refused", message=name, reason=nak.reason_name,
+                       motion=pending.message.TYPE in protocol.MOTION_TYPES)
 
     def _idle_limit(self) -> float:
         """Silence after which a partial frame from the board is given up.
@@ -130,15 +303,21 @@ class BinarySession(Session):
     def _expire_partial(self, now: float, limit: float | None = None) -> None:
         if limit is None:
             limit = self._idle_limit()
-        if self.decoder.partial and now - self._last_rx >= limit and not self._input_waiting():
-            self._deliver(self.decoder.expire())
+        with self.lock:
+            if not (self.decoder.partial and now - self._last_rx >= limit and not self._input_waiting()):
+                return
+            answers = [self._match(frame, now) for frame in self.decoder.expire()]
+            silent = self._end_stall(now, answers)
+        self._on_answers(answers, silent)
 
     def _count_decoder(self) -> None:
-        now, seen = self.decoder.stats, self._seen
+        with self.lock:
+            now = protocol.DecoderStats(**vars(self.decoder.stats))
+        seen = self._seen
         crc = now.crc_errors - seen.crc_errors
         other = (now.dropped - now.crc_errors) - (seen.dropped - seen.crc_errors)  # length, type, size, truncated
         self.stats.noise_bytes += now.noise_bytes - seen.noise_bytes
-        self._seen = protocol.DecoderStats(**vars(now))
+        self._seen = now
         if crc:
             self.stats.crc_errors += crc
             self.link.report_fault("crc", f"{crc} corrupt frame(s) from the board")
@@ -146,71 +325,62 @@ class BinarySession(Session):
             self.stats.decode_errors += other
             self.link.report_fault("decode", f"{other} malformed frame(s) from the board")
 
-    def _on_frame(self, frame: protocol.Frame) -> None:
-        message = frame.message
-        link = self.link
-        if isinstance(message, protocol.Nak):
-            self.stats.naks += 1
-            link.board_answered()
-            self._on_nak(frame.seq, message)
-            return
-        if isinstance(message, (protocol.Ack, protocol.Status)):
-            if isinstance(message, protocol.Ack):
-                self.stats.acks += 1
-            with self.lock:
-                pending = self.outstanding.pop(frame.seq, None)
-            asked_at = pending.first_sent if pending is not None else None
-            link.board_answered()
-            if pending is None:
-                self.stats.late_acks += 1
-            elif pending.attempts == 1:  # Karn: a resent frame's RTT is ambiguous
-                self.stats.record_rtt((time.monotonic() - pending.first_sent) * 1000)
-            if isinstance(message, protocol.Status):
-                link.version = message.version_text
-                if message.watchdog_tripped:
-                    # Not resumed automatically: the arm holds until the engine (or the user) moves it again.
-                    link.report_fault("watchdog", f"the firmware held the arm: no frame for {message.watchdog_ms} ms")
-                link.publish_status(message, asked_at)
-                if link.status_wanted:
-                    self.want_status = True  # that one was asked before the caller's request: ask again
-            return
-        self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
-        link.report_fault("decode", f"unexpected {type(message).__name__} frame from the board")
+    # the link thread: heartbeats and the stall watch
 
-    def _on_nak(self, seq: int, nak: protocol.Nak) -> None:
-        pending = self.outstanding.get(seq) if seq else None
-        self.link.report_fault("nak", f"board refused frame {seq}: {nak.reason_name}")
-        if pending is None:
-            return  # seq 0: the board could not read the frame; its ack timeout will resend it
-        if nak.reason in (protocol.NakReason.CRC, protocol.NakReason.TIMEOUT, protocol.NakReason.LENGTH):
-            pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
-        elif nak.reason == protocol.NakReason.STALE:
-            # An older motion frame reached the board after a newer one (a late retry): the board kept the
-            # newer one, as it should. Superseded, like a retry the host itself drops.
+    def _keep_alive(self) -> None:
+        """Feed the board's watchdog and watch for a silent board, off the event loop (module docstring)."""
+        while not self._keeper_stop.wait(KEEPALIVE_TICK_S):
+            if self.lost is not None or self.link.closed:
+                return
+            try:
+                self._check_stall(time.monotonic())
+                self._heartbeat(time.monotonic())
+            except Exception as exc:  # the port failed under the heartbeat
+                self.loop.call_soon_threadsafe(self._on_lost, f"write failed: {exc}")
+                return
+
+    def _check_stall(self, now: float) -> None:
+        with self.lock:
+            if not self._answered or self.stalled is not None or now - self._last_answer < self.link.stall_s:
+                return
+            waiting = [e for e in self.outstanding.values() if e.stall_at <= now]
+            if not waiting:
+                return
+        if self._input_waiting():
+            return  # the answer is in our own input buffer: we are slow, not the board
+        oldest = min(waiting, key=lambda e: e.order)
+        reason = f"no answer from the board for {(now - oldest.first_sent) * 1000:.0f} ms"
+        with self.lock:
+            self.stalled = reason
+            self._stalled_since = oldest.first_sent
+        self.loop.call_soon_threadsafe(self.link.on_stall, reason)
+
+    def _heartbeat(self, now: float) -> None:
+        link = self.link
+        if link.heartbeats_paused or self.stalled is not None or self._control:
+            return
+        with self.write_lock:
             with self.lock:
-                self.outstanding.pop(seq, None)
-            self.stats.superseded += 1
-        else:
-            # TYPE / PAYLOAD: the board will never take this frame; resending is pointless.
-            with self.lock:
-                self.outstanding.pop(seq, None)
-            self.link.emit("fault", kind="refused", detail=f"{type(pending.message).__name__}: {nak.reason_name}")
+                if now - self._last_write < link.heartbeat_s or len(self.outstanding) >= link.window:
+                    return
+                if self._motion_outstanding():
+                    return  # the awaited motion frame must stay the newest written (module docstring)
+            self._write_new(protocol.Heartbeat(), None)
 
     # sending
 
     def next_deadline(self, now: float) -> float:
         with self.lock:
             deadlines = [p.deadline for p in self.outstanding.values()]
-        if self.decoder.partial:
+            partial = self.decoder.partial
+        if partial:
             deadlines.append(self._last_rx + self._idle_limit())
         if not self.link.heartbeats_paused:
-            deadlines.append(self._last_write + self.link.heartbeat_s)
             deadlines.append(self._last_poll + self.link.status_poll_s)
         return min(deadlines) if deadlines else now + 0.25
 
     async def step(self, now: float) -> None:
-        # Let bytes the reader already handed over be decoded first: on a busy machine an ACK can sit in
-        # the loop's queue at the moment its deadline passes, and that is not a lost frame.
+        # Let answers the reader already handed over be reported first (the loop's queue may hold some).
         await asyncio.sleep(0)
         self._expire_partial(time.monotonic())
         await self._expire(time.monotonic())
@@ -226,22 +396,43 @@ class BinarySession(Session):
             return sum(len(p.wire) for p in self.outstanding.values())
 
     def _motion_outstanding(self) -> bool:
+        """A motion frame awaits its ACK (superseded ones do not: they are never resent)."""
         with self.lock:
-            return any(p.message.TYPE in protocol.MOTION_TYPES for p in self.outstanding.values())
+            return any(p.message.TYPE in protocol.MOTION_TYPES and not p.superseded
+                       for p in self.outstanding.values())
+
+    def _answer_overdue(self, now: float) -> bool:
+        """The board is late: a frame's first ACK deadline passed and nothing at all was answered since it
+        was written (superseded frames count: a 50 Hz stream supersedes each frame before its deadline).
+
+        New setpoints wait meanwhile (latest wins in the queue): a board that fell silent is not fed a
+        backlog to replay when it wakes, only what was written before its first deadline passed. A single
+        lost frame does not pause anything once a later one is answered.
+        """
+        with self.lock:
+            return any(e.answer_by <= now and e.first_sent >= self._last_answer for e in self.outstanding.values())
+
+    @property
+    def awaited(self) -> int:
+        """Frames whose answer is awaited (superseded frames still in flight are not)."""
+        with self.lock:
+            return sum(1 for p in self.outstanding.values() if not p.superseded)
 
     def send_now(self, setpoint: QueuedTargets) -> bool:
         """Write a streamed frame from the calling thread (the streamer's); False: not now, the loop takes it.
 
         Registered and written in one critical section like every frame (module docstring), so no other frame
         comes between its registration and its bytes. Refused, leaving it to the loop's sender, when the port
-        is lost or the window of unacknowledged frames is full. True also when it was dropped for being older
-        than a setpoint already written: nothing is left to do with it.
+        is lost or the window of unacknowledged frames is full. True also when it was dropped (older than a
+        setpoint already written, or the board stalled): nothing is left to do with it.
         """
         link = self.link
         message = setpoint.message
         with self.write_lock:
             with self.lock:
                 if self.lost is not None or link.closed or len(self.outstanding) >= link.window:
+                    return False
+                if self._answer_overdue(time.monotonic()):
                     return False
             try:
                 entry = self._write_new(message, setpoint)
@@ -260,6 +451,10 @@ class BinarySession(Session):
         urgent = queue.take_urgent()  # stop and limp ignore the window: they must never wait for ACKs
         if urgent is not None:
             return (protocol.Stop() if urgent == STOP else protocol.Limp()), None
+        if self.stalled is not None:
+            if queue.take_setpoint() is not None:
+                self.stats.discarded += 1  # asked during a stall: never sent after it
+            return None
         if len(self.outstanding) >= link.window:
             return None
         if len(self.outstanding) >= MIN_IN_FLIGHT and self._in_flight_bytes() * 10 / link.baud >= link.max_in_flight_s:
@@ -267,8 +462,9 @@ class BinarySession(Session):
         keepalive_ok = not self._motion_outstanding()
         if self._control and keepalive_ok:
             return self._control.popleft(), None
-        setpoint = queue.take_setpoint()
-        if setpoint is not None:
+        if queue.setpoint is not None and not self._answer_overdue(now):
+            setpoint = queue.take_setpoint()
+            assert setpoint is not None
             return setpoint.message, setpoint
         if not keepalive_ok:
             return None
@@ -279,8 +475,6 @@ class BinarySession(Session):
                 self.want_status = False
                 self._last_poll = now
                 return protocol.StatusRequest(), None
-        if not link.heartbeats_paused and now - self._last_write >= link.heartbeat_s and not self.outstanding:
-            return protocol.Heartbeat(), None
         return None
 
     def _reply_size(self, message: protocol.Message) -> int:
@@ -300,26 +494,33 @@ class BinarySession(Session):
         seq = self.seqs.allocate(self.outstanding)
         wire = protocol.encode(message, seq)
         self._order += 1
-        entry = Outstanding(seq, message, wire, now, now, self._deadline(now, message), self._order, setpoint)
+        deadline = self._deadline(now, message)
+        stall_at = deadline - self.link.ack_timeout_s + self.link.stall_s
+        entry = Outstanding(seq, message, wire, now, now, deadline, self._order, stall_at, deadline, setpoint)
         self.outstanding[seq] = entry
+        self._sent_seqs[seq] = self._order
         if message.TYPE in protocol.MOTION_TYPES:
             self._newest_motion = self._order
         return entry
 
     def _write_new(self, message: protocol.Message, setpoint: QueuedTargets | None) -> Outstanding | None:
-        """The critical section of a new frame: register and write it as one step; None: a stale setpoint.
+        """The critical section of a new frame: register and write it as one step; None: not written.
 
-        Runs in the writer thread (frames the loop sends) or the streamer's (``send_now``), never on the loop.
-        Raises when the port fails (the frame is then unregistered).
+        Runs in the writer thread (frames the loop sends), the streamer's (``send_now``) or the link thread
+        (heartbeats), never on the loop. A setpoint older than one already written, or asked while the board
+        is stalled, is dropped. Raises when the port fails (the frame is then unregistered).
         """
         with self.write_lock:
             with self.lock:
                 if setpoint is not None and not self.queue.may_write(setpoint.stamp):
                     self.stats.coalesced += 1  # a newer setpoint is on the wire already: this one is moot
                     return None
+                if self.stalled is not None and message.TYPE not in (protocol.MsgType.STOP, protocol.MsgType.LIMP):
+                    self.stats.discarded += 1
+                    return None
                 entry = self._register(message, time.monotonic(), setpoint)
             try:
-                self.port.write(entry.wire)
+                self._write_frame(entry)
             except Exception:
                 with self.lock:
                     self.outstanding.pop(entry.seq, None)
@@ -328,6 +529,13 @@ class BinarySession(Session):
                 self.queue.wrote(setpoint.stamp)
             self._count_frame(len(entry.wire))
         return entry
+
+    def _write_frame(self, entry: Outstanding) -> None:
+        """Put a frame's bytes on the port (caller holds ``write_lock``); a stop or limp goes first (above)."""
+        if entry.message.TYPE in (protocol.MsgType.STOP, protocol.MsgType.LIMP):
+            with contextlib.suppress(Exception):  # a port without an output buffer to flush
+                self.port.reset_output_buffer()
+        self.port.write(entry.wire)
 
     def _count_frame(self, nbytes: int) -> None:
         self.count_written(nbytes)
@@ -398,12 +606,17 @@ class BinarySession(Session):
                 return
             self._after_resend(entry, outcome)
 
+    def _supersede(self, entry: Outstanding) -> None:
+        """A newer motion frame followed: never resent, but in flight until the board answers past it."""
+        entry.superseded = True
+        entry.deadline = math.inf
+        self.stats.superseded += 1
+
     def _on_expired(self, entry: Outstanding) -> bool:
         """Decide the fate of a frame whose ACK is overdue (on the loop, holding ``lock``); True: resend it."""
         link = self.link
         if entry.message.TYPE in protocol.MOTION_TYPES and entry.order < self._newest_motion:
-            del self.outstanding[entry.seq]
-            self.stats.superseded += 1
+            self._supersede(entry)
             return False
         name = f"{type(entry.message).__name__} {entry.seq}"
         if isinstance(entry.message, (protocol.Heartbeat, protocol.StatusRequest)):
@@ -431,8 +644,7 @@ class BinarySession(Session):
                     return ANSWERED  # its ACK arrived while it waited for the writer
                 if entry.order != self._order:
                     if entry.message.TYPE in protocol.MOTION_TYPES and entry.order < self._newest_motion:
-                        del self.outstanding[entry.seq]
-                        self.stats.superseded += 1
+                        self._supersede(entry)
                         return SUPERSEDED
                     return OVERTAKEN
                 now = time.monotonic()
@@ -443,7 +655,7 @@ class BinarySession(Session):
                 beyond = entry.attempts - 1 - link.retries
                 if beyond > 0:  # degraded: resent more and more slowly, never given up (a stop must not be)
                     entry.deadline += min(RESEND_MAX_S, link.ack_timeout_s * 2**beyond)
-            self.port.write(entry.wire)
+            self._write_frame(entry)
             self._count_frame(len(entry.wire))
         return WRITTEN
 

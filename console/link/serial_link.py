@@ -86,6 +86,7 @@ class ArmLink:
         max_in_flight_ms: float = 30.0,
         reconnect_max_s: float = RECONNECT_MAX_S,
         slew_us_per_frame: Sequence[int] | None = None,
+        stall_ms: float = 0,
     ) -> None:
         if board not in ("binary", "ssc32"):
             raise UserError(f"unknown board {board!r}: use 'binary' (the project's PIC board) or 'ssc32'")
@@ -102,6 +103,9 @@ class ArmLink:
         self.slew_us_per_frame = tuple(int(v) for v in slew_us_per_frame) if slew_us_per_frame is not None else None
         self.status_poll_s = status_poll_ms / 1000
         self.stream_period_s = 1 / stream_hz if stream_hz > 0 else 0.0
+        # No answer at all for this long, with frames unanswered, is a stall (0: three stream frames plus the
+        # ACK timeout; the wire time of what was ahead is added per frame): the motion is stopped.
+        self.stall_s = stall_ms / 1000 if stall_ms > 0 else 3 * (self.stream_period_s or 0.02) + self.ack_timeout_s
         self.window = max(1, window)
         self.max_in_flight_s = max_in_flight_ms / 1000
         self.reconnect_max_s = reconnect_max_s
@@ -145,6 +149,7 @@ class ArmLink:
             watchdog_ms=section.watchdog_ms,
             status_poll_ms=section.status_poll_ms,
             stream_hz=section.stream_hz,
+            stall_ms=section.stall_ms,
         )
         kwargs.update(overrides)
         return cls(url or section.port, section.baud, section.board, on_event, **kwargs)
@@ -245,8 +250,13 @@ class ArmLink:
 
     @property
     def in_flight(self) -> int:
-        """Frames written and not yet acknowledged (binary board)."""
-        return len(self._session.outstanding) if isinstance(self._session, BinarySession) else 0
+        """Frames written whose answer is awaited (binary board; superseded frames are not awaited)."""
+        return self._session.awaited if isinstance(self._session, BinarySession) else 0
+
+    @property
+    def stalled(self) -> bool:
+        """The board fell silent with frames unanswered: only stop and limp are written until it answers."""
+        return isinstance(self._session, BinarySession) and self._session.stalled is not None
 
     async def wait_state(self, *states: LinkState, timeout: float = 5.0) -> LinkState:
         """Wait until the link is in one of ``states``; TimeoutError otherwise."""
@@ -388,12 +398,31 @@ class ArmLink:
             except Exception:  # a listener's bug must not take the link down
                 log.exception("link event listener failed")
 
-    def report_fault(self, kind: str, detail: str) -> None:
-        """Something went wrong on the wire: a ``fault`` event, and DEGRADED for ``DEGRADED_HOLD_S``."""
-        self._last_fault = time.monotonic()
-        if self.state == LinkState.UP:
-            self._set_state(LinkState.DEGRADED, f"{kind}: {detail}")
+    def report_fault(self, kind: str, detail: str, degrade: bool = True) -> None:
+        """Something went wrong on the wire: a ``fault`` event, and (``degrade``) DEGRADED for ``DEGRADED_HOLD_S``."""
+        if degrade:
+            self._last_fault = time.monotonic()
+            if self.state == LinkState.UP:
+                self._set_state(LinkState.DEGRADED, f"{kind}: {detail}")
         self.emit("fault", kind=kind, detail=detail)
+
+    def on_stall(self, reason: str) -> None:
+        """The board fell silent (the session's link thread saw it): stop the motion, say so.
+
+        The stream is cancelled and a STOP goes ahead of everything (it flushes what the OS still holds), so
+        the STOP is the first frame the board sees when it wakes; nothing else is written until it answers.
+        """
+        self.stats.stalls += 1
+        self.stop()
+        self.report_fault("stall", f"{reason}: streaming stopped, the arm is told to hold")
+        self.emit("stall", reason=reason)
+
+    def on_resume(self, silent_s: float) -> None:
+        """The stalled board answers again: ask where it holds, so the next motion starts from there."""
+        if self._session is not None:
+            self._session.want_status = True
+        self.report_fault("resumed", f"the board answers again after {silent_s * 1000:.0f} ms of silence")
+        self.emit("resumed", silent_ms=round(silent_s * 1000))
 
     def board_answered(self) -> None:
         """The board said something valid: CONNECTING/DEGRADED may become UP."""

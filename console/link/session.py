@@ -3,8 +3,9 @@
 Blocking serial calls never run on the event loop, which also renders the TUI and must not wait on a wire
 that may stall (a USB adapter that stops draining blocks ``write`` for up to its write timeout):
 
-- a **reader thread** blocks in ``port.read`` and hands whatever arrives to the loop with
-  ``call_soon_threadsafe``; the protocol logic (decoding, ACK matching) runs on the loop;
+- a **reader thread** blocks in ``port.read`` and hands whatever arrives to ``received`` (in that thread);
+  the SSC-32 session passes the bytes to the loop, the binary session matches ACKs right there (so a busy
+  loop cannot make a live board look silent) and passes the answers on;
 - a **one-thread writer executor** does the loop's writes, so writes leave in the order they were asked and
   the loop only awaits them. ``write_lock`` is held around every write to the port, from whichever thread
   (the writer, or the streamer thread of ``console.link.streamer``), so whole frames never interleave; the
@@ -52,6 +53,7 @@ class LinkOwner(Protocol):
     window: int
     max_in_flight_s: float
     heartbeats_paused: bool
+    stall_s: float
     stats: LinkStats
     queue: SendQueue
     wire_pulses: list[int] | None
@@ -65,7 +67,9 @@ class LinkOwner(Protocol):
     @property
     def status_wanted(self) -> bool: ...
     def kick(self) -> None: ...
-    def report_fault(self, kind: str, detail: str) -> None: ...
+    def report_fault(self, kind: str, detail: str, degrade: bool = True) -> None: ...
+    def on_stall(self, reason: str) -> None: ...
+    def on_resume(self, silent_s: float) -> None: ...
     def board_answered(self) -> None: ...
     def settle_state(self) -> None: ...
     def emit(self, type_: str, **data: Any) -> None: ...
@@ -90,6 +94,9 @@ class Session:
         self._wire_free_at = 0.0  # when the bytes already written will have left at the baud rate
         self.write_lock = threading.RLock()  # held around every port write (see the module docstring)
         self.lock = threading.RLock()  # the shared bookkeeping; never held around I/O
+
+    def start_threads(self) -> None:
+        """Start reading (``run`` calls it, once the subclass is fully built)."""
         self._reader.start()
 
     # --- threads --------------------------------------------------------------------------------------
@@ -104,7 +111,11 @@ class Session:
                     self.loop.call_soon_threadsafe(self._on_lost, f"read failed: {exc}")
                 return
             if data:
-                self.loop.call_soon_threadsafe(self._on_bytes, data)
+                self.received(data)
+
+    def received(self, data: bytes) -> None:
+        """Bytes from the port, in the reader thread: by default the loop takes them (``on_bytes``)."""
+        self.loop.call_soon_threadsafe(self._on_bytes, data)
 
     def _on_lost(self, reason: str) -> None:
         if self.lost is None:
@@ -166,7 +177,8 @@ class Session:
         self._stop_reading.set()
         with contextlib.suppress(Exception):
             self.port.cancel_read()
-        await self.loop.run_in_executor(None, self._reader.join, 1.0)
+        if self._reader.ident is not None:
+            await self.loop.run_in_executor(None, self._reader.join, 1.0)
         self._writer.shutdown(wait=False)  # a write stuck on a dead port fails once the port is closed
         with contextlib.suppress(Exception):
             self.port.close()
@@ -177,6 +189,7 @@ class Session:
         """Drive the board until the port is lost or the link closed; returns why."""
         link = self.link
         assert link.wake is not None
+        self.start_threads()
         await self.on_connect()
         while self.lost is None and not link.closed:
             now = time.monotonic()
