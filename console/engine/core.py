@@ -108,7 +108,8 @@ class Engine:
         self.poses: PoseStore | None = None
         self.publisher = StatePublisher(self._state, EventBus())
         self._links = LinkSupervisor(self.config, self._state, emit=self.emit, fail=self.fail,
-                                     on_lost=self._on_link_lost, sim_options=sim_options)
+                                     on_lost=self._on_link_lost, on_motion_fault=self._on_motion_fault,
+                                     on_resumed=self._on_link_resumed, sim_options=sim_options)
         self.motion = MotionControl(self.publisher, self._links, 1.0 / self.config.link.stream_hz,
                                     on_motion_end=self._on_motion_end)
         self.dispatcher = Dispatcher(self)
@@ -331,6 +332,19 @@ class Engine:
             self.fail("link lost: the motion in progress was stopped")
             self.dispatcher.drop_queued("link lost")
             self.spawn(self.motion.halt())
+
+    def _on_motion_fault(self, reason: str) -> None:
+        """The board cannot be doing what it was told (it stalled, or refused a motion frame): the motion
+        in progress fails with that reason, and the commands queued behind it are dropped (they were said
+        for an arm that was moving)."""
+        self.fail(reason)
+        if self.motion.moving:
+            self.motion.fail(reason)
+            self.dispatcher.drop_queued(reason)
+
+    def _on_link_resumed(self) -> None:
+        """A stalled board answers again: read where it holds, so the next motion is planned from there."""
+        self.spawn(self.motion.resync_after_stop())
 
     # ------------------------------------------------------------------ text and intents
 

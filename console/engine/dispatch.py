@@ -326,10 +326,11 @@ class Dispatcher:
         except UserError as err:  # execution.UnsafePlan: the executor's last gate refused it, nothing moved
             self.publisher.reject(cmd.text, str(err), cmd.source)
             return False
-        if not completed and plan.loop_steps and not self.state.estopped:
+        failure = self.motion.failure
+        if not completed and plan.loop_steps and not self.state.estopped and failure is None:
             return True  # "loop until stopped" ends with a stop: that is its normal end, not a failure
         if not completed:
-            self.publisher.reject(cmd.text, "interrupted before the motion finished", cmd.source)
+            self.publisher.reject(cmd.text, failure or "interrupted before the motion finished", cmd.source)
         return completed
 
     def _plan(self, cmd: Command) -> Plan | None:

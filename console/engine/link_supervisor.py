@@ -36,16 +36,20 @@ class LinkSupervisor:
     """Owns the ArmLink, its task and the simulated arm; keeps ``state.link`` current.
 
     ``emit(type, **data)`` publishes events, ``fail(message)`` reports errors, ``on_lost()`` is called when
-    a link that was up goes down.
+    a link that was up goes down, ``on_motion_fault(reason)`` when the board cannot be carrying out the
+    motion (it stalled, or refused a motion frame), ``on_resumed()`` when a stalled board answers again.
     """
 
     def __init__(self, config: Config, state: ArmState, *, emit: Emit, fail: Callable[[str], None],
-                 on_lost: Callable[[], None], sim_options: dict[str, Any] | None = None) -> None:
+                 on_lost: Callable[[], None], on_motion_fault: Callable[[str], None] = lambda reason: None,
+                 on_resumed: Callable[[], None] = lambda: None, sim_options: dict[str, Any] | None = None) -> None:
         self._config = config
         self._state = state
         self._emit = emit
         self._fail = fail
         self._on_lost = on_lost
+        self._on_motion_fault = on_motion_fault
+        self._on_resumed = on_resumed
         self._sim_options = dict(sim_options or {})
         self._loop: asyncio.AbstractEventLoop | None = None
         self.link: ArmLink | None = None
@@ -62,6 +66,11 @@ class LinkSupervisor:
     @property
     def up(self) -> bool:
         return self.state_name in ("up", "degraded")
+
+    @property
+    def stalled(self) -> bool:
+        """The board stopped answering with frames unanswered: nothing moves until it answers."""
+        return self.link is not None and self.link.stalled
 
     async def open(self, url: str | None, simulate: bool, slew_us_per_frame: Any = None) -> bool:
         """Connect to ``url``, or start and connect the simulated arm when it is None and ``simulate``.
@@ -142,13 +151,17 @@ class LinkSupervisor:
 
     async def board_pulses(self, timeout: float = 1.0) -> list[int] | None:
         """The pulses the board says it outputs (by channel), or None when it does not answer."""
+        status = await self.board_status(timeout)
+        return list(status.pulses) if status is not None else None
+
+    async def board_status(self, timeout: float = 1.0) -> Any:
+        """A fresh STATUS (or SSC-32 status) asked now, or None when the board does not answer."""
         if self.link is None:
             return None
         try:
-            status = await self.link.request_status(timeout=timeout)
+            return await self.link.request_status(timeout=timeout)
         except Exception:  # noqa: BLE001 - no answer is an answer: "unknown"
             return None
-        return list(status.pulses)
 
     async def settled_wire(self) -> list[int] | None:
         """Wait for the link to write what it was asked, then the pulses last written (by channel).
@@ -171,6 +184,14 @@ class LinkSupervisor:
         with contextlib.suppress(RuntimeError):
             if event.type == "fault":
                 self._loop.call_soon_threadsafe(self._on_fault, dict(event.data))
+            elif event.type == "stall":
+                reason = f"the link stalled ({event.data.get('reason')}): the arm was told to hold"
+                self._loop.call_soon_threadsafe(self._on_motion_fault, reason)
+            elif event.type == "refused" and event.data.get("motion"):
+                reason = f"the board refused the motion ({event.data.get('reason')})"
+                self._loop.call_soon_threadsafe(self._on_motion_fault, reason)
+            elif event.type == "resumed":
+                self._loop.call_soon_threadsafe(self._on_resumed)
             self._loop.call_soon_threadsafe(self.poll)
 
     def _on_fault(self, data: dict[str, Any]) -> None:

@@ -51,6 +51,9 @@ class MotionControl:
         self.jog_waiters: list[asyncio.Future[bool]] = []
         self._on_motion_end = on_motion_end
         self.closing = False
+        #: Why the latest motion failed (the board stalled, refused it, or does not hold what was sent);
+        #: None when it completed or was only stopped.
+        self.failure: str | None = None
 
     # ------------------------------------------------------------------ the link
 
@@ -70,6 +73,8 @@ class MotionControl:
             return "the link is down: connect to the arm first"
         if not self.links.up:
             return f"the link is {self.links.state_name}: motion waits for it to come up"
+        if self.links.stalled:
+            return "the board stopped answering: motion waits until it answers again"
         return None
 
     # ------------------------------------------------------------------ who moves
@@ -122,11 +127,13 @@ class MotionControl:
     # ------------------------------------------------------------------ plans
 
     async def run_plan(self, plan: Plan, name: str, source: str) -> bool:
-        """Play a checked plan; True when it completed. ``UnsafePlan`` (nothing moved) is raised."""
+        """Play a checked plan; True when it completed and the board holds its end (``failure`` says why
+        not, when it was not only stopped). ``UnsafePlan`` (nothing moved) is raised."""
         final = _final_joints(plan)
+        self.failure = None
         completed, task = await self._own(self._run_executor(plan), f"motion {name}", source, final)
         if completed:
-            await self.settle_wire()  # interrupted: the post-stop resync reads where the board holds
+            completed = await self.confirm_on_board()  # interrupted: the post-stop resync reads the board
         if completed and final is not None and self.task is task:  # no newer motion took over meanwhile
             self.publisher.show_pose(final)
         if completed and plan.holding_after is not None:
@@ -152,11 +159,40 @@ class MotionControl:
         self.state.progress = view
         self.publisher.emit("progress", **view)
 
-    async def settle_wire(self) -> None:
-        """After a motion: show exactly the pulses the wire carried last (see LinkSupervisor.settled_wire)."""
+    async def confirm_on_board(self) -> bool:
+        """After a motion that sent all its frames: True when the board holds what was sent last.
+
+        "Done" is what the board reports, not what was written: once every frame is acknowledged, a fresh
+        STATUS must show the last targets written (to the microsecond). Otherwise the motion failed
+        (``failure`` says how) and the state shows where the board really is. The SSC-32 has no targets in
+        its status; its session confirms each move with QP itself, so the wire is shown as before.
+        """
         wire = await self.links.settled_wire()
+        if self.failure is not None:
+            return False  # the board refused or stalled while the last frames drained
+        status = await self.links.board_status(timeout=1.0)
+        targets = getattr(status, "targets", None)
+        if status is not None and targets is None:
+            if wire:
+                self.publisher.show_pulses(wire)
+            return True
+        if status is None:
+            self.failure = "the board did not say where it is after the motion"
+        elif wire and any(abs(int(t) - int(w)) > 1 for t, w in zip(targets, wire)):
+            self.failure = "the board does not hold what was sent: " + _differences(self.model, targets, wire)
+        if self.failure is not None:
+            self.publisher.fail(self.failure)
+            await self.adopt_board_pose()
+            return False
         if wire:
             self.publisher.show_pulses(wire)
+        return True
+
+    def fail(self, reason: str) -> None:
+        """The board cannot be carrying out the motion in progress: it ends now, failed with ``reason``."""
+        if self.moving:
+            self.failure = reason
+            self.hard_stop(hold=True)
 
     # ------------------------------------------------------------------ held keys
 
@@ -167,11 +203,14 @@ class MotionControl:
         """
         assert self.executor is not None
         self.tracker, self.jog_waiters = tracker, [done]
+        self.failure = None
         ok, _ = await self._own(self._follow(self.executor, tracker), label, kind, goal)
         if tracker.problem:
             self.publisher.reject(label, f"stopped before {tracker.problem}", "keyboard")
         if ok:
-            await self.settle_wire()
+            ok = await self.confirm_on_board()
+        elif self.failure is not None:
+            self.publisher.reject(label, self.failure, "keyboard")
         self.publisher.publish(now=True)
         waiters = self.jog_waiters if self.tracker is tracker else [done]
         for waiter in waiters:
@@ -244,6 +283,14 @@ class MotionControl:
         if all(spec.contains(angle, 0.5) for spec, angle in zip(self.model.joints, joints)):
             self.state.targets = joints
             self.publisher.show_pose(joints, pulses)
+
+
+def _differences(model: ArmModel | None, held: Any, sent: Any) -> str:
+    """'base 1500 us (sent 1600)' for each channel where the board's targets differ from those written."""
+    names = {spec.channel: spec.name for spec in model.joints} if model is not None else {}
+    parts = [f"{names.get(ch, f'channel {ch}')} {int(h)} us (sent {int(w)})"
+             for ch, (h, w) in enumerate(zip(held, sent)) if abs(int(h) - int(w)) > 1]
+    return ", ".join(parts)
 
 
 def _final_joints(plan: Plan) -> np.ndarray | None:
