@@ -124,7 +124,9 @@ STATUS = lambda f: isinstance(f.message, protocol.Status)  # noqa: E731
 )
 async def test_a_single_fault_on_a_timed_move_is_counted_and_never_applies_it_twice(proxied, direction, kind, match):
     arm, proxy, url = proxied
-    async with running(url, watchdog_ms=0) as link:
+    # A grown or delayed ACK can hide every answer for about 100 ms on a loaded machine: that is the stall
+    # deadline, and a stall is not what this tests (tests/test_link_stall.py): a deadline above it.
+    async with running(url, watchdog_ms=0, stall_ms=1000) as link:
         link.heartbeats_paused = True
         # A clean move first: how many frames a 400 ms move takes on this firmware.
         link.send_targets(A, 0)

@@ -1,53 +1,34 @@
 """The project's board (``firmware/PROTOCOL.md``): framed, CRC-checked, every frame acknowledged.
 
-Rules this session keeps:
+The rules, as docs/link.md states them for users, and where each lives here:
 
-- **Bytes in flight are bounded by what the board acknowledged.** At most ``window`` frames are
-  unanswered, and no more than ``max_in_flight_ms`` of wire time (but always ``MIN_IN_FLIGHT``, so the wire
-  does not idle while ACKs travel back). A frame given up as superseded still counts until the board answers
-  it or a frame written after it (the board handles frames in order, so an answer to a later frame proves
-  the earlier bytes left the wire): a board that stops answering fills the window and writing stops, whatever
-  is superseded. Stop and limp ignore these limits.
-- **A late answer pauses new setpoints.** While an awaited answer is overdue (or its frame had to be resent),
-  no new SET_TARGETS is written: they wait in the queue, the latest winning, until the board answers. A
-  board that falls silent is fed only what was written before its first ACK deadline passed (two or three
-  frames at 50 Hz), not a backlog to replay when it wakes: on a pty, and in a USB adapter's FIFO, bytes
-  once handed over cannot be recalled.
-- **A silent board is a stall, handled at once.** When no answer at all arrives for ``stall_s`` after a frame
-  was due to be answered (default: three stream frames plus the ACK timeout, plus the wire time of what was
-  ahead), the link thread marks the session stalled: nothing but stop and limp is written any more, a
-  setpoint asked meanwhile is discarded (``discarded``), and the link stops the motion (``ArmLink.on_stall``:
-  the stream is cancelled, a STOP goes first). The board's next answer ends the stall and the link asks for
-  a STATUS so the engine starts again from where the arm really is (``on_resume``). Nothing written before
-  the stall is resent after it: every motion frame before the STOP is superseded by it.
-- **Stop first.** Writing a STOP or LIMP (new or resent) first discards what the OS still holds for the wire
-  (``reset_output_buffer``: a USB serial driver's buffer; a pty has handed its bytes over already, which is
-  why the pause above matters). A frame cut in two by that is dropped by the firmware's receiver (its CRC
-  fails; it rescans for the next sync byte).
-- **Answers are matched in the reader thread**, under ``lock``, as they arrive, and only then handed to the
-  loop for the events: a loop busy for a second (a huge script line, a burst of rejections) cannot make a
-  live board look silent, nor fill the window with frames whose ACKs already arrived.
-- **Heartbeats come from the link thread** (``_keep_alive``), not the loop, so the board's watchdog is fed
-  whatever the loop is doing. Status polls stay on the loop (a busy loop only delays the picture).
-- **An answer to a SEQ never sent is a protocol error** (``protocol_errors``, a fault; the link goes DEGRADED
-  after ``PROTOCOL_ERRORS_DEGRADE``): it proves nothing about our frames, so it never brings the link UP.
-- **Host writes are ordered.** A frame is registered (SEQ, ACK deadline, its place as the newest written)
-  and its bytes written in one critical section under ``write_lock``, in the writer thread for frames the
-  loop sends, in the streamer thread for ``send_now`` and in the link thread for heartbeats; so the order
-  frames were registered in is the order they are on the wire, and "the newest frame written" means what it
-  says. In that same critical section a setpoint asked before the last one written is dropped
-  (``SendQueue.may_write``), and a retry checks once more that it is still the newest frame written before its
-  bytes go out (``_resend``). The loop never takes ``write_lock``: a stalled port blocks the writer thread,
-  never the event loop.
-- **Retries never reorder motion.** A motion frame (targets, stop, limp) whose ACK is overdue is resent, with
-  the same SEQ so the board's duplicate check drops it if it had in fact arrived, only while it is the newest
-  frame written; if a newer motion frame followed, it is obsolete and not resent (``superseded``). Keep-alive
-  frames (heartbeat, status request) are not sent while a motion frame awaits its ACK, which is what keeps
-  the awaited frame the newest, and they are not retried themselves (the next is due soon).
-- **A frame is never given up.** After ``retries`` unanswered resends the link reports DEGRADED, but the frame
-  is resent more and more slowly, still with its SEQ, so a stop is never lost and nothing is applied twice.
-- **The ACK deadline** is ``ack_timeout_ms`` plus the wire time of the bytes still ahead of the frame and of
-  their replies: a fixed 40 ms would count a busy 9600 baud queue as timeouts.
+- **Bytes in flight are bounded by what the board answered** (``_next_message``, ``send_now``): at most
+  ``window`` frames and ``max_in_flight_ms`` of wire time (but always ``MIN_IN_FLIGHT``). A superseded frame
+  counts until the board answers it or a frame written after it (``_forget_superseded_before``).
+- **A late answer pauses new setpoints** (``_answer_overdue``): a board that falls silent is fed only what was
+  written before its first ACK deadline passed, not a backlog to replay when it wakes; a pty, and a USB
+  adapter's FIFO, cannot take back bytes once handed over.
+- **A silent board is a stall** (``_check_stall``, in the link thread): no answer at all for ``stall_s`` with
+  frames unanswered. Only stop and limp are written until the board answers (``_end_stall``); the owner stops
+  the motion (``ArmLink.on_stall``) and re-reads the board when it answers (``on_resume``).
+- **Stop first** (``_write_frame``): a STOP or LIMP, new or resent, first discards what the OS still holds for
+  the wire. A frame cut in two fails its CRC at the firmware, which rescans for the next sync byte.
+- **Answers are matched in the reader thread** (``received``, ``_match``) under ``lock``, then reported on the
+  loop (``_on_answers``); **heartbeats come from the link thread** (``_keep_alive``): a busy loop can neither
+  starve the watchdog nor make a live board look silent. Status polls stay on the loop.
+- **An answer to a SEQ never sent is a protocol error** (``_unknown``): it never brings the link UP.
+- **Host writes are ordered** (``_write_new``, ``_resend``): a frame is registered and written in one critical
+  section under ``write_lock``, in whichever thread writes it (the writer thread for the loop's frames, the
+  streamer's for ``send_now``, the link thread for heartbeats); a setpoint asked before the last one written
+  is dropped there, and a retry re-checks there that it is still the newest frame written. The loop never
+  takes ``write_lock``: a stalled port blocks the writer thread, never the event loop.
+- **Retries never reorder motion** (``_on_expired``): a motion frame whose ACK is overdue is resent with the
+  same SEQ (the board's duplicate check re-ACKs it) only while it is the newest frame written; otherwise it is
+  superseded. Keep-alive frames are not sent while a motion frame awaits its ACK, and are not retried.
+- **A frame is never given up**: after ``retries`` resends the link is DEGRADED, and the frame is resent more
+  and more slowly, so a stop is never lost and nothing is applied twice.
+- **The ACK deadline** (``_deadline``) is ``ack_timeout_ms`` plus the wire time of the bytes ahead of the frame
+  and of their replies: a fixed 40 ms would count a busy 9600 baud queue as timeouts.
 """
 
 from __future__ import annotations
@@ -58,11 +39,11 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import serial
 
 from console.link import protocol
+from console.link.in_flight import Answer, Outstanding, SequenceNumbers
 from console.link.send_queue import STOP, QueuedTargets
 from console.link.session import LinkOwner, Session
 
@@ -77,57 +58,6 @@ PROTOCOL_ERRORS_DEGRADE = 3  # answers to SEQs never sent before the link is cal
 
 # What ``_resend`` did with a frame whose ACK was overdue.
 WRITTEN, ANSWERED, SUPERSEDED, OVERTAKEN = "written", "answered", "superseded", "overtaken"
-
-
-class SequenceNumbers:
-    """SEQ values for the binary frames, never 0 (the board's "unknown" in a NAK), kept across reconnects.
-
-    Continuing the count after a reconnect matters: the board drops a frame with the SEQ and TYPE of the last
-    one it accepted as a duplicate, and a new session starting again at 1 could repeat exactly that.
-    """
-
-    def __init__(self) -> None:
-        self._next = 1
-
-    def allocate(self, in_use: dict[int, object]) -> int:
-        while True:
-            seq = self._next
-            self._next = 1 if seq >= 255 else seq + 1
-            if seq not in in_use:
-                return seq
-
-
-@dataclass
-class Outstanding:
-    """A binary frame written and not yet acknowledged."""
-
-    seq: int
-    message: protocol.Message
-    wire: bytes
-    first_sent: float
-    last_sent: float
-    deadline: float
-    order: int  # increasing with every write, to know which frame is the newest
-    stall_at: float = math.inf  # no answer at all by then (and since ``stall_s``): the board stalled
-    answer_by: float = math.inf  # the first ACK deadline (``deadline`` moves with resends; this does not)
-    setpoint: QueuedTargets | None = None  # what a SET_TARGETS was asked as (to requeue it in its place)
-    attempts: int = 1
-    grace: int = 0  # times the deadline was extended because unread input was waiting
-    superseded: bool = False  # given up for a newer motion frame: not resent, still counted in flight
-
-
-@dataclass(frozen=True)
-class Answer:
-    """A frame from the board as the reader thread matched it: what it answers and how it was judged.
-
-    ``verdict``: ``"answer"`` (to a frame awaited), ``"late"`` (to one sent recently but no longer awaited:
-    resent, superseded, a duplicate), ``"unknown"`` (a SEQ never sent: a protocol error), ``"nak"``,
-    ``"other"`` (a frame type the board should not send).
-    """
-
-    frame: protocol.Frame
-    pending: Outstanding | None
-    verdict: str
 
 
 class BinarySession(Session):
