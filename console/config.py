@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import tomllib
 from collections.abc import Mapping
@@ -21,10 +22,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
+from console import config_checks
 from console.arm.model import JOINTS, ArmModel
 from console.errors import ConfigError
 
 ENV_VAR = "ARMCONSOLE_CONFIG"
+
+#: No setting nests deeper than a table of tables (``[motion.max_speed_deg_s]``) or a list in a table; a
+#: value nested deeper is a mistake, and checking it would only recurse through the attacker's structure.
+MAX_NESTING = 4
+
+#: The longest preview of a wrong value in a message: the message stays one readable line.
+PREVIEW_CHARS = 60
+
 
 
 def setting(default: Any, doc: str, *, min: float | None = None, max: float | None = None,
@@ -199,28 +209,52 @@ def config_path(cli_value: str | os.PathLike[str] | None = None) -> Path:
     return xdg_config_home() / "armconsole" / "config.toml"
 
 
-def load_config(path: str | os.PathLike[str] | None = None) -> Config:
-    """Read and validate the config. An explicitly named file must exist; the default one may not."""
+def load_config(path: str | os.PathLike[str] | None = None, *, checks: str | None = "load") -> Config:
+    """Read and validate the config. An explicitly named file must exist; the default one may not.
+
+    ``checks`` names the cross-checks to run (console.config_checks): "load" those every command needs,
+    "run" also those the console needs (``armconsole run``), None none (``config --check`` runs and lists
+    them itself).
+
+    Every OS error on the way (an unreadable folder, a name too long, a directory given as the file) is a
+    ``ConfigError`` naming the path: nothing here reaches the user as a traceback."""
     explicit = bool(path) or bool(os.environ.get(ENV_VAR))
-    target = config_path(path)
-    if not target.exists():
+    try:
+        target = config_path(path)
+    except RuntimeError as err:  # Path.home() / expanduser without a home directory
+        raise ConfigError(f"cannot locate the config file ({err}); set HOME, XDG_CONFIG_HOME or pass "
+                          f"--config PATH") from None
+    try:
+        exists = target.exists()
+        text = target.read_text(encoding="utf-8") if exists else None
+    except IsADirectoryError:
+        raise ConfigError(f"{target}: is a directory, not a config file; pass the file itself "
+                          f"(--config {target / 'config.toml'})") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{target}: cannot read the config file: not UTF-8 text ({err.reason} at byte "
+                          f"{err.start}); save it as UTF-8") from None
+    except OSError as err:
+        raise ConfigError(f"{target}: cannot read the config file: {err.strerror or err}; check the path and "
+                          f"its permissions (ls -ld {target.parent})") from None
+    if text is None:
         if explicit:
             raise ConfigError(f"{target}: config file not found (create one with "
                               f"'armconsole config --print-default > {target}')")
         return Config()
-    try:
-        text = target.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{target}: cannot read the config file: {err}") from err
-    return parse_config(text, target)
+    return parse_config(text, target, checks=checks)
 
 
-def parse_config(text: str, source: Path | None = None) -> Config:
+def parse_config(text: str, source: Path | None = None, *, checks: str | None = "load") -> Config:
+    """Parse and validate a config text; ``checks`` as for ``load_config``."""
     where = str(source) if source else "<config>"
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{where}: invalid TOML: {err}") from err
+    except RecursionError:
+        raise ConfigError(f"{where}: arrays or tables nested too deeply to read; no setting nests more "
+                          f"than {MAX_NESTING - 1} levels") from None
+    _check_nesting(data, where)
     config = Config(source=source)
     for key, value in data.items():
         if key in PER_JOINT_TABLES:
@@ -229,10 +263,28 @@ def parse_config(text: str, source: Path | None = None) -> Config:
             current = getattr(config, key)
             setattr(config, key, _merge_section(current, value, where, key))
         else:
-            raise ConfigError(f"{where}: unknown section [{key}]; sections are "
+            raise ConfigError(f"{where}: unknown section [{key_name(key)}]; sections are "
                               f"{', '.join(sorted(_section_names() | set(PER_JOINT_TABLES)))}")
-    _check_consistency(config, where)
+    if checks not in ("load", "run", None):
+        raise ValueError(f"checks must be 'load', 'run' or None, got {checks!r}")
+    if checks is not None:
+        config_checks.require(config, where, run=checks == "run")
     return config
+
+
+def _check_nesting(data: Mapping[str, Any], where: str) -> None:
+    """Refuse values nested deeper than any setting, without recursing (the structure is the user's)."""
+    stack: list[tuple[Any, tuple[str, ...], int]] = [(data, (), 1)]
+    while stack:
+        value, path, depth = stack.pop()
+        if depth > MAX_NESTING:
+            section = f"[{'.'.join(path[:-1])}] {path[-1]}" if len(path) > 1 else f"[{path[0]}]"
+            raise ConfigError(f"{where}: {section}: arrays or tables nested more than {MAX_NESTING - 1} "
+                              f"levels deep; no setting looks like that (see armconsole config --print-default)")
+        if isinstance(value, Mapping):
+            stack.extend((v, (*path, str(k)), depth + 1) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, path, depth + 1) for v in value)
 
 
 def _section_names() -> set[str]:
@@ -248,7 +300,8 @@ def _merge_per_joint(config: Config, table: str, value: Any, where: str) -> None
     current = getattr(config, table)
     for joint, sub in value.items():
         if joint not in JOINTS:
-            raise ConfigError(f"{where}: unknown joint [{table}.{joint}]; joints are {', '.join(JOINTS)}")
+            raise ConfigError(f"{where}: unknown joint [{table}.{key_name(joint)}]; joints are "
+                              f"{', '.join(JOINTS)}")
         current[joint] = _merge_section(current[joint], sub, where, f"{table}.{joint}")
 
 
@@ -260,7 +313,7 @@ def _merge_section(current: Any, value: Any, where: str, name: str) -> Any:
     changes = {}
     for key, raw in value.items():
         if key not in fields:
-            raise ConfigError(f"{where}: unknown key '{key}' in [{name}]; keys are {', '.join(fields)}")
+            raise ConfigError(f"{where}: unknown key {key_name(key)!r} in [{name}]; keys are {', '.join(fields)}")
         changes[key] = _coerce(raw, hints[key], fields[key].metadata, where, f"[{name}] {key}", current, key)
     return dataclasses.replace(current, **changes)
 
@@ -276,9 +329,9 @@ def _coerce(raw: Any, hint: Any, meta: Mapping[str, Any], where: str, label: str
         known_keys = set(merged) if merged else None
         for sub_key, sub_raw in raw.items():
             if known_keys is not None and sub_key not in known_keys:
-                raise ConfigError(f"{where}: {label}: unknown key '{sub_key}'; keys are "
+                raise ConfigError(f"{where}: {label}: unknown key {key_name(sub_key)!r}; keys are "
                                   f"{', '.join(sorted(known_keys))}")
-            merged[sub_key] = _scalar(sub_raw, value_type, meta, where, f"{label}.{sub_key}")
+            merged[sub_key] = _scalar(sub_raw, value_type, meta, where, f"{label}.{key_name(sub_key)}")
         return merged
     if origin is list:
         item_type = get_args(hint)[0]
@@ -289,17 +342,25 @@ def _coerce(raw: Any, hint: Any, meta: Mapping[str, Any], where: str, label: str
 
 
 def _scalar(raw: Any, kind: Any, meta: Mapping[str, Any], where: str, label: str) -> Any:
+    choices = meta.get("choices")
     if kind is float:
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             raise ConfigError(f"{where}: {label}: expected a number, got {_describe(raw)}")
+        if not math.isfinite(raw):
+            raise ConfigError(f"{where}: {label}: expected a finite number{_range_hint(meta)}, got {raw}")
         value: Any = float(raw)
     elif kind is int:
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise ConfigError(f"{where}: {label}: expected a whole number, got {_describe(raw)}")
         value = raw
     elif kind is str:
+        if isinstance(raw, bool) and choices and {"on", "off"} <= set(choices):
+            raw = "on" if raw else "off"  # what most people write for a switch: true/false mean on/off
         if not isinstance(raw, str):
             raise ConfigError(f"{where}: {label}: expected a string, got {_describe(raw)}")
+        if any(ord(ch) < 32 or ord(ch) == 127 for ch in raw):
+            raise ConfigError(f"{where}: {label}: expected text without control characters (newlines, "
+                              f"tabs, ...), got {_describe(raw)}")
         value = raw
     elif kind is bool:
         if not isinstance(raw, bool):
@@ -307,45 +368,47 @@ def _scalar(raw: Any, kind: Any, meta: Mapping[str, Any], where: str, label: str
         value = raw
     else:  # pragma: no cover - a programming error in a section definition
         raise TypeError(f"unsupported config type {kind!r}")
-    choices = meta.get("choices")
     if choices and value not in choices:
         expected = ", ".join(json.dumps(c) for c in choices)
-        raise ConfigError(f"{where}: {label}: expected one of {expected}, got {json.dumps(raw)}")
+        raise ConfigError(f"{where}: {label}: expected one of {expected}, got {_preview(raw)}")
     low, high = meta.get("min"), meta.get("max")
     if low is not None and value < low or high is not None and value > high:
-        raise ConfigError(f"{where}: {label}: expected a value from {low:g} to {high:g}, got {raw}")
+        raise ConfigError(f"{where}: {label}: expected a value{_range_hint(meta)}, got {raw}")
     return value
+
+
+def _range_hint(meta: Mapping[str, Any]) -> str:
+    low, high = meta.get("min"), meta.get("max")
+    if low is not None and high is not None:
+        return f" from {low:g} to {high:g}"
+    if low is not None:
+        return f" of at least {low:g}"
+    if high is not None:
+        return f" of at most {high:g}"
+    return ""
+
+
+def key_name(key: object) -> str:
+    """A key as a message may print it: itself when plain, else quoted and cut (a key can hold a newline)."""
+    text = str(key)
+    if text.isprintable() and len(text) <= PREVIEW_CHARS:
+        return text
+    return _preview(text)
 
 
 def _describe(value: Any) -> str:
     kind = {bool: "a boolean", int: "a whole number", float: "a number", str: "a string", list: "a list",
             dict: "a table"}.get(type(value), type(value).__name__)
-    return f"{kind} ({json.dumps(value, default=str)})"
+    return f"{kind} ({_preview(value)})"
 
 
-def _check_consistency(config: Config, where: str) -> None:
-    """Rules between keys, which per-key validation cannot see."""
-    channels = [config.joints[j].channel for j in JOINTS]
-    if sorted(channels) != list(range(len(JOINTS))):
-        raise ConfigError(f"{where}: [joints.*] channel: each of channels 0-5 must be used exactly once, "
-                          f"got {dict(zip(JOINTS, channels))}")
-    for name in JOINTS:
-        j = config.joints[name]
-        if j.min_deg >= j.max_deg:
-            raise ConfigError(f"{where}: [joints.{name}] min_deg ({j.min_deg:g}) must be below max_deg "
-                              f"({j.max_deg:g})")
-        for key in ("home_deg", "park_deg"):
-            angle = getattr(j, key)
-            if not j.min_deg <= angle <= j.max_deg:
-                raise ConfigError(f"{where}: [joints.{name}] {key}: expected a value from {j.min_deg:g} to "
-                                  f"{j.max_deg:g} (the joint's limits), got {angle:g}")
-        s = config.servo[name]
-        if s.min_us >= s.max_us:
-            raise ConfigError(f"{where}: [servo.{name}] min_us ({s.min_us}) must be below max_us ({s.max_us})")
-    for key in ("pick_xyz", "place_xyz"):
-        spot = getattr(config.actions, key)
-        if len(spot) != 3:
-            raise ConfigError(f"{where}: [actions] {key}: expected three numbers [x, y, z] in mm, got {spot}")
+def _preview(value: Any) -> str:
+    """The value as JSON, cut to one short line (a wrong value may be a huge or deeply nested one)."""
+    try:
+        text = json.dumps(value, default=str, ensure_ascii=False)
+    except (RecursionError, ValueError):
+        text = "..."
+    return text if len(text) <= PREVIEW_CHARS else text[:PREVIEW_CHARS - 3] + "..."
 
 
 # ---------------------------------------------------------------------------------------------- default file

@@ -60,7 +60,7 @@ def test_partial_joint_tables_merge_with_the_defaults():
         ("[joints.gripper]\nchannel = 4", "each of channels 0-5 must be used exactly once"),
         ("[motion.max_speed_deg_s]\nbase = 500", "max_speed_deg_s.base: expected a value from 1 to 286"),
         ("[voice]\nlisten = 'maybe'", "[voice] listen: expected one of \"on\", \"off\", \"push_to_talk\""),
-        ("[speech]\nenabled = true", "[speech] enabled: expected a string, got a boolean"),
+        ("[speech]\nenabled = 1", "[speech] enabled: expected a string, got a whole number"),
         ("link = 3", "[link] must be a table"),
     ],
 )

@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from console.config import load_config
 
-    config = load_config(getattr(args, "config", None))
+    config = load_config(getattr(args, "config", None), checks="run")  # what `config --check` checks too
     sim = True if args.sim else (False if args.port else None)
     if not args.headless:
         if args.script or args.wav:
