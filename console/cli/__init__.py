@@ -14,7 +14,7 @@ import argparse
 import importlib
 import importlib.util
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from console import __version__
 from console.errors import UserError
@@ -54,17 +54,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: The top-level options and whether each takes a value (they stay in front of an inserted subcommand).
+GLOBAL_OPTIONS = {"--config": True}
+
+
+def with_default_command(args: Sequence[str], commands: Collection[str]) -> list[str]:
+    """``args`` with ``run`` inserted when no subcommand is named: ``armconsole --sim`` is ``armconsole run
+    --sim`` (README: ``armconsole`` alone is the console, so the console's own options work without
+    ``run``). The top-level options (``--config PATH``) stay in front, wherever they were written."""
+    front: list[str] = []
+    rest: list[str] = []
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        name = arg.split("=", 1)[0]
+        if arg in commands and not rest:
+            return list(args)  # a subcommand is named: argparse takes it from here
+        if name in ("-h", "--help", "--version"):
+            if not rest:
+                return list(args)  # before any console option: the top-level parser's help and version
+        elif name in GLOBAL_OPTIONS:
+            takes_value = GLOBAL_OPTIONS[name] and "=" not in arg
+            front += args[i:i + 2] if takes_value else [arg]
+            i += 2 if takes_value else 1
+            continue
+        rest.append(arg)
+        i += 1
+    return [*front, DEFAULT_SUBCOMMAND, *rest]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices if parser._subparsers else {}
+    if DEFAULT_SUBCOMMAND in commands:
+        args_list = with_default_command(args_list, commands)
     args = parser.parse_args(args_list)
     if getattr(args, "handler", None) is None:
-        commands = parser._subparsers._group_actions[0].choices if parser._subparsers else {}
-        if DEFAULT_SUBCOMMAND in commands:
-            args = parser.parse_args([*args_list, DEFAULT_SUBCOMMAND])
-        else:
-            parser.print_help()
-            return 0
+        parser.print_help()
+        return 0
     try:
         return int(args.handler(args) or 0)
     except UserError as err:
