@@ -31,6 +31,7 @@ from typing import Any, TextIO
 from console.engine import Engine
 from console.errors import UserError
 from console.events import Event
+from console.voice.audio import check_wav
 
 EXIT_OK = 0
 EXIT_FAILED = 1  # a line or file was refused or failed
@@ -124,8 +125,7 @@ async def run_headless(
     """Run one headless session; returns the exit status."""
     lines = read_script(script) if script is not None else []
     for wav in wav_files:
-        if not wav.is_file():
-            raise UserError(f"{wav}: no such WAV file")
+        check_wav(wav)  # a bad file is one line before anything starts (WavError, a UserError)
     engine = Engine(
         config, port=port, sim=sim, wav_files=wav_files, script=script, listen=listen, interactive=False,
         **(engine_options or {}),

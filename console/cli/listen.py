@@ -57,10 +57,13 @@ def run_listen(args: argparse.Namespace) -> int:
 
     from console.voice import grammar as grammar_module
     from console.voice import recognizers
-    from console.voice.audio import MicrophoneSource, StdinSource, WavSource
+    from console.voice.audio import MicrophoneSource, StdinSource, WavSource, check_wav
     from console.voice.listening import listen
 
     settings = _settings(args)
+    for file in args.files:
+        if file != "-":
+            check_wav(file)  # every file's problem is one line before the recognizer loads
     grammar = grammar_module.load_grammar([Path(p) for p in settings["grammar_files"]])
     recognizer = recognizers.create(settings["backend"], grammar, settings["model"])
     show_partials = args.json or args.partials

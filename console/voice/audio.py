@@ -24,6 +24,7 @@ from typing import BinaryIO
 import numpy as np
 
 from console.errors import UserError
+from console.voice import wavfile
 
 RATE = 16000
 """The one sample rate every recognizer gets."""
@@ -58,17 +59,22 @@ def level_dbfs(samples: np.ndarray) -> float:
 
 
 def to_mono_int16(data: np.ndarray) -> np.ndarray:
-    """Average channels and convert any sample type to int16 (floats are taken as -1..1)."""
-    if data.ndim == 2:
-        data = data.astype(np.float64).mean(axis=1)
+    """Any sample type, mono (N,) or (N, channels), -> mono int16.
+
+    Each sample is scaled to -1..1 by its own type first (8-bit unsigned, 16/24-in-32/32-bit signed, floats
+    as they are), and only then are the channels averaged: averaging raw integers into floats and then
+    reading them as -1..1 clipped every multichannel file to full scale."""
+    data = np.asarray(data)
     if data.dtype.kind == "f":
-        return np.clip(np.round(data * 32767.0), -32768, 32767).astype(np.int16)
-    if data.dtype == np.uint8:  # 8-bit WAV is unsigned
-        return ((data.astype(np.int16) - 128) << 8).astype(np.int16)
-    if data.dtype.itemsize > 2:
-        shift = 8 * (data.dtype.itemsize - 2)
-        return (data.astype(np.int64) >> shift).astype(np.int16)
-    return np.clip(np.round(data), -32768, 32767).astype(np.int16)
+        scaled = data.astype(np.float32)
+    elif data.dtype == np.uint8:  # 8-bit WAV is unsigned
+        scaled = (data.astype(np.float32) - 128.0) / 128.0
+    elif data.dtype.kind in "iu":
+        scaled = (data.astype(np.float64) / float(2 ** (8 * data.dtype.itemsize - 1))).astype(np.float32)
+    else:
+        raise TypeError(f"cannot convert {data.dtype} samples to audio")
+    frames = scaled.reshape(scaled.shape[0], -1)
+    return wavfile.to_int16(wavfile.mix_down(frames))
 
 
 class Resampler:
@@ -158,29 +164,18 @@ def write_wav(path: str | Path, samples: np.ndarray, rate: int = RATE) -> Path:
 
 
 def read_wav(path: str | Path) -> np.ndarray:
-    """Load a WAV file of any rate, width and channel count as 16 kHz mono int16."""
-    path = Path(path)
-    try:
-        with wave.open(str(path), "rb") as wav:
-            channels, width, rate = wav.getnchannels(), wav.getsampwidth(), wav.getframerate()
-            raw = wav.readframes(wav.getnframes())
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such file") from None
-    except (wave.Error, EOFError) as err:
-        raise UserError(f"{path}: not a PCM WAV file ({err}); convert it with "
-                        f"`sox {path.name} -r 16000 -c 1 -b 16 out.wav`") from None
-    if width == 3:  # 24-bit: widen to int32 so to_mono_int16 can shift it
-        b = np.frombuffer(raw, dtype=np.uint8).reshape(-1, 3)
-        data = (b[:, 0].astype(np.int32) << 8 | b[:, 1].astype(np.int32) << 16
-                | b[:, 2].astype(np.int32) << 24)
-    else:
-        dtype = {1: np.uint8, 2: np.int16, 4: np.int32}.get(width)
-        if dtype is None:
-            raise UserError(f"{path}: unsupported sample width of {width} bytes")
-        data = np.frombuffer(raw, dtype=dtype)
-    if channels > 1:
-        data = data.reshape(-1, channels)
-    return resample(to_mono_int16(data), rate)
+    """Load a WAV file of any rate, width, encoding and channel count as 16 kHz mono int16.
+
+    Every problem with the file is a ``wavfile.WavError`` (a ``UserError``) naming the file and what is
+    wrong, so ``listen``, ``run --wav`` and the TUI's demo clips all say the same one line."""
+    rate, samples = wavfile.read_mono(path)
+    return resample(samples, rate)
+
+
+def check_wav(path: str | Path) -> wavfile.WavFormat:
+    """The header of a WAV file, checked as ``read_wav`` would, without reading the samples (so that a run
+    with a bad file refuses before it starts anything)."""
+    return wavfile.probe(path)
 
 
 class WavSource(AudioSource):
