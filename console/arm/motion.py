@@ -348,12 +348,13 @@ def ensure_safe(model: ArmModel, traj: Trajectory) -> None:
     """Raise ``Rejected`` unless every sample is within the joint limits and above the table.
 
     The batch check screens all samples at once; the first unsafe one is explained by ``check_joints``
-    (the same words the pose editor and IK use).
+    (the same words the pose editor and IK use). An unsafe goal is named first: how far the goal itself is
+    outside says what to change, a sample part of the way there does not.
     """
     safe = safety.check_joints_batch(model, traj.joints)
     if np.all(safe):
         return
-    i = int(np.argmax(~safe))
+    i = len(traj) - 1 if not safe[-1] else int(np.argmax(~safe))
     problems = safety.check_joints(model, traj.joints[i]) or ["unsafe pose"]
     code = "below_table" if any("below the table" in p for p in problems) else "joint_limit"
     where = "the goal" if i == len(traj) - 1 else f"{100.0 * i / max(1, len(traj) - 1):.0f} % of the way"

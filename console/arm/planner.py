@@ -24,13 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from console.arm import actions, kinematics
+from console.arm import actions, kinematics, safety
 from console.arm.actions import Spot, Waypoint
 from console.arm.kinematics import Rejected
 from console.arm.model import JOINTS, ArmModel
 from console.arm.motion import MotionLimits
 from console.arm.plan import Plan, PlanBuilder, PlanStep
-from console.arm.poses import PoseError, PoseStore
+from console.arm.poses import PoseError, PoseStore, normalise_name
 from console.errors import UserError
 from console.intent import Intent, Rejection
 
@@ -234,9 +234,10 @@ def _plan_gripper(slots: dict[str, Any], ctx: PlanContext) -> Plan:
 
 def _pose_joints(ctx: PlanContext, name: str) -> tuple[str, np.ndarray]:
     """A saved pose, else the built-in home and park."""
-    clean = " ".join(str(name).lower().split())
+    clean = normalise_name(name)
     found = ctx.poses.find(clean) if ctx.poses is not None else None
     if found is not None:
+        _refuse_unsafe_pose(ctx.model, f"pose '{clean}'", found)
         return clean, found
     if clean in ("home", "park"):
         return clean, np.array(getattr(ctx.model, clean))
@@ -244,6 +245,14 @@ def _pose_joints(ctx: PlanContext, name: str) -> tuple[str, np.ndarray]:
         raise _Refusal("no pose file is open")
     ctx.poses.get(clean)  # raises PoseError with the list of known poses
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _refuse_unsafe_pose(model: ArmModel, what: str, joints: Any) -> None:
+    """A pose written by hand can be anywhere: say how far the pose itself is outside, before any planning
+    (the motion check would name the first unsafe sample on the way, a number that means nothing)."""
+    problems = safety.check_joints(model, list(joints))
+    if problems:
+        raise _Refusal(f"{what} is outside the arm's limits: {'; '.join(problems)}")
 
 
 def _plan_goto_pose(slots: dict[str, Any], ctx: PlanContext) -> Plan:
@@ -322,6 +331,8 @@ def _plan_sequence(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     if loops is not None and loops < 1:
         raise _Refusal("a sequence plays at least once")
     waypoints = [Waypoint(step.describe(), tuple(ctx.poses.resolve_step(step)), step.pause_s) for step in steps]
+    for i, waypoint in enumerate(waypoints, 1):
+        _refuse_unsafe_pose(ctx.model, f"step {i} of sequence '{name}' ({waypoint.label})", waypoint.joints)
     if ctx.holding:
         waypoints = [Waypoint(w.label, w.joints[:GRIPPER] + (float(ctx.current_joints[GRIPPER]),), w.pause_s)
                      for w in waypoints]

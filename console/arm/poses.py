@@ -26,9 +26,13 @@ Safety of the file itself:
   power cut leaves either the old file or the new one, never half of each.
 - Every change re-reads the file first (load, modify, write), so hand edits made while the console runs are
   kept, not overwritten by a stale copy.
-- A file that cannot be read (bad TOML, a pose that is not six numbers) is reported with its path and line
-  as a ``PoseFileError`` (a ``UserError``), moved aside to ``poses.toml.corrupt-<timestamp>`` and never
-  overwritten; the store then starts empty (keeping whatever it had already loaded).
+- A file that cannot be used (bad TOML, a pose that is not six numbers, two names that are the same name
+  once normalised) is reported with its path and line as a ``PoseFileError`` (a ``UserError``), moved aside
+  to ``poses.toml.corrupt-<timestamp>`` and never overwritten; the store then starts empty (keeping
+  whatever it had already loaded). A file the system will not let us read (permissions, a directory in its
+  place) is reported the same way but left where it is, and changes are refused until it is fixed.
+- Names are compared and stored normalised (``normalise_name``): Unicode NFC, case-folded, runs of spaces
+  collapsed, so "é" typed precomposed or decomposed, "Pose One" and "pose  one" are one pose.
 - With a model, a pose is checked against the joint limits and the table before it is saved.
 """
 
@@ -43,6 +47,7 @@ import re
 import tempfile
 import time
 import tomllib
+import unicodedata
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from console.arm import safety, toml_merge
+from console.arm import safety, toml_lines, toml_merge
 from console.arm.model import JOINTS, ArmModel
 from console.errors import UserError
 
@@ -105,8 +110,10 @@ class SequenceStep:
 
 
 def normalise_name(name: str) -> str:
-    """The canonical form of a pose or sequence name: lower case, single spaces ("Pose  One" -> "pose one")."""
-    return " ".join(str(name).lower().split())
+    """The canonical form of a pose or sequence name: Unicode NFC, case-folded, single spaces ("Pose  One" ->
+    "pose one"; "e" + combining acute -> "\u00e9"), so that two names that look the same are the same."""
+    folded = unicodedata.normalize("NFC", unicodedata.normalize("NFC", str(name)).casefold())
+    return " ".join(folded.split())
 
 
 def check_name(name: str) -> str:
@@ -144,6 +151,7 @@ class PoseStore:
         self._text: str | None = None  # the file as last read or written: a change is written over it
         self._loaded = False
         self._keep_cache = False  # set after moving a broken file aside: the next write keeps what we had
+        self._unreadable = False  # the system refused to read the file: reads serve what we had, writes fail
 
     # ---------------------------------------------------------------------------------------- reading
 
@@ -151,13 +159,15 @@ class PoseStore:
         """(Re)read the file if it changed on disk. Raises ``PoseFileError`` for a broken file."""
         try:
             st = self.path.stat()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # not there (yet): the first save creates it
             if not self._keep_cache:
                 self._poses, self._sequences = {}, {}
-            self._stamp, self._text, self._loaded = None, None, True
+            self._stamp, self._text, self._loaded, self._unreadable = None, None, True, False
             return
+        except OSError as err:
+            raise self._refused(err) from None
         stamp = (st.st_mtime_ns, st.st_size)
-        if self._loaded and stamp == self._stamp:
+        if self._loaded and stamp == self._stamp and not self._unreadable:
             return
         try:
             text = self.path.read_text(encoding="utf-8")
@@ -167,8 +177,16 @@ class PoseStore:
             self._keep_cache = True
             self._text = None
             raise self._move_aside(err) from err
+        except OSError as err:  # a directory in its place, no permission: nothing to move aside
+            raise self._refused(err) from None
         self._poses, self._sequences, self._text = poses, sequences, text
-        self._stamp, self._loaded, self._keep_cache = stamp, True, False
+        self._stamp, self._loaded, self._keep_cache, self._unreadable = stamp, True, False, False
+
+    def _refused(self, err: OSError) -> PoseFileError:
+        self._loaded, self._keep_cache, self._unreadable, self._text = True, True, True, None
+        what = "is a directory" if isinstance(err, IsADirectoryError) else f"cannot be read: {err.strerror or err}"
+        return PoseFileError(f"{self.path}: the pose file {what}; pose changes are refused until it is fixed "
+                             f"(or point [poses] file elsewhere)", self.path)
 
     def _move_aside(self, err: Exception) -> PoseFileError:
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -191,8 +209,13 @@ class PoseStore:
                              self.path, line, aside)
 
     def _fresh(self) -> None:
-        """Reads see hand edits: ``load`` is one stat() when nothing changed."""
-        self.load()
+        """Reads see hand edits: ``load`` is one stat() when nothing changed. A file the system refuses to
+        read was reported when it happened; reads go on with what the store has (changes still fail)."""
+        try:
+            self.load()
+        except PoseFileError:
+            if not self._unreadable:
+                raise
 
     def names(self) -> list[str]:
         self._fresh()
@@ -351,10 +374,14 @@ class PoseStore:
             change()
             text = render_over(self._text, self._poses, self._sequences, renamed or {})
             atomic_write_text(self.path, text)
+            st = self.path.stat()
+        except OSError as err:
+            self._poses, self._sequences = poses, sequences
+            raise PoseError(f"{self.path}: cannot write the pose file: {err.strerror or err}; check that its "
+                            f"folder exists and is writable, or point [poses] file elsewhere") from None
         except BaseException:
             self._poses, self._sequences = poses, sequences
             raise
-        st = self.path.stat()
         self._stamp, self._text, self._keep_cache = (st.st_mtime_ns, st.st_size), text, False
 
 
@@ -372,7 +399,7 @@ def parse(text: str, path: Path) -> tuple[dict[str, tuple[float, ...]], dict[str
         raise PoseFileError(f"{path}:{line}: invalid TOML: {message}", path, line) from err
 
     def fail(problem: str, key: str | None = None) -> PoseFileError:
-        line = _line_of(text, key) if key else None
+        line = toml_lines.line_of(text, key) if key else None
         where = f"{path}:{line}" if line else str(path)
         return PoseFileError(f"{where}: {problem}", path, line)
 
@@ -384,12 +411,16 @@ def parse(text: str, path: Path) -> tuple[dict[str, tuple[float, ...]], dict[str
     if version != FILE_VERSION:
         raise fail(f"file version {version!r} is not supported (expected {FILE_VERSION})", "version")
     poses: dict[str, tuple[float, ...]] = {}
-    for name, value in _table(data, "poses", fail).items():
+    pose_table = _table(data, "poses", fail)
+    _refuse_duplicates(text, path, "poses", pose_table)
+    for name, value in pose_table.items():
         if not _is_joint_list(value):
             raise fail(f"pose '{name}' must be a list of {len(JOINTS)} numbers (degrees)", name)
         poses[normalise_name(name)] = tuple(float(v) for v in value)
     sequences: dict[str, list[SequenceStep]] = {}
-    for name, value in _table(data, "sequences", fail).items():
+    sequence_table = _table(data, "sequences", fail)
+    _refuse_duplicates(text, path, "sequences", sequence_table)
+    for name, value in sequence_table.items():
         if not isinstance(value, list) or not value:
             raise fail(f"sequence '{name}' must be a non-empty list of steps", name)
         steps = []
@@ -400,6 +431,28 @@ def parse(text: str, path: Path) -> tuple[dict[str, tuple[float, ...]], dict[str
             steps.append(step)
         sequences[normalise_name(name)] = steps
     return poses, sequences
+
+
+def _refuse_duplicates(text: str, path: Path, table: str, entries: dict[str, Any]) -> None:
+    """Two names that normalise to one ("Pose One" and "pose  one") would silently merge, the last one
+    winning: refuse the file and say where the second one is."""
+    first: dict[str, str] = {}
+    for name in entries:
+        key = normalise_name(name)
+        if key not in first:
+            first[key] = name
+            continue
+        lines = toml_lines.key_lines(text, table)
+        line = lines.get(name)
+        where = f"{path}:{line}" if line else str(path)
+        earlier = lines.get(first[key])
+        at = f" (line {earlier})" if earlier else ""
+        what = "pose" if table == "poses" else "sequence"
+        # Names that differ only in their Unicode form look identical: show their code points then.
+        ascii_only = unicodedata.normalize("NFC", name) == unicodedata.normalize("NFC", first[key])
+        this, that = (json.dumps(n, ensure_ascii=ascii_only) for n in (name, first[key]))
+        raise PoseFileError(f"{where}: {what} {this} is the same name as {that}{at} once case, Unicode form "
+                            f"and spaces are normalised; rename or delete one of them", path, line)
 
 
 def _table(data: dict[str, Any], key: str, fail: Callable[..., PoseFileError]) -> dict[str, Any]:
@@ -433,15 +486,6 @@ def _parse_step(raw: Any) -> SequenceStep | str:
     if not _is_joint_list(raw["joints"]):
         return f"joints must be a list of {len(JOINTS)} numbers (degrees)"
     return SequenceStep(joints=tuple(raw["joints"]), pause_s=float(pause))
-
-
-def _line_of(text: str, key: str) -> int | None:
-    """The first line that defines ``key`` (bare or quoted), for error messages about valid TOML."""
-    pattern = re.compile(r'^\s*(?:"?' + re.escape(key) + r'"?)\s*=', re.IGNORECASE)
-    for number, line in enumerate(text.splitlines(), 1):
-        if pattern.match(line):
-            return number
-    return None
 
 
 def _key(name: str) -> str:
