@@ -192,6 +192,8 @@ def pose_file(config: Config) -> list[str]:
         text = path.read_text(encoding="utf-8")
     except (FileNotFoundError, NotADirectoryError):
         return []  # not created yet: the first save creates it (and says so if it cannot)
+    except IsADirectoryError:
+        return [f"[poses] file: {path} is a directory, not a pose file; point [poses] file at a file"]
     except UnicodeDecodeError as err:
         return [f"[poses] file: {path}: not UTF-8 text ({err.reason} at byte {err.start}); save it as UTF-8"]
     except OSError as err:

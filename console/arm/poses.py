@@ -377,8 +377,8 @@ class PoseStore:
             st = self.path.stat()
         except OSError as err:
             self._poses, self._sequences = poses, sequences
-            raise PoseError(f"{self.path}: cannot write the pose file: {err.strerror or err}; check that its "
-                            f"folder exists and is writable, or point [poses] file elsewhere") from None
+            raise PoseError(f"{self.path}: cannot write the pose file: {_write_problem(self.path, err)}; "
+                            f"point [poses] file elsewhere or fix its folder") from None
         except BaseException:
             self._poses, self._sequences = poses, sequences
             raise
@@ -538,6 +538,18 @@ def render_over(old_text: str | None, poses: dict[str, tuple[float, ...]],
     except Exception:  # noqa: BLE001 - any surprise in the user's layout falls back to the plain file
         log.debug("could not edit the pose file in place; rewriting it", exc_info=True)
     return fresh_text
+
+
+def _write_problem(path: Path, err: OSError) -> str:
+    """Why a write failed, in the user's terms: the folder that is a file says more than "File exists"."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is a file, not a folder"
+            break
+    if isinstance(err, IsADirectoryError) or path.is_dir():
+        return f"{path} is a folder, not a file"
+    return str(err.strerror or err)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

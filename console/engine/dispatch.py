@@ -362,16 +362,18 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ poses
 
-    def save_pose(self, name: str, source: str = "keyboard") -> bool:
-        """Save the current commanded joints under ``name`` in the pose file."""
+    def save_pose(self, name: str, source: str = "keyboard", text: str | None = None) -> bool:
+        """Save the current commanded joints under ``name`` in the pose file; a refusal names the command as
+        given (``text``: the spoken or script line) and its source."""
         poses = self.engine.poses
+        said = text or f"save pose {name}"
         if poses is None:
-            self.publisher.reject(f"save pose {name}", "the pose store is not available", source)
+            self.publisher.reject(said, "the pose store is not available", source)
             return False
         try:
             poses.save(name, list(self.state.joints))
         except Exception as err:  # noqa: BLE001 - UserError from validation: report, lose nothing
-            self.publisher.reject(f"save pose {name}", str(err), source)
+            self.publisher.reject(said, str(err), source)
             return False
         self.publisher.emit("pose", action="saved", name=name, joints=list(self.state.joints))
         return True
@@ -382,7 +384,7 @@ class Dispatcher:
         if not name:
             self.publisher.reject(cmd.text, "a pose needs a name", cmd.source)
             return None
-        if not self.save_pose(name, cmd.source):
+        if not self.save_pose(name, cmd.source, cmd.text):
             return None
         return Plan(steps=[], description=f"saved the current pose as {name!r}")
 
