@@ -24,7 +24,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 from console import config_checks
 from console.arm.model import JOINTS, ArmModel
-from console.errors import ConfigError
+from console.errors import ConfigError, one_line
 
 ENV_VAR = "ARMCONSOLE_CONFIG"
 
@@ -278,7 +278,8 @@ def _check_nesting(data: Mapping[str, Any], where: str) -> None:
     while stack:
         value, path, depth = stack.pop()
         if depth > MAX_NESTING:
-            section = f"[{'.'.join(path[:-1])}] {path[-1]}" if len(path) > 1 else f"[{path[0]}]"
+            names = [key_name(part) for part in path]
+            section = f"[{'.'.join(names[:-1])}] {names[-1]}" if len(names) > 1 else f"[{names[0]}]"
             raise ConfigError(f"{where}: {section}: arrays or tables nested more than {MAX_NESTING - 1} "
                               f"levels deep; no setting looks like that (see armconsole config --print-default)")
         if isinstance(value, Mapping):
@@ -405,7 +406,7 @@ def _describe(value: Any) -> str:
 def _preview(value: Any) -> str:
     """The value as JSON, cut to one short line (a wrong value may be a huge or deeply nested one)."""
     try:
-        text = json.dumps(value, default=str, ensure_ascii=False)
+        text = one_line(json.dumps(value, default=str, ensure_ascii=False))
     except (RecursionError, ValueError):
         text = "..."
     return text if len(text) <= PREVIEW_CHARS else text[:PREVIEW_CHARS - 3] + "..."

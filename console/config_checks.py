@@ -127,7 +127,7 @@ def rest_poses_above_table(config: Config) -> list[str]:
     problems = []
     for pose, key in (("home", "home_deg"), ("park", "park_deg")):
         for problem in safety.table_violations(model, getattr(model, pose)):
-            problems.append(f"[joints.*] {key}: the {pose} pose puts the {problem}; change the shoulder, elbow "
+            problems.append(f"[joints.*] {key}: in the {pose} pose the {problem}; change the shoulder, elbow "
                             f"or wrist {key}, or [arm] z_min")
     return problems
 

@@ -19,3 +19,16 @@ class UserError(Exception):
 
 class ConfigError(UserError):
     """A config file that cannot be used: names the file, the key and what is expected."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with every character that would break or hide a line escaped (newlines, U+2028, control
+    characters): a message quotes what the user wrote, and what they wrote may be anything."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() or ch == " " else _escape(ch) for ch in text)
+
+
+def _escape(ch: str) -> str:
+    code = ord(ch)
+    return f"\\x{code:02x}" if code < 0x100 else (f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")

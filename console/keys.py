@@ -27,10 +27,11 @@ Key choices (see docs/console.md for the full map):
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from console.errors import ConfigError
+from console.errors import ConfigError, one_line
 
 JOINTS = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
 
@@ -121,13 +122,13 @@ def split_keys(value: str) -> list[str]:
 
 
 def _id(binding_id: object) -> str:
-    """An id as a message prints it: quoted when it is not a plain printable word (it may hold a newline)."""
+    """An id as a message prints it: quoted unless it looks like an id (it may be empty or hold a newline)."""
     text = str(binding_id)
-    return text if text.isprintable() and len(text) <= 40 else repr(text[:40])
+    return text if re.fullmatch(r"[A-Za-z0-9_]{1,40}", text) else _quoted(text[:40])
 
 
 def _quoted(value: str) -> str:
-    return json.dumps(value, ensure_ascii=False)
+    return one_line(json.dumps(value, ensure_ascii=False))
 
 
 def keymap_from_config(keys: Mapping[str, str] | None) -> dict[str, str]:
@@ -147,7 +148,7 @@ def keymap_from_config(keys: Mapping[str, str] | None) -> dict[str, str]:
     keymap = {}
     for binding_id, value in keys.items():
         if not isinstance(value, str) or not split_keys(value):
-            raise ConfigError(f"[tui] keys: {binding_id} must be a key name such as \"ctrl+x\" or \"f5\"")
+            raise ConfigError(f"[tui] keys: {_id(binding_id)} must be a key name such as \"ctrl+x\" or \"f5\"")
         keymap[binding_id] = value.replace(" ", "")
     return keymap
 
@@ -166,8 +167,9 @@ def keymap_problems(keys: Mapping[str, str] | None) -> list[str]:
     lost = [key for key in ESTOP_KEYS if key not in estop]
     if lost:
         wanted = ",".join([*ESTOP_KEYS, *(k for k in estop if k not in ESTOP_KEYS)])
-        problems.append(f"[tui.keys] estop = {_quoted(bound[ESTOP_ID])} drops {' and '.join(lost)}, which always stop "
-                        f"the arm; add keys, never remove these: estop = {_quoted(wanted)}")
+        problems.append(f"[tui.keys] estop = {_quoted(bound[ESTOP_ID])} drops {' and '.join(lost)}: "
+                        f"{' and '.join(ESTOP_KEYS)} always stop the arm; add keys, never remove these: "
+                        f"estop = {_quoted(wanted)}")
     owner: dict[str, str] = {}
     for spec in ALL_KEYS:
         for key in split_keys(bound[spec.id]):

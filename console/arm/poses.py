@@ -57,7 +57,7 @@ import numpy as np
 
 from console.arm import safety, toml_lines, toml_merge
 from console.arm.model import JOINTS, ArmModel
-from console.errors import UserError
+from console.errors import UserError, one_line
 
 log = logging.getLogger(__name__)
 
@@ -450,7 +450,7 @@ def _refuse_duplicates(text: str, path: Path, table: str, entries: dict[str, Any
         what = "pose" if table == "poses" else "sequence"
         # Names that differ only in their Unicode form look identical: show their code points then.
         ascii_only = unicodedata.normalize("NFC", name) == unicodedata.normalize("NFC", first[key])
-        this, that = (json.dumps(n, ensure_ascii=ascii_only) for n in (name, first[key]))
+        this, that = (one_line(json.dumps(n, ensure_ascii=ascii_only)) for n in (name, first[key]))
         raise PoseFileError(f"{where}: {what} {this} is the same name as {that}{at} once case, Unicode form "
                             f"and spaces are normalised; rename or delete one of them", path, line)
 

@@ -17,7 +17,7 @@ import sys
 from collections.abc import Collection, Sequence
 
 from console import __version__
-from console.errors import UserError
+from console.errors import UserError, one_line
 
 # Order is the order of ``armconsole --help``.
 SUBCOMMAND_MODULES = (
@@ -96,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args) or 0)
     except UserError as err:
-        print(f"armconsole: error: {err}", file=sys.stderr)
+        print(f"armconsole: error: {one_line(str(err))}", file=sys.stderr)  # what the user wrote may hold a newline
         return err.exit_code
     except KeyboardInterrupt:
         return 130
