@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+from typing import get_type_hints
 
 import pytest
 
@@ -92,3 +94,84 @@ def test_cli_prints_a_default_file_that_checks_clean(tmp_path):
     check = subprocess.run([sys.executable, "-m", "console", "--config", str(path), "config", "--check"],
                            capture_output=True, text=True)
     assert check.returncode == 0 and "ok" in check.stdout
+
+
+# ---------------------------------------------------------------------------------------------------------
+# values that are the right kind but still wrong, and what surrounds the file
+
+
+def _float_settings() -> list[tuple[str, str]]:
+    config = Config()
+    out = []
+    for section in ("arm", "link", "voice", "motion"):
+        hints = get_type_hints(type(getattr(config, section)))
+        out += [(f"[{section}]", key) for key, kind in hints.items() if kind is float]
+    hints = get_type_hints(type(config.servo["base"]))
+    out += [("[servo.base]", key) for key, kind in hints.items() if kind is float]
+    hints = get_type_hints(type(config.joints["base"]))
+    out += [("[joints.base]", key) for key, kind in hints.items() if kind is float]
+    assert len(out) > 15
+    return out
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "+nan"])
+@pytest.mark.parametrize(("table", "key"), _float_settings())
+def test_no_number_setting_takes_nan_or_infinity(table, key, value):
+    with pytest.raises(ConfigError, match=rf"{re.escape(table)} {key}: expected a finite number"):
+        parse_config(f"{table}\n{key} = {value}\n")
+
+
+def test_nesting_is_bounded_without_recursion():
+    for depth in (4, 400, 100_000):
+        text = "[voice]\ngrammar_files = " + "[" * depth + "]" * depth + "\n"
+        with pytest.raises(ConfigError, match="nested"):
+            parse_config(text)
+    assert parse_config("[voice]\ngrammar_files = []\n").voice.grammar_files == []
+
+
+def test_a_wrong_value_is_shown_short_and_on_one_line():
+    with pytest.raises(ConfigError) as err:
+        parse_config("[link]\nbaud = [" + ", ".join(["12345678"] * 500) + "]\n")
+    assert len(str(err.value)) < 200 and str(err.value).endswith('...)')
+    with pytest.raises(ConfigError) as err:
+        parse_config('[voice]\ndevice = "mic\\nrm -rf /"\n')
+    assert "expected text without control characters" in str(err.value)
+
+
+def test_true_and_false_are_on_and_off_where_a_setting_is_a_switch():
+    assert parse_config("[speech]\nenabled = true\n").speech.enabled == "on"
+    assert parse_config("[voice]\nlisten = false\n").voice.listen == "off"
+    with pytest.raises(ConfigError, match=r"\[link\] board: expected a string, got a boolean"):
+        parse_config("[link]\nboard = true\n")  # no on/off among its choices
+
+
+def test_os_errors_on_the_config_path_are_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="File name too long"):
+        load_config(tmp_path / ("x" * 300))
+    with pytest.raises(ConfigError, match="is a directory, not a config file"):
+        load_config(tmp_path)
+    (tmp_path / "bytes.toml").write_bytes(b"[link]\nport = '\xff'\n")
+    with pytest.raises(ConfigError, match="not UTF-8 text"):
+        load_config(tmp_path / "bytes.toml")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the cross-checks: one list, run on load (the arm's shape), by `run` and by `config --check`
+
+
+def test_the_defaults_pass_every_check():
+    from console import config_checks
+
+    results = config_checks.run_checks(Config(), "check")
+    assert [r.check.name for r in results] == [c.name for c in config_checks.CHECKS]
+    assert all(r.ok for r in results), [r.problems for r in results if not r.ok]
+
+
+def test_load_checks_run_everywhere_run_checks_only_for_the_console():
+    text = "[link]\nwatchdog_ms = 1\n"
+    assert parse_config(text).link.watchdog_ms == 1  # `fk`, `listen` ... do not need the watchdog
+    with pytest.raises(ConfigError, match=r"watchdog_ms \(1\) is shorter than 3 heartbeats"):
+        parse_config(text, checks="run")
+    with pytest.raises(ConfigError, match="channels 0-5"):
+        parse_config("[joints.gripper]\nchannel = 4\n")  # a wrong channel map is wrong for everyone
+    assert parse_config("[joints.gripper]\nchannel = 4\n", checks=None).joints["gripper"].channel == 4

@@ -226,3 +226,28 @@ def test_the_planner_never_returns_an_unsafe_plan(start, intent, scale):
         assert result.reason
         return
     assert_plan(result, ctx)
+
+
+def test_a_hand_written_pose_outside_the_limits_says_how_far_the_pose_itself_is_out(ctx):
+    ctx.poses.path.write_text(ctx.poses.path.read_text().replace(
+        "[poses]\n", "[poses]\ntray = [200.0, 90.0, -90.0, 0.0, 0.0, 30.0]\nlow = [0.0, 5.0, 0.0, -85.0, 0.0, 30.0]\n"))
+    far = say("go to the tray", ctx)
+    assert isinstance(far, Rejection)
+    assert far.reason == "pose 'tray' is outside the arm's limits: base 200.0 deg exceeds its limit 85.0 deg by 115.0 deg"
+    assert "% of the way" not in far.reason
+    pick = planner.plan(Intent("action", {"name": "pick", "pose": "low"}), ctx)
+    assert isinstance(pick, Rejection) and pick.reason.startswith("pose 'low' is outside the arm's limits: fingertip")
+    from console.arm.poses import SequenceStep
+    ctx.poses.save_sequence("tour", [SequenceStep(pose="2"), SequenceStep(pose="tray")])
+    tour = planner.plan(Intent("play_sequence", {"sequence": "tour"}), ctx)
+    assert isinstance(tour, Rejection)
+    assert tour.reason.startswith("step 2 of sequence 'tour' (tray) is outside the arm's limits: base 200.0 deg")
+
+
+def test_a_move_to_an_unsafe_goal_names_the_goal_not_a_sample_on_the_way():
+    goal = HOME.copy()
+    goal[0] = 120.0
+    traj = motion.Trajectory(np.array([0.0, 0.02, 0.04]), np.vstack([HOME, (HOME + goal) / 2, goal]))
+    with pytest.raises(kinematics.Rejected) as err:
+        motion.ensure_safe(MODEL, traj)
+    assert err.value.message == "base 120.0 deg exceeds its limit 85.0 deg by 35.0 deg at the goal"

@@ -318,3 +318,56 @@ def test_parse_rejects_bad_steps_with_their_line():
     text = '[poses]\na = [0, 90, -90, 0, 0, 30]\n\n[sequences]\ns = [\n  { pose = "a", joints = [1,2,3,4,5,6] },\n]\n'
     with pytest.raises(PoseFileError, match=r":5: step 1 of sequence 's': needs exactly one"):
         poses.parse(text, Path("p.toml"))
+
+
+@pytest.mark.parametrize(("a", "b"), [
+    ("\u00e9", "e\u0301"),  # precomposed and decomposed é
+    ("Pose One", "pose  one"),
+    ("Straße", "STRASSE"),  # case folding, not only lower case
+    ("\u212b", "\u00e5"),  # the Angstrom sign is NFC-equal to å
+])
+def test_names_that_look_the_same_are_one_pose(path, a, b):
+    assert poses.normalise_name(a) == poses.normalise_name(b)
+    store = PoseStore(path, MODEL)
+    stored = store.save(a, REACH)
+    assert store.save(b, HOME) == stored  # the same pose, overwritten: not a second one
+    assert store.names() == [stored]
+    np.testing.assert_allclose(PoseStore(path).get(a), HOME)
+    assert tomllib.loads(path.read_text())["poses"] == {stored: HOME}  # stored normalised
+
+
+def test_a_hand_written_file_with_two_names_for_one_pose_is_refused_with_the_line(path):
+    path.parent.mkdir(parents=True)
+    path.write_text('version = 1\n\n[poses]\n"Pose One" = [0, 90, -90, 0, 0, 30]\n"pose  one" = [0, 80, -90, 0, 0, 30]\n'
+                    '\n[sequences]\ndemo = [{ pose = "home" }]\nDEMO = [{ pose = "home" }]\n')
+    with pytest.raises(PoseFileError) as err:
+        PoseStore(path, MODEL).load()
+    assert err.value.line == 5
+    assert str(err.value).startswith(f'{path}:5: pose "pose  one" is the same name as "Pose One" (line 4)')
+    assert err.value.moved_to is not None and not path.exists()  # like every broken file: moved aside, kept
+    text = '[sequences]\ndemo = [{ pose = "home" }]\n"Demo" = [{ pose = "home" }]\n'
+    with pytest.raises(PoseFileError, match=r'^<f>:3: sequence "Demo" is the same name as "demo" \(line 2\)'):
+        poses.parse(text, Path("<f>"))
+
+
+def test_a_pose_file_the_system_will_not_read_is_reported_and_left_in_place(path):
+    path.mkdir(parents=True)  # a folder where the file should be
+    store = PoseStore(path, MODEL)
+    with pytest.raises(PoseFileError, match=r"the pose file is a directory; pose changes are refused"):
+        store.load()
+    assert store.names() == [] and store.find("home") is None  # reads go on with what the store has
+    with pytest.raises(PoseFileError, match="is a directory"):
+        store.save("home", HOME)
+    assert path.is_dir()  # nothing was moved or replaced
+
+
+def test_a_pose_file_whose_folder_is_a_file_reads_empty_and_refuses_saves_saying_why(tmp_path):
+    blocker = tmp_path / "data"
+    blocker.write_text("")
+    store = PoseStore(blocker / "armconsole" / "poses.toml", MODEL)
+    assert store.names() == []
+    with pytest.raises(PoseError) as err:
+        store.save("home", HOME)
+    assert str(err.value) == (f"{blocker / 'armconsole' / 'poses.toml'}: cannot write the pose file: {blocker} is a "
+                              f"file, not a folder; point [poses] file elsewhere or fix its folder")
+    assert store.names() == []  # the failed save changed nothing

@@ -152,3 +152,36 @@ def test_an_unknown_binding_id_in_the_config_stops_the_console_with_a_clear_mess
                             env=env, timeout=60)
     assert result.returncode != 0
     assert "jog_bsae_plus" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_the_key_table_is_plain_data_and_the_tui_adds_only_the_bindings() -> None:
+    from console import keys
+
+    assert [spec.id for spec in keys.ALL_KEYS] == [spec.id for spec in ALL_KEYS]
+    assert keys.DEFAULT_KEYS["estop"] == "ctrl+c,f12" and keys.ESTOP_KEYS == ("ctrl+c", "f12")
+    assert keys.keymap_problems({}) == []  # the defaults bind every key once
+
+
+@pytest.mark.parametrize(("keys", "problem"), [
+    ({"estop": "q"}, 'estop = "q" drops ctrl+c and f12'),
+    ({"estop": "f10"}, 'never remove these: estop = "ctrl+c,f12,f10"'),
+    ({"quit": "ctrl+c"}, 'quit = "ctrl+c" takes ctrl+c, an e-stop key'),
+    ({"estop": "ctrl+c,f12,q"}, 'estop = "ctrl+c,f12,q" takes q, already the key of jog_base_plus'),
+    ({"home": "o"}, 'home = "o" takes o, already the key of gripper_open'),
+    ({"nope": "x"}, "unknown binding id(s) nope"),
+    ({"": "x"}, 'unknown binding id(s) ""'),
+    ({"home": " , "}, 'home must be a key name'),
+])
+def test_a_remap_that_loses_or_shadows_a_key_is_a_problem(keys, problem) -> None:
+    from console.keys import keymap_problems
+
+    problems = keymap_problems(keys)
+    assert problems and problem in problems[0], problems
+
+
+@pytest.mark.parametrize("keys", [{"estop": "ctrl+c,f12,f10"}, {"jog_base_plus": "z"},
+                                  {"jog_base_plus": "w", "jog_shoulder_plus": "z"}])
+def test_remaps_that_keep_every_key_alive_are_fine(keys) -> None:
+    from console.keys import keymap_problems
+
+    assert keymap_problems(keys) == []
