@@ -166,7 +166,8 @@ def keymap_problems(keys: Mapping[str, str] | None) -> list[str]:
     estop = split_keys(bound[ESTOP_ID])
     lost = [key for key in ESTOP_KEYS if key not in estop]
     if lost:
-        wanted = ",".join([*ESTOP_KEYS, *(k for k in estop if k not in ESTOP_KEYS)])
+        taken = {k for spec in ALL_KEYS if spec.id != ESTOP_ID for k in split_keys(bound[spec.id])}
+        wanted = ",".join([*ESTOP_KEYS, *(k for k in estop if k not in ESTOP_KEYS and k not in taken)])
         problems.append(f"[tui.keys] estop = {_quoted(bound[ESTOP_ID])} drops {' and '.join(lost)}: "
                         f"{' and '.join(ESTOP_KEYS)} always stop the arm; add keys, never remove these: "
                         f"estop = {_quoted(wanted)}")

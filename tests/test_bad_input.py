@@ -102,7 +102,7 @@ CONFIG_ROWS = [
     # [tui] keys: unknown id, an e-stop that loses ctrl+c/f12, a binding that takes an e-stop key
     ('[tui.keys]\njog_bsae_plus = "z"\n', "[tui] keys: unknown binding id(s) jog_bsae_plus"),
     ('[tui.keys]\nestop = "q"\n', '[tui.keys] estop = "q" drops ctrl+c and f12: ctrl+c and f12 always stop '
-                                 'the arm; add keys, never remove these: estop = "ctrl+c,f12,q"'),
+                                 'the arm; add keys, never remove these: estop = "ctrl+c,f12"'),
     ('[tui.keys]\nestop = "ctrl+c"\n', 'drops f12: ctrl+c and f12 always stop the arm; add keys, never remove '
                                       'these: estop = "ctrl+c,f12"'),
     ('[tui.keys]\nquit = "f12"\n', '[tui.keys] quit = "f12" takes f12, an e-stop key'),
