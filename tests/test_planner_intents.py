@@ -233,7 +233,8 @@ def test_a_hand_written_pose_outside_the_limits_says_how_far_the_pose_itself_is_
         "[poses]\n", "[poses]\ntray = [200.0, 90.0, -90.0, 0.0, 0.0, 30.0]\nlow = [0.0, 5.0, 0.0, -85.0, 0.0, 30.0]\n"))
     far = say("go to the tray", ctx)
     assert isinstance(far, Rejection)
-    assert far.reason == "pose 'tray' is outside the arm's limits: base 200.0 deg exceeds its limit 85.0 deg by 115.0 deg"
+    assert far.reason == ("pose 'tray' is outside the arm's limits: base 200.0 deg exceeds its limit 85.0 deg by "
+                          "115.0 deg")
     assert "% of the way" not in far.reason
     pick = planner.plan(Intent("action", {"name": "pick", "pose": "low"}), ctx)
     assert isinstance(pick, Rejection) and pick.reason.startswith("pose 'low' is outside the arm's limits: fingertip")

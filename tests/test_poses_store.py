@@ -338,7 +338,8 @@ def test_names_that_look_the_same_are_one_pose(path, a, b):
 
 def test_a_hand_written_file_with_two_names_for_one_pose_is_refused_with_the_line(path):
     path.parent.mkdir(parents=True)
-    path.write_text('version = 1\n\n[poses]\n"Pose One" = [0, 90, -90, 0, 0, 30]\n"pose  one" = [0, 80, -90, 0, 0, 30]\n'
+    path.write_text('version = 1\n\n[poses]\n"Pose One" = [0, 90, -90, 0, 0, 30]\n'
+                    '"pose  one" = [0, 80, -90, 0, 0, 30]\n'
                     '\n[sequences]\ndemo = [{ pose = "home" }]\nDEMO = [{ pose = "home" }]\n')
     with pytest.raises(PoseFileError) as err:
         PoseStore(path, MODEL).load()
