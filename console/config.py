@@ -92,7 +92,7 @@ class LinkSection:
     status_poll_ms: int = setting(250, "status polling period (ms)", min=10, max=10000)
     stream_hz: int = setting(50, "setpoint rate while moving (Hz)", min=1, max=100)
     stall_ms: int = setting(0, "no answer from the board for this long stops the motion (ms); 0: three "
-                               "stream frames plus the ACK timeout", min=0, max=60000)
+                               "stream frames plus the ACK timeout (500 for the simulated arm)", min=0, max=60000)
     connect_timeout_s: float = setting(5.0, "how long to wait for the board to answer at connect (s)",
                                        min=0.1, max=120)
     limp_on_exit: bool = setting(False, "turn the servos off (limp) when the console exits, after holding; "

@@ -309,12 +309,10 @@ def test_the_same_utterance_in_every_format_gives_the_same_intent(home, utteranc
 
 
 def test_run_wav_hears_a_48k_stereo_24bit_file(home, utterance_variants) -> None:
-    # What is asserted is the hearing; whether the motion then completes is the link's business (under a
-    # heavy load the simulated board may answer late, which fails the file's motion, not its reading).
     path = utterance_variants["48 kHz stereo 24-bit"]
     run = armconsole(home, "--sim", "--headless", "--no-frames", "--wav", path)
     no_traceback(run)
-    assert run.stderr == ""
+    assert run.returncode == 0 and run.stderr == "", run.stdout[-2000:]
     heard = [e for e in events(run) if e["type"] == "intent"]
     assert heard and heard[0]["name"] == "gripper" and heard[0]["slots"] == {"action": "open"}, run.stdout[-2000:]
     assert not [e for e in events(run) if e["type"] == "error" and str(path) in e["message"]]

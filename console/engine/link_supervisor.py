@@ -28,6 +28,10 @@ __all__ = ["LINK_EVENT_PERIOD_S", "LINK_POLL_PERIOD_S", "LinkSupervisor"]
 LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled
 LINK_EVENT_PERIOD_S = 1.0  # `link` events: at once on a state change, else stats once a second
 CLOSE_GRACE_S = 0.1  # time for the stop/limp frames to reach the wire before the port closes
+#: The stall deadline for the simulated arm when ``[link] stall_ms`` is 0 (auto). The simulated board shares
+#: this machine's CPU: on a loaded machine it can miss 100 ms (the real board's auto deadline at 50 Hz)
+#: without anything being wrong with a wire, and a false stall stops the motion.
+SIM_STALL_MS = 500
 
 Emit = Callable[..., Any]
 
@@ -87,8 +91,10 @@ class LinkSupervisor:
             if url is None:
                 return False
         try:
-            self.link = ArmLink.from_config(self._config.link, url=url, on_event=self._on_link_event,
-                                            slew_us_per_frame=slew_us_per_frame)
+            overrides: dict[str, Any] = {"slew_us_per_frame": slew_us_per_frame}
+            if simulated and self._config.link.stall_ms == 0:
+                overrides["stall_ms"] = SIM_STALL_MS
+            self.link = ArmLink.from_config(self._config.link, url=url, on_event=self._on_link_event, **overrides)
         except Exception as err:  # noqa: BLE001 - a UserError naming the port, or worse: tell the operator
             self._fail(f"cannot open the link to {url}: {err}")
             await self._close_sim()
