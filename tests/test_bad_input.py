@@ -47,11 +47,18 @@ def home(tmp_path) -> Path:
     return tmp_path
 
 
-def armconsole(home: Path, *args: object, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+def armconsole(home: Path, *args: object, timeout: float = 120,
+               prefix: tuple[str, ...] = ()) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k not in ("ARMCONSOLE_CONFIG", "VOSK_MODEL_PATH")}
     env.update(XDG_CONFIG_HOME=str(home / "config"), XDG_DATA_HOME=str(home / "data"))
-    return subprocess.run([sys.executable, "-m", "console", *map(str, args)], cwd=home / "cwd", env=env,
+    return subprocess.run([*prefix, sys.executable, "-m", "console", *map(str, args)], cwd=home / "cwd", env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+#: Run as root without the capabilities that let root read any folder (setpriv, util-linux), so that a folder
+#: with mode 0 is as unreadable to the console as it is to a user. Not root: nothing to drop.
+AS_A_USER = (("setpriv", "--bounding-set=-dac_override,-dac_read_search",
+              "--inh-caps=-dac_override,-dac_read_search") if os.geteuid() == 0 else ())
 
 
 def no_traceback(run: subprocess.CompletedProcess[str]) -> None:
@@ -188,14 +195,13 @@ def test_an_unusable_config_path_is_one_line(home) -> None:
     assert "not UTF-8 text" in line
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root reads every folder: permissions cannot be denied to it")
 def test_an_unreadable_config_directory_is_one_line(home) -> None:
     folder = home / "config" / "armconsole"
     folder.mkdir()
     write(folder / "config.toml", "[link]\nbaud = 9600\n")
     folder.chmod(0)
     try:
-        line = one_line_error(armconsole(home, "config", "--check"))
+        line = one_line_error(armconsole(home, "config", "--check", prefix=AS_A_USER))
         assert "cannot read the config file: Permission denied" in line and str(folder) in line
     finally:
         folder.chmod(0o755)
