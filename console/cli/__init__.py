@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="armconsole",
         description="Voice-controlled console for the Lynxmotion Lynx 6 robot arm.",
+        epilog="Without a COMMAND the console itself runs: `armconsole [--sim | --port PORT] [...]` is "
+               "`armconsole run [--sim | --port PORT] [...]`, with every option of run (armconsole run --help).",
     )
     parser.add_argument("--version", action="version", version=f"armconsole {__version__}")
     parser.add_argument(

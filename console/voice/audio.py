@@ -13,8 +13,11 @@ without the PortAudio library.
 from __future__ import annotations
 
 import asyncio
+import atexit
+import logging
 import math
 import sys
+import threading
 import wave
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
@@ -25,6 +28,8 @@ import numpy as np
 
 from console.errors import UserError
 from console.voice import wavfile
+
+log = logging.getLogger(__name__)
 
 RATE = 16000
 """The one sample rate every recognizer gets."""
@@ -239,6 +244,14 @@ class StdinSource(AudioSource):
         self._closed = True
 
 
+def _close_stream(stream) -> None:
+    try:
+        stream.stop()
+        stream.close()
+    except Exception:  # noqa: BLE001 - the device may already be gone
+        pass
+
+
 class MicrophoneSource(AudioSource):
     """A sounddevice ``InputStream``: device by index or (part of its) name, resampled to 16 kHz.
 
@@ -249,6 +262,7 @@ class MicrophoneSource(AudioSource):
 
     QUEUE_BLOCKS = 64  # about 2 s of 30 ms blocks
     STALL_S = 2.0  # no callback for this long: the device is gone
+    CLOSE_WAIT_S = 0.5  # longest the caller waits for PortAudio to close a stream (a vanished device may hang it)
     FIRST_BLOCK_S = 6.0  # opening can be slow (PulseAudio, Bluetooth): more patience for the first block
 
     def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS,
@@ -369,9 +383,24 @@ class MicrophoneSource(AudioSource):
         if self._queue is not None:
             self._fail("closed")
         stream, self._stream = self._stream, None
-        if stream is not None:
-            try:
-                stream.stop()
-                stream.close()
-            except Exception:  # noqa: BLE001 - the device may already be gone
-                pass
+        if stream is None:
+            return
+        # Stopping a stream whose sound server died can block inside PortAudio for good (seen with ALSA's pulse
+        # plugin after PulseAudio was killed), and close() runs on the event loop: close in a thread, wait a
+        # little, and leave a stuck one behind rather than freeze the console.
+        closer = threading.Thread(target=_close_stream, args=(stream,), name="mic-close", daemon=True)
+        closer.start()
+        closer.join(self.CLOSE_WAIT_S)
+        if closer.is_alive():
+            log.warning("the input device did not close within %.1f s (it vanished?); left behind", self.CLOSE_WAIT_S)
+            _skip_portaudio_terminate()
+
+
+def _skip_portaudio_terminate() -> None:
+    """A stream is stuck in PortAudio: its exit handler (Pa_Terminate) would hang on it, and the console would
+    never exit. Skip it; the process's exit frees what PortAudio holds. (sounddevice's handler is private API,
+    hence the guard.)"""
+    sounddevice = sys.modules.get("sounddevice")
+    handler = getattr(sounddevice, "_exit_handler", None)
+    if handler is not None:
+        atexit.unregister(handler)
