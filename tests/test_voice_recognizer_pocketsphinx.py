@@ -301,3 +301,58 @@ def test_the_arm_is_never_told_an_amount_that_was_not_said(clips, recognizer, gr
     events = decode(recognizer, grammar, clips.clean(sentence, "espeak:en-us", 140 / 165))
     motions = [i for i in intents_of(events) if i[0] not in ("stop", "emergency_stop")]
     assert all(m == expected for m in motions), (motions, [e.to_json() for e in events if e.type != "partial"])
+
+
+def _finals_with_scores(recognizer, path):
+    """Each final's words and the decoders' raw scores: equal only when the features were equal."""
+    recognizer.reset()
+    samples, results = read_wav(path), []
+    for start in range(0, samples.size, 480):
+        results += recognizer.accept(samples[start:start + 480])
+    results += recognizer.flush()
+    return [(r.text, r.rejected, r.details.get("frames"), r.details.get("grammar_score"),
+             r.details.get("phone_score"), r.details.get("ngram_text")) for r in results if r.kind == "final"]
+
+
+def test_an_utterance_decodes_the_same_after_a_different_one(clips, grammar):
+    """The front end's noise estimate (``remove_noise``) is reset per utterance like the cepstral mean: the same
+    clip, decoded fresh, after another clip, and again, gets the same hypotheses and the same scores."""
+    clip = clips.clean("open the gripper", "espeak:en-us")
+    other = clips.clean("turn the base left thirty degrees", "espeak:en-us")
+    fresh = _finals_with_scores(recognizers.create("pocketsphinx", grammar), clip)
+    used = recognizers.create("pocketsphinx", grammar)
+    _finals_with_scores(used, other)
+    assert fresh and _finals_with_scores(used, clip) == fresh
+    assert _finals_with_scores(used, clip) == fresh
+
+
+def test_without_the_noise_reset_history_changes_the_scores(clips, grammar):
+    """The test above must be able to fail: with the reset off, the clip after another one scores differently."""
+    clip = clips.clean("open the gripper", "espeak:en-us")
+    other = clips.clean("turn the base left thirty degrees", "espeak:en-us")
+    fresh = _finals_with_scores(recognizers.create("pocketsphinx", grammar, fresh_features=False), clip)
+    used = recognizers.create("pocketsphinx", grammar, fresh_features=False)
+    _finals_with_scores(used, other)
+    assert _finals_with_scores(used, clip) != fresh
+
+
+def test_the_reinit_feat_fallback_also_forgets_the_noise_estimate(clips, grammar):
+    """Where the binding has no ``start_stream`` the front end is rebuilt instead: the same outcome."""
+    clip = clips.clean("open the gripper", "espeak:en-us")
+    other = clips.clean("turn the base left thirty degrees", "espeak:en-us")
+    fresh = _finals_with_scores(recognizers.create("pocketsphinx", grammar), clip)
+    used = recognizers.create("pocketsphinx", grammar, fresh_features=False)
+    _finals_with_scores(used, other)
+
+    class NoStartStream:  # the real decoder, seen through a binding that lacks start_stream
+        def __init__(self, decoder):
+            self._decoder = decoder
+
+        def __getattr__(self, name):
+            if name == "start_stream":
+                raise AttributeError(name)
+            return getattr(self._decoder, name)
+
+    used.decoders = {name: NoStartStream(d) for name, d in used.decoders.items()}
+    used.fresh_features = True
+    assert _finals_with_scores(used, clip) == fresh

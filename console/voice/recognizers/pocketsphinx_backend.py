@@ -16,7 +16,8 @@ A final is accepted when the two word decoders agree on the intent and the gramm
 within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md); a command
 with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
 else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
-(``CMN_PRIOR``), so no verdict depends on what was decoded before. Stop words are different: "stop" heard by either word
+(``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
+decoded before. Stop words are different: "stop" heard by either word
 decoder, in a partial or a final, is reported as a partial at once, because stopping wrongly is the safe
 error and a safety word must not depend on one fragile path; from the n-gram decoder only when its whole
 hypothesis is a stop command (it wandered through "stop" inside other sentences: 6 of 9 false stops).
@@ -28,6 +29,7 @@ import io
 import math
 import os
 import tempfile
+import warnings
 from typing import Any
 
 import numpy as np
@@ -126,6 +128,26 @@ def _decoder(model_path: str | None, **options: Any):
                                "`pip install --force-reinstall pocketsphinx`") from None
 
 
+def forget_noise_estimate(decoder: Any) -> None:
+    """Reset the feature extractor's noise estimate, so an utterance's cepstra do not depend on earlier ones.
+
+    With ``remove_noise`` (the model's default) the front end keeps a running estimate of the noise spectrum
+    and carries it from one utterance to the next: the same clip decoded after another one got cepstra up to
+    9.4 apart in c0 and different scores (DESIGN.md section 6). ``set_cmn`` does not touch it and
+    ``reinit_feat`` rebuilds the front end but also the cepstral mean. ``start_stream`` resets exactly the
+    noise statistics and the pre-emphasis history, in about 45 us a decoder (a fresh decoder would cost
+    about 0.05 s each, three per utterance). pocketsphinx 5.1 calls it "deprecated and unnecessary": it is
+    necessary here, so the warning is silenced, and a binding without it falls back to ``reinit_feat``.
+    """
+    start_stream = getattr(decoder, "start_stream", None)
+    if start_stream is None:
+        decoder.reinit_feat()
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        start_stream()
+
+
 def _normalize(text: str) -> str:
     """Hypothesis text without filler markers and alternate-pronunciation suffixes ("the(2)")."""
     words = []
@@ -161,9 +183,11 @@ class PocketsphinxRecognizer:
                  max_phone_gap: float | None = DEFAULT_MAX_PHONE_GAP,
                  max_disagreement: float | None = DEFAULT_MAX_DISAGREEMENT,
                  vad_mode: int = 2, vad_window: float = VAD_WINDOW_S, partial_every: int = 1,
-                 decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR) -> None:
+                 decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR,
+                 fresh_features: bool = True) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
+        self.fresh_features = fresh_features
         self.decoder_options = dict(decoder_options or {})
         self.max_phone_gap = max_phone_gap
         self.max_disagreement = max_disagreement
@@ -243,6 +267,8 @@ class PocketsphinxRecognizer:
     def _handle(self, event) -> list[SpeechResult]:
         if isinstance(event, SpeechStart):
             for decoder in self.decoders.values():
+                if self.fresh_features:
+                    forget_noise_estimate(decoder)  # see forget_noise_estimate
                 if self.cmn_prior is not None:
                     decoder.set_cmn(self.cmn_prior)  # no memory of earlier utterances: see CMN_PRIOR
                 decoder.start_utt()
