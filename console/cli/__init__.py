@@ -26,6 +26,7 @@ SUBCOMMAND_MODULES = (
     "listen",
     "say",
     "models",
+    "train",
     "ports",
     "sim",
     "config_cmd",
