@@ -97,6 +97,7 @@ class VoiceSection:
     listen: str = setting("on", "listening at start", choices=("on", "off", "push_to_talk"))
     grammar_files: list[str] = setting([], "extra command grammar files (TOML) that extend the built-in one")
     min_confidence: float = setting(0.0, "finals below this confidence are rejected", min=0, max=1)
+    profile: str = setting("", "voice profile to adapt pocketsphinx to (armconsole train NAME); empty: none")
 
 
 def _per_joint(values: tuple[float, ...]) -> dict[str, float]:

@@ -24,6 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("files", nargs="*", metavar="FILE", help="WAV files; '-' reads raw s16le PCM from stdin")
     parser.add_argument("--backend", choices=("pocketsphinx", "vosk"), help="recognizer (default: config)")
     parser.add_argument("--model", metavar="PATH", help="vosk model folder (default: config or VOSK_MODEL_PATH)")
+    parser.add_argument("--profile", metavar="NAME", help="voice profile (armconsole train; default: config)")
     parser.add_argument("--device", help="microphone name or index (default: config, else the default input)")
     parser.add_argument("--rate", type=int, default=16000, help="sample rate of raw PCM on stdin")
     parser.add_argument("--realtime", action="store_true", help="pace files like a live input")
@@ -42,6 +43,7 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
         "device": args.device if args.device is not None else (voice.device or None),
         "grammar_files": list(voice.grammar_files),
         "min_confidence": float(voice.min_confidence),
+        "profile": args.profile if args.profile is not None else (voice.profile or None),
     }
 
 
@@ -62,7 +64,10 @@ def run_listen(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     grammar = grammar_module.load_grammar([Path(p) for p in settings["grammar_files"]])
-    recognizer = recognizers.create(settings["backend"], grammar, settings["model"])
+    recognizer = recognizers.create(settings["backend"], grammar, settings["model"], profile=settings["profile"])
+    problem = getattr(recognizer, "profile_problem", None)
+    if problem:
+        print(f"armconsole: voice profile: {problem}", file=sys.stderr)
     show_partials = args.json or args.partials
 
     def emit(name: str, event) -> None:

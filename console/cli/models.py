@@ -75,6 +75,10 @@ def survey(config_model: str | None = None) -> dict[str, Any]:
     except ImportError:
         pass
     info["microphone"] = _microphone()
+    from console.voice.profiles import list_profiles, voices_dir
+
+    info["voice_profiles"] = list_profiles()
+    info["voice_profiles_dir"] = str(voices_dir())
     return info
 
 
@@ -128,6 +132,12 @@ def run_models(args: argparse.Namespace) -> int:
     for m in info["vosk_models"]:
         note = f"  ({m['note']})" if m.get("note") else ""
         print(f"  {m['path']}  [{m['source']}{'' if m['usable'] else ', NOT a model folder'}]{note}")
+    print("voice profiles (pocketsphinx):" if info["voice_profiles"] else
+          f"voice profiles: none in {info['voice_profiles_dir']} (armconsole train prompts)")
+    for p in info["voice_profiles"]:
+        state = f"UNUSABLE: {p['problem']}" if "problem" in p else f"{p['recordings']} recordings, {'+'.join(p['adaptation'])}"
+        active = "  [configured]" if p["name"] == voice.profile else ""
+        print(f"  {p['name']}  {state}{active}")
     mic = info["microphone"]
     if mic["available"]:
         print(f"microphone inputs: {', '.join(mic['inputs'])}")

@@ -29,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="commands, one per line as spoken, each after the previous motion (headless)")
     parser.add_argument("--listen", choices=("on", "off", "push_to_talk"),
                         help="listening at start (default: the config's [voice] listen; headless: off)")
+    parser.add_argument("--profile", metavar="NAME",
+                        help="voice profile to use (armconsole train; default: the config's [voice] profile)")
     parser.add_argument("--keep-going", action="store_true",
                         help="headless: go on after a refused line or file (the exit status still says so)")
     parser.add_argument("--no-frames", action="store_true",
@@ -40,6 +42,13 @@ def handle(args: argparse.Namespace) -> int:
     from console.config import load_config
 
     config = load_config(getattr(args, "config", None))
+    if getattr(args, "profile", None) is not None:
+        from console.voice.profiles import check_name
+
+        config.voice.profile = check_name(args.profile) if args.profile else ""
+    if config.voice.profile and config.voice.backend == "vosk":
+        raise UserError(f"voice profile {config.voice.profile!r} cannot be used with vosk: profiles adapt "
+                        "pocketsphinx's acoustic model only; drop --profile (or [voice] profile)")
     sim = True if args.sim else (False if args.port else None)
     if not args.headless:
         if args.script or args.wav:

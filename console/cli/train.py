@@ -1,14 +1,22 @@
 """``armconsole train``: enrollment, training the recognizer on one speaker's voice.
 
-``armconsole train prompts [--count N] [--json]`` prints the sentences to read (``console.voice.
-enrollment_prompts``): record each one as ``DIR/<id>.wav``. Building a profile from those recordings
-(``train NAME --from DIR``) is the next step of issue 12 and is not here yet.
+- ``train prompts [--count N] [--json]``: the sentences to read (``console.voice.enrollment_prompts``);
+  record each one as ``DIR/<id>.wav``.
+- ``train NAME --from DIR [--add] [--count N] [--json]``: check every recording, adapt pocketsphinx's model
+  to the usable ones and install the profile NAME (``console.voice.enrollment``). Exit 0 when a profile was
+  written, 1 when too few recordings were usable (nothing is written then).
+- ``train --list``, ``train --delete NAME [--yes]``.
+
+Use a profile with ``--profile NAME`` on ``listen`` and ``run``, or ``[voice] profile`` in the config.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
+from typing import Any
 
 from console.errors import UserError
 
@@ -17,38 +25,135 @@ PROMPTS = "prompts"
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "train", help="train the recognizer on your voice: the sentences to read (train prompts)",
-        description="`train prompts` prints the sentences to record for enrollment, one per line with its id "
-                    "(record each as <id>.wav).")
-    parser.add_argument("name", metavar="prompts", help="`prompts`: print the sentences to read")
+        "train", help="train the recognizer on your voice (train prompts; train NAME --from DIR)",
+        description="`train prompts` prints the sentences to record (one <id>.wav each); `train NAME --from "
+                    "DIR` checks the recordings and builds the voice profile NAME from the usable ones.")
+    parser.add_argument("name", nargs="?", metavar="NAME",
+                        help="`prompts` to print the sentences, else the profile to build")
+    parser.add_argument("--from", dest="from_dir", metavar="DIR", type=Path,
+                        help="the recordings: DIR/<id>.wav for each prompt id")
+    parser.add_argument("--add", action="store_true", help="extend the profile NAME with new recordings")
     parser.add_argument("--count", type=int, default=None, metavar="N",
-                        help="how many prompts (default 30: every command word, number word and unit once)")
+                        help="how many prompts (default 30: every command word, number word and unit once); "
+                             "build with the count you recorded")
+    parser.add_argument("--list", action="store_true", help="list the voice profiles")
+    parser.add_argument("--delete", metavar="NAME", help="delete a voice profile")
+    parser.add_argument("--yes", action="store_true", help="do not ask before deleting")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
     parser.set_defaults(handler=run_train)
 
 
 def run_train(args: argparse.Namespace) -> int:
+    if args.list:
+        return _list(args)
+    if args.delete:
+        return _delete(args)
     if args.name == PROMPTS:
         return _print_prompts(args)
-    raise UserError(f"unknown train command {args.name!r}: only `armconsole train prompts` exists so far")
+    if not args.name:
+        raise UserError("say what to do: `armconsole train prompts`, `train NAME --from DIR`, `train --list` "
+                        "or `train --delete NAME`")
+    if args.from_dir is None:
+        raise UserError(f"`train {args.name}` needs --from DIR (recordings DIR/<id>.wav of `armconsole train "
+                        "prompts`); recording from the microphone is not in this version yet")
+    return _build(args)
 
 
-def _print_prompts(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
+def _grammar(args: argparse.Namespace) -> Any:
     from console.config import load_config
     from console.voice import grammar as grammar_module
+
+    voice = load_config(args.config).voice
+    return grammar_module.load_grammar([Path(p) for p in voice.grammar_files])
+
+
+def _prompts(args: argparse.Namespace, grammar: Any) -> list[Any]:
     from console.voice.enrollment_prompts import DEFAULT_COUNT, choose_prompts
 
     count = DEFAULT_COUNT if args.count is None else args.count
     if count < 1:
         raise UserError(f"--count must be at least 1 (got {count})")
-    voice = load_config(args.config).voice
-    grammar = grammar_module.load_grammar([Path(p) for p in voice.grammar_files])
-    prompts = choose_prompts(grammar, count)
+    return choose_prompts(grammar, count)
+
+
+def _print_prompts(args: argparse.Namespace) -> int:
+    prompts = _prompts(args, _grammar(args))
     if args.json:
         print(json.dumps({"prompts": [p.to_json() for p in prompts]}, ensure_ascii=False))
     else:
         for prompt in prompts:
             print(f"{prompt.id}  {prompt.text}")
+    return 0
+
+
+def _build(args: argparse.Namespace) -> int:
+    from console.voice import enrollment, profiles
+
+    profiles.check_name(args.name)
+    if not args.from_dir.is_dir():
+        raise UserError(f"{args.from_dir}: no such directory")
+    if args.add and not profiles.profile_dir(args.name).is_dir():
+        raise UserError(f"--add: there is no voice profile {args.name!r} to extend (leave --add out to create it)")
+    if not args.add and profiles.profile_dir(args.name).is_dir() and not args.json:
+        print(f"profile {args.name!r} exists: it is replaced once the new one is built", file=sys.stderr)
+    grammar = _grammar(args)
+    prompts = _prompts(args, grammar)
+
+    def progress(take: enrollment.Take) -> None:
+        if not args.json:
+            print(f"{take.id}  {'ok' if take.reason is None else 'rejected: ' + take.reason}  ({take.text})",
+                  file=sys.stderr)
+
+    try:
+        report = enrollment.build_profile(args.name, args.from_dir, prompts, grammar, add=args.add,
+                                          progress=progress)
+    except enrollment.TooFewRecordings as err:
+        if args.json:
+            print(json.dumps({"profile": args.name, "error": str(err).split("\n")[0]}))
+        raise UserError(str(err)) from None
+    if args.json:
+        print(json.dumps(report.to_json()))
+    else:
+        print(f"voice profile {report.profile!r}: {report.used} recording(s) used, {len(report.rejected)} "
+              f"rejected, built in {report.seconds:.1f} s -> {report.path}")
+        print(f"use it with `armconsole run --profile {report.profile}` or [voice] profile = \"{report.profile}\"")
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from console.voice import profiles
+
+    found = profiles.list_profiles()
+    if args.json:
+        print(json.dumps({"profiles": found, "dir": str(profiles.voices_dir())}))
+        return 0
+    if not found:
+        print(f"no voice profiles in {profiles.voices_dir()} (make one: `armconsole train prompts`)")
+    for entry in found:
+        print(_describe(entry))
+    return 0
+
+
+def _describe(entry: dict[str, Any]) -> str:
+    if "problem" in entry:
+        return f"  {entry['name']:16} UNUSABLE: {entry['problem']}"
+    return (f"  {entry['name']:16} {entry['recordings']} recordings, {'+'.join(entry['adaptation'])}, "
+            f"updated {entry['updated']}  {entry['path']}")
+
+
+def _delete(args: argparse.Namespace) -> int:
+    from console.voice import profiles
+
+    path = profiles.profile_dir(args.delete)
+    if not path.is_dir():
+        raise UserError(f"{path}: no such voice profile")
+    if not args.yes:
+        if not sys.stdin.isatty():
+            raise UserError(f"deleting {path} needs confirmation: run it in a terminal or add --yes")
+        answer = input(f"delete voice profile {args.delete!r} ({path}) and its recordings? [y/N] ")
+        if answer.strip().lower() not in ("y", "yes"):
+            print("kept")
+            return 1
+    profiles.delete(args.delete)
+    print(json.dumps({"deleted": str(path)}) if args.json else f"deleted {path}")
     return 0

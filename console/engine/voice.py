@@ -98,8 +98,11 @@ class VoicePipeline:
             raise RuntimeError("the command grammar is not available")
         self._interpreter = Interpreter(self.engine.grammar)  # its stop-word stage; the engine judges finals
         files = [str(p) for p in voice.grammar_files]
-        process = RecognizerProcess(backend, files, str(model_path) if model_path else None)
+        process = RecognizerProcess(backend, files, str(model_path) if model_path else None,
+                                    profile=getattr(voice, "profile", "") or None)
         await asyncio.to_thread(process.start)
+        if process.profile_problem:  # the base model is in use: say so, voice goes on
+            self.engine.fail(f"voice profile: {process.profile_problem}")
         self._process, self.backend = process, backend
         self._writer = threading.Thread(target=self._write_loop, name="recognizer-writer", daemon=True)
         self._reader = threading.Thread(target=self._read_loop, name="recognizer-reader", daemon=True)

@@ -11,7 +11,7 @@ The child is ``python -m console.voice.recognizer_process CONFIG_JSON`` (a plain
 "spawn" would re-run the parent's ``__main__``, and "fork" is unsafe in a process that runs threads).
 Messages are length-prefixed pickles on its stdin and stdout:
   parent -> child: ("audio", bytes of int16 samples) | ("flush", token) | ("close",)
-  child -> parent: ("ready", backend) | ("error", message) | ("results", [(kind, text, confidence,
+  child -> parent: ("ready", backend, profile_problem or None) | ("error", message) | ("results", [(kind, text, confidence,
                    rejected, audio_time), ...]) | ("flushed", token)
 The child rebuilds the grammar from the same files (a Grammar object is not sent across). Its stderr
 (decoder logs) goes to /dev/null so it can never scribble over the TUI. When the parent dies, the child
@@ -75,9 +75,12 @@ def read_message(stream: IO[bytes]) -> tuple[Any, ...]:
 class RecognizerProcess:
     """Owns the child process. ``start`` blocks until the model is loaded (call it from a thread)."""
 
-    def __init__(self, backend: str, grammar_files: list[str], model_path: str | None) -> None:
+    def __init__(self, backend: str, grammar_files: list[str], model_path: str | None,
+                 profile: str | None = None) -> None:
         self.backend = backend
-        self.settings = {"backend": backend, "grammar_files": grammar_files, "model_path": model_path}
+        self.settings = {"backend": backend, "grammar_files": grammar_files, "model_path": model_path,
+                         "profile": profile}
+        self.profile_problem: str | None = None  # from the child: why the voice profile is not in use
         self._process: subprocess.Popen[bytes] | None = None
 
     def start(self) -> None:
@@ -99,6 +102,7 @@ class RecognizerProcess:
         if message[0] == "error":
             self.close()
             raise RecognizerUnavailable(message[1])
+        self.profile_problem = message[2] if len(message) > 2 else None
 
     @property
     def pid(self) -> int | None:
@@ -147,11 +151,12 @@ def serve(settings: dict[str, Any], inbox: IO[bytes], outbox: IO[bytes]) -> None
         from console.voice.grammar import load_grammar
 
         grammar = load_grammar([Path(p) for p in settings["grammar_files"]])
-        recognizer = recognizers.create(settings["backend"], grammar, settings["model_path"])
+        recognizer = recognizers.create(settings["backend"], grammar, settings["model_path"],
+                                        profile=settings.get("profile") or None)
     except BaseException as err:  # noqa: BLE001 - ModelUnavailable, a bad grammar file: tell the parent
         write_message(outbox, ("error", str(err)))
         return
-    write_message(outbox, ("ready", settings["backend"]))
+    write_message(outbox, ("ready", settings["backend"], getattr(recognizer, "profile_problem", None)))
     while True:
         try:
             message = read_message(inbox)

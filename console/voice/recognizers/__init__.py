@@ -81,15 +81,22 @@ def vosk_model_from_env() -> str | None:
     return os.environ.get("VOSK_MODEL_PATH") or None
 
 
-def create(backend: str, grammar: Any, model_path: str | None = None, **options: Any) -> Recognizer:
+def create(backend: str, grammar: Any, model_path: str | None = None, *, profile: str | None = None,
+           **options: Any) -> Recognizer:
     """Build a recognizer; ``grammar`` is a ``console.voice.grammar.Grammar`` (or a phrase list for vosk).
 
+    ``profile``: a voice profile (``armconsole train``) to adapt pocketsphinx's model with. One that cannot be
+    used does not fail: the recognizer runs on the base model and its ``profile_problem`` says why. With vosk
+    a profile is a ``UserError`` (profiles adapt pocketsphinx's model only).
     Blocking (loading a vosk model takes seconds): call it from a worker thread in the engine.
     """
     if backend == "pocketsphinx":
         from console.voice.recognizers.pocketsphinx_backend import PocketsphinxRecognizer
 
-        return PocketsphinxRecognizer(grammar, model_path=model_path, **options)
+        return PocketsphinxRecognizer(grammar, model_path=model_path, profile=profile, **options)
+    if profile and backend == "vosk":
+        raise UserError(f"voice profile {profile!r} cannot be used with vosk: profiles adapt pocketsphinx's "
+                        "acoustic model only; drop --profile (or [voice] profile) or use --backend pocketsphinx")
     if backend == "vosk":
         from console.voice.recognizers.vosk_backend import VoskRecognizer, load_model
 

@@ -184,11 +184,14 @@ class PocketsphinxRecognizer:
                  max_disagreement: float | None = DEFAULT_MAX_DISAGREEMENT,
                  vad_mode: int = 2, vad_window: float = VAD_WINDOW_S, partial_every: int = 1,
                  decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR,
-                 fresh_features: bool = True) -> None:
+                 fresh_features: bool = True, profile: str | None = None,
+                 profiles_root: str | None = None) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
         self.fresh_features = fresh_features
         self.decoder_options = dict(decoder_options or {})
+        self.profile: str | None = None  # the voice profile in use
+        self.profile_problem: str | None = None  # why the profile asked for is not in use (one line)
         self.max_phone_gap = max_phone_gap
         self.max_disagreement = max_disagreement
         self.require_agreement = max_disagreement is not None
@@ -204,7 +207,7 @@ class PocketsphinxRecognizer:
                 raise ModelUnavailable(
                     "the pocketsphinx dictionary has no pronunciation for: " + ", ".join(missing)
                     + "; use other words in your grammar file (or a vosk model, whose vocabulary differs)")
-            self._build_decoders(grammar, sentences, model_path, dictionary, tmp)
+            self._build_with_profile(grammar, sentences, model_path, dictionary, tmp, profile, profiles_root)
 
         self._stop_word = _stop_word_detector(grammar)
         self._parse = _intent_parser()
@@ -212,6 +215,42 @@ class PocketsphinxRecognizer:
         self._last_partial = ""
         self._stop_reported: str | None = None
         self._vad = (vad_mode, vad_window)
+
+    def _build_with_profile(self, grammar: Any, sentences: list[str], model_path: str | None, dictionary: str,
+                            tmp: str, profile: str | None, profiles_root: str | None) -> None:
+        """The decoders with the voice profile's adaptation, or, when it cannot be used, with the base model
+        and ``profile_problem`` saying which file is wrong and how: a bad profile must stop nothing."""
+        base = dict(self.decoder_options)
+        if profile:
+            adaptation = self._profile_options(profile, model_path, profiles_root)
+            if adaptation is not None:
+                self.decoder_options = {**base, **adaptation}
+                try:
+                    self._build_decoders(grammar, sentences, model_path, dictionary, tmp)
+                    self.profile = profile
+                    return
+                except ModelUnavailable as err:
+                    files = " and ".join(adaptation.values())
+                    self.profile_problem = f"{files}: pocketsphinx cannot load it ({err}); using the base model"
+                    self.decoders = {}
+                    self.decoder_options = base
+        self._build_decoders(grammar, sentences, model_path, dictionary, tmp)
+
+    def _profile_options(self, profile: str, model_path: str | None,
+                         profiles_root: str | None) -> dict[str, str] | None:
+        from pathlib import Path
+
+        from console.voice import profiles
+        from console.voice.recognizers.sphinx_adaptation import model_identity
+
+        try:
+            if model_path:
+                raise profiles.ProfileError(f"voice profile {profile!r} adapts the built-in model, not {model_path}")
+            resolved = profiles.resolve(profile, model_identity(), Path(profiles_root) if profiles_root else None)
+        except profiles.ProfileError as err:
+            self.profile_problem = f"{err}; using the base model"
+            return None
+        return resolved.decoder_options()
 
     def _build_decoders(self, grammar: Any, sentences: list[str], model_path: str | None,
                         dictionary: str, tmp: str) -> None:
