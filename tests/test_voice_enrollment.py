@@ -1,0 +1,229 @@
+"""Enrollment end to end: synthetic takes of the prompts -> checks -> sphinxtrain adaptation -> a profile that
+the real recognizer loads from disk; bad takes, missing files, damaged and foreign profiles, vosk.
+
+The speaker is espeak-ng en-us (the voice the base model fits worst, so adaptation shows). The profile is
+test-sized (8 prompts) and built once per module through the real command line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.errors import UserError
+from console.voice import enrollment, profiles, recognizers
+from console.voice import grammar as grammar_module
+from console.voice.audio import read_wav, write_wav
+from console.voice.enrollment_prompts import choose_prompts
+from console.voice.recognizers import sphinx_adaptation
+from tests.helpers import require_tool
+
+pytestmark = pytest.mark.slow
+
+VOICE = "espeak:en-us"
+COUNT = 8
+TEST_COMMANDS = ["open the gripper", "turn the base left thirty degrees", "go to pose three", "wave"]
+
+
+def armconsole(*args: str, data_home: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "console", *args], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "XDG_DATA_HOME": str(data_home)}, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def grammar():
+    return grammar_module.load_grammar()
+
+
+@pytest.fixture(scope="module")
+def prompts(grammar):
+    return choose_prompts(grammar, COUNT)
+
+
+@pytest.fixture(scope="module")
+def takes_dir(clips, prompts, tmp_path_factory):
+    require_tool("espeak-ng")
+    folder = tmp_path_factory.mktemp("takes")
+    for prompt in prompts:
+        shutil.copy(clips.clean(prompt.text, VOICE), folder / f"{prompt.id}.wav")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def built(takes_dir, tmp_path_factory):
+    """The profile "tester", built by `armconsole train tester --from DIR --count 8 --json`."""
+    for tool in ("sphinx_fe", "pocketsphinx_mdef_convert", str(sphinx_adaptation.SPHINXTRAIN_DIR / "bw")):
+        require_tool(tool)
+    data_home = tmp_path_factory.mktemp("data-home")
+    out = armconsole("train", "tester", "--from", str(takes_dir), "--count", str(COUNT), "--json",
+                     data_home=data_home)
+    assert out.returncode == 0, out.stderr
+    return data_home, json.loads(out.stdout)
+
+
+@pytest.fixture
+def data_home(built, monkeypatch):
+    home, _ = built
+    monkeypatch.setenv("XDG_DATA_HOME", str(home))
+    return home
+
+
+def decode_finals(recognizer, path):
+    recognizer.reset()
+    samples, results = read_wav(path), []
+    for start in range(0, samples.size, 480):
+        results += recognizer.accept(samples[start:start + 480])
+    results += recognizer.flush()
+    return [(r.text, r.rejected, r.details.get("grammar_score")) for r in results if r.kind == "final"]
+
+
+def test_train_from_a_folder_writes_the_profile_with_its_metadata(built, prompts):
+    home, report = built
+    path = Path(report["path"])
+    assert report["profile"] == "tester" and report["used"] == COUNT and report["rejected"] == []
+    assert path == home / "armconsole" / "voices" / "tester" and 0 < report["seconds"] < 120
+    meta = json.loads((path / "profile.json").read_text())
+    assert meta["base_model"] == sphinx_adaptation.model_identity()
+    assert [p["id"] for p in meta["prompts"]] == [p.id for p in prompts]
+    assert set(meta["adaptation"]) == {"mllr_matrix", "map"} and meta["figures"]["frames"] > 1000
+    assert sorted(f.name for f in (path / "recordings").iterdir()) == [f"{p.id}.wav" for p in prompts]
+    assert (path / "mllr_matrix").stat().st_size > 0 and (path / "map" / "means").stat().st_size > 0
+    assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]  # no build left behind
+
+
+def test_missing_silent_clipped_quiet_and_wrong_takes_are_rejected_with_reasons(clips, grammar, prompts, tmp_path):
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    good = read_wav(clips.clean(prompts[0].text, VOICE))
+    write_wav(folder / f"{prompts[1].id}.wav", np.zeros(32000, dtype=np.int16))          # silence
+    write_wav(folder / f"{prompts[2].id}.wav", np.clip(read_wav(clips.clean(prompts[2].text, VOICE)) * 30.0,
+                                                       -32768, 32767))                   # clipped
+    write_wav(folder / f"{prompts[3].id}.wav", read_wav(clips.clean(prompts[3].text, VOICE)) * 0.004)  # quiet
+    shutil.copy(clips.clean("what is your status", VOICE), folder / f"{prompts[4].id}.wav")  # wrong sentence
+    write_wav(folder / f"{prompts[5].id}.wav", good)  # the first prompt's take under another prompt's id
+    (folder / f"{prompts[6].id}.wav").write_bytes(b"not a wav file")
+    shutil.copy(clips.clean(prompts[7].text, VOICE), folder / f"{prompts[7].id}.wav")  # the only good take
+    checker = enrollment.PromptChecker(grammar, prompts)
+    reasons = {t.id: t.reason for t in enrollment.read_takes(prompts, folder, checker)}
+    assert reasons[prompts[0].id].startswith("missing")
+    assert reasons[prompts[1].id].startswith("no speech")
+    assert reasons[prompts[2].id].startswith("clipped")
+    assert reasons[prompts[3].id].startswith(("too quiet", "no speech"))
+    assert reasons[prompts[4].id].startswith("not the prompted sentence")
+    assert reasons[prompts[5].id].startswith("not the prompted sentence")
+    assert reasons[prompts[6].id].startswith("unreadable")
+    assert reasons[prompts[7].id] is None
+
+
+def test_too_few_usable_takes_exit_1_and_leave_the_existing_profile_alone(built, takes_dir, prompts, tmp_path):
+    home, report = built
+    folder = tmp_path / "few"
+    folder.mkdir()
+    for prompt in prompts[:3]:
+        shutil.copy(takes_dir / f"{prompt.id}.wav", folder / f"{prompt.id}.wav")
+    before = {p: p.read_bytes() for p in Path(report["path"]).rglob("*") if p.is_file()}
+    out = armconsole("train", "tester", "--from", str(folder), "--count", str(COUNT), data_home=home)
+    assert out.returncode == 1
+    assert f"at least {enrollment.MIN_USABLE}" in out.stderr and "missing" in out.stderr
+    assert {p: p.read_bytes() for p in Path(report["path"]).rglob("*") if p.is_file()} == before
+    out = armconsole("train", "newbie", "--from", str(folder), "--count", str(COUNT), "--json", data_home=home)
+    assert out.returncode == 1 and not (home / "armconsole" / "voices" / "newbie").exists()
+    assert json.loads(out.stdout)["profile"] == "newbie"
+
+
+def test_a_profile_loads_from_disk_changes_decoding_and_survives_a_restart(clips, grammar, data_home):
+    base = recognizers.create("pocketsphinx", grammar)
+    adapted = recognizers.create("pocketsphinx", grammar, profile="tester")
+    assert adapted.profile == "tester" and adapted.profile_problem is None
+    paths = [clips.clean(text, VOICE) for text in TEST_COMMANDS]
+    before = [decode_finals(base, p) for p in paths]
+    after = [decode_finals(adapted, p) for p in paths]
+    assert before != after  # the adaptation is applied: scores (at least) differ
+    again = recognizers.create("pocketsphinx", grammar, profile="tester")  # a new process would do the same
+    assert [decode_finals(again, p) for p in paths] == after
+
+
+def _copy_profile(home: Path, name: str) -> Path:
+    voices = home / "armconsole" / "voices"
+    target = voices / name
+    shutil.rmtree(target, ignore_errors=True)
+    shutil.copytree(voices / "tester", target)
+    return target
+
+
+def test_a_corrupt_profile_falls_back_to_the_base_model_naming_the_file(clips, grammar, data_home):
+    path = _copy_profile(data_home, "broken")
+    (path / "mllr_matrix").write_text("this is not a transform\n")
+    recognizer = recognizers.create("pocketsphinx", grammar, profile="broken")
+    assert recognizer.profile is None
+    assert str(path / "mllr_matrix") in recognizer.profile_problem and "base model" in recognizer.profile_problem
+    clip = clips.clean("open the gripper", VOICE)
+    assert decode_finals(recognizer, clip) == decode_finals(recognizers.create("pocketsphinx", grammar), clip)
+
+    (path / "profile.json").write_text("{not json")
+    problem = recognizers.create("pocketsphinx", grammar, profile="broken").profile_problem
+    assert str(path / "profile.json") in problem and "unreadable" in problem
+
+
+def test_a_profile_of_another_base_model_or_missing_is_not_used(grammar, data_home):
+    path = _copy_profile(data_home, "foreign")
+    meta = json.loads((path / "profile.json").read_text())
+    meta["base_model"] = "sha256:0000000000000000"
+    (path / "profile.json").write_text(json.dumps(meta))
+    recognizer = recognizers.create("pocketsphinx", grammar, profile="foreign")
+    assert recognizer.profile is None and "another acoustic model" in recognizer.profile_problem
+    missing = recognizers.create("pocketsphinx", grammar, profile="nobody")
+    assert missing.profile is None and "no such voice profile" in missing.profile_problem
+
+
+def test_listen_with_a_bad_profile_says_so_in_one_line_and_goes_on(clips, built):
+    home, _ = built
+    clip = clips.clean("go to pose three", "flite:slt")
+    out = armconsole("listen", "--profile", "nobody", "--json", str(clip), data_home=home)
+    assert out.returncode == 0, out.stderr
+    lines = [line for line in out.stderr.splitlines() if "voice profile" in line]
+    assert len(lines) == 1 and "nobody" in lines[0] and "base model" in lines[0]
+    assert any(json.loads(line).get("name") == "goto_pose" for line in out.stdout.splitlines())
+
+
+def test_a_profile_with_vosk_is_a_clear_error(grammar, built, clips):
+    with pytest.raises(UserError, match="vosk"):
+        recognizers.create("vosk", grammar, "/nonexistent/model", profile="tester")
+    home, _ = built
+    out = armconsole("listen", "--backend", "vosk", "--profile", "tester", str(clips.clean("wave", VOICE)),
+                     data_home=home)
+    assert out.returncode != 0 and "cannot be used with vosk" in out.stderr
+
+
+def test_list_models_and_delete(built):
+    home, _ = built
+    _copy_profile(home, "spare")
+    listing = json.loads(armconsole("train", "--list", "--json", data_home=home).stdout)
+    names = {p["name"] for p in listing["profiles"]}
+    assert {"tester", "spare"} <= names
+    assert "tester" in armconsole("models", data_home=home).stdout
+    refused = armconsole("train", "--delete", "spare", data_home=home)  # no terminal to ask in, no --yes
+    assert refused.returncode != 0 and "--yes" in refused.stderr
+    assert (home / "armconsole" / "voices" / "spare").is_dir()
+    assert armconsole("train", "--delete", "spare", "--yes", data_home=home).returncode == 0
+    assert not (home / "armconsole" / "voices" / "spare").exists()
+
+
+def test_a_missing_tool_names_the_debian_package(monkeypatch):
+    monkeypatch.setitem(sphinx_adaptation.TOOLS, "bw", ("/nonexistent/sphinxtrain/bw", "sphinxtrain"))
+    with pytest.raises(sphinx_adaptation.ToolMissing, match=r"bw \(Debian package sphinxtrain\).*apt install sphinxtrain"):
+        sphinx_adaptation.tool_paths()
+
+
+def test_profile_names_are_checked():
+    for bad in ("prompts", "../x", "", "a b"):
+        with pytest.raises(profiles.ProfileError):
+            profiles.check_name(bad)
+    assert profiles.check_name("alice-2") == "alice-2"
