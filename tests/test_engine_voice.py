@@ -91,3 +91,20 @@ async def test_a_recognizer_that_dies_is_reported_and_restarted_on_the_next_use(
     assert engine.voice.recognizer_pid != pid
     assert engine.state.voice_available
     assert any(e.data["kind"] == "final" for e in rec.of("transcript"))
+
+
+async def test_a_voice_profile_that_cannot_be_used_is_reported_and_voice_goes_on(make_engine, clips, tmp_path,
+                                                                                monkeypatch) -> None:
+    """Issue 12: a missing (or damaged, or foreign) profile stops nothing: the engine says which profile and
+    why in one error event, and the base model hears the next command."""
+    from tests.fixtures.engine import engine_config
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))  # the child process inherits it
+    config = engine_config(tmp_path)
+    config.voice.profile = "nobody"
+    engine, rec = await make_engine(config)
+    assert await engine.play_wav(clips.clip("open the gripper"), realtime=False)
+    errors = [e for e in rec.of("error") if "voice profile" in str(e.data)]
+    assert len(errors) == 1 and "nobody" in str(errors[0].data) and "base model" in str(errors[0].data)
+    final = next(e for e in rec.of("transcript") if e.data["kind"] == "final")
+    assert "open the gripper" in final.data["text"]
