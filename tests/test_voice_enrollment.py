@@ -227,3 +227,22 @@ def test_profile_names_are_checked():
         with pytest.raises(profiles.ProfileError):
             profiles.check_name(bad)
     assert profiles.check_name("alice-2") == "alice-2"
+
+
+def test_add_extends_a_profile_with_new_takes_keeping_the_old_ones(built, takes_dir, prompts, tmp_path):
+    home, _ = built
+    path = _copy_profile(home, "grow")
+    old_meta = json.loads((path / "profile.json").read_text())
+    folder = tmp_path / "more"
+    folder.mkdir()
+    shutil.copy(takes_dir / f"{prompts[0].id}.wav", folder / f"{prompts[0].id}.wav")
+    write_wav(folder / f"{prompts[1].id}.wav", np.zeros(16000, dtype=np.int16))  # a bad new take: the old one stays
+    out = armconsole("train", "grow", "--add", "--from", str(folder), "--count", str(COUNT), "--json",
+                     data_home=home)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["used"] == COUNT
+    assert [r["id"] for r in report["rejected"]] == [prompts[1].id]
+    meta = json.loads((path / "profile.json").read_text())
+    assert meta["created"] == old_meta["created"] and len(meta["prompts"]) == COUNT
+    assert armconsole("train", "nobody", "--add", "--from", str(folder), data_home=home).returncode == 1

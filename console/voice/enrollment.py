@@ -206,7 +206,9 @@ def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar:
             if entry["id"] not in usable:
                 wav = old_path / profiles.RECORDINGS / f"{entry['id']}.wav"
                 usable[entry["id"]] = Take(entry["id"], entry["text"], speech=read_wav(wav))
-    rejected = [{"id": t.id, "reason": t.reason or ""} for t in takes if t.speech is None]
+    kept = {entry["id"] for entry in previous.get("prompts", [])}
+    rejected = [{"id": t.id, "reason": t.reason or ""} for t in takes
+                if t.speech is None and not (t.id in kept and (t.reason or "").startswith("missing"))]
     if len(usable) < MIN_USABLE:
         raise TooFewRecordings(f"only {len(usable)} usable recording(s), a profile needs at least {MIN_USABLE}; "
                                "record the rejected prompts again" + _reasons(rejected))
