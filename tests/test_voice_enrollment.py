@@ -160,10 +160,11 @@ def _copy_profile(home: Path, name: str) -> Path:
 
 def test_a_corrupt_profile_falls_back_to_the_base_model_naming_the_file(clips, grammar, data_home):
     path = _copy_profile(data_home, "broken")
-    (path / "mllr_matrix").write_text("this is not a transform\n")
+    (path / "map" / "means").write_text("these are not gaussians\n")
     recognizer = recognizers.create("pocketsphinx", grammar, profile="broken")
     assert recognizer.profile is None
-    assert str(path / "mllr_matrix") in recognizer.profile_problem and "base model" in recognizer.profile_problem
+    assert str(path / "map" / "means") in recognizer.profile_problem and "damaged" in recognizer.profile_problem
+    assert "base model" in recognizer.profile_problem
     clip = clips.clean("open the gripper", VOICE)
     assert decode_finals(recognizer, clip) == decode_finals(recognizers.create("pocketsphinx", grammar), clip)
 

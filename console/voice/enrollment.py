@@ -226,6 +226,7 @@ def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar:
         profiles.write_metadata(build, {
             "name": name, "created": previous.get("created", now), "updated": now,
             "base_model": sphinx_adaptation.model_identity(), "adaptation": result.files,
+            "checksums": profiles.adaptation_checksums(build, result.files),
             "prompts": [{"id": t.id, "text": t.text} for t in ordered],
             "figures": {"recordings": len(ordered), "speech_seconds": round(sum(t.speech.size for t in ordered) / 16000, 2),
                         "frames": result.frames, "adaptation_seconds": result.seconds},

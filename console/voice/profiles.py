@@ -56,13 +56,14 @@ class ResolvedProfile:
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def decoder_options(self) -> dict[str, str]:
-        """pocketsphinx ``Decoder`` options that apply this profile (the MAP model as ``hmm``)."""
-        options: dict[str, str] = {}
+        """pocketsphinx ``Decoder`` options that apply this profile: the MAP model as ``hmm`` when there is one,
+        else the MLLR transform. MAP alone was best or level in the enrollment figures (docs/voice.md: espeak
+        en-us 24 -> 37 of 40 clean, 31 -> 36 at 20 dB, where MAP with MLLR on top got 37 and 33)."""
         if self.map_dir is not None:
-            options["hmm"] = str(self.map_dir)
+            return {"hmm": str(self.map_dir)}
         if self.mllr is not None:
-            options["mllr"] = str(self.mllr)
-        return options
+            return {"mllr": str(self.mllr)}
+        return {}
 
 
 def voices_dir() -> Path:
@@ -122,6 +123,12 @@ def resolve(name: str, base_model: str, root: Path | None = None) -> ResolvedPro
             _require_file(map_dir / part)
     if mllr is None and map_dir is None:
         raise ProfileError(f"{path / METADATA}: lists no adaptation ({MLLR_FILE} or {MAP_DIR}/)")
+    for relative, digest in (metadata.get("checksums") or {}).items():
+        # pocketsphinx crashes the whole process on some damaged model files: never hand it one
+        if file_digest(path / relative) != digest:
+            raise ProfileError(f"{path / relative}: damaged (it differs from the file the profile was built with)")
+    if not metadata.get("checksums"):
+        raise ProfileError(f"{path / METADATA}: has no checksums of its adaptation files; train it again")
     return ResolvedProfile(name, path, mllr, map_dir, metadata)
 
 
@@ -190,6 +197,25 @@ def delete(name: str, root: Path | None = None) -> Path:
         raise ProfileError(f"{path}: no such voice profile")
     shutil.rmtree(path)
     return path
+
+
+def file_digest(path: Path) -> str | None:
+    import hashlib
+
+    try:
+        return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def adaptation_checksums(path: Path, files: list[str]) -> dict[str, str]:
+    """Checksums of every adaptation file under ``path`` (``resolve`` refuses a file that changed)."""
+    found: dict[str, str] = {}
+    for name in files:
+        target = path / name
+        for file in sorted([target] if target.is_file() else [p for p in target.rglob("*") if p.is_file()]):
+            found[str(file.relative_to(path))] = file_digest(file) or ""
+    return found
 
 
 def write_metadata(path: Path, metadata: dict[str, Any]) -> None:
