@@ -56,13 +56,14 @@ class ResolvedProfile:
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def decoder_options(self) -> dict[str, str]:
-        """pocketsphinx ``Decoder`` options that apply this profile: the MAP model as ``hmm`` when there is one,
-        else the MLLR transform. MAP alone was best or level in the enrollment figures (docs/voice.md: espeak
-        en-us 24 -> 37 of 40 clean, 31 -> 36 at 20 dB, where MAP with MLLR on top got 37 and 33)."""
-        if self.map_dir is not None:
-            return {"hmm": str(self.map_dir)}
+        """pocketsphinx ``Decoder`` options that apply this profile: the MLLR transform when there is one, else
+        the MAP model as ``hmm``. In the enrollment figures (docs/voice.md) MLLR gained on every voice and
+        condition but one (level) and never added a wrong intent; MAP gained more on espeak (37 against 35 of
+        40) but turned flite slt at 20 dB into 2 wrong motions: a wrong move is the worse error."""
         if self.mllr is not None:
             return {"mllr": str(self.mllr)}
+        if self.map_dir is not None:
+            return {"hmm": str(self.map_dir)}
         return {}
 
 
