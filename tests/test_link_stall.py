@@ -31,7 +31,10 @@ from tests.test_link_integrity import base_steps
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
-STALL_S = 1.5  # how long the board stays frozen (the stimulus; the run used 3 s)
+# How long the board stays frozen: the test's input, not a wait for an event. It must exceed 1 s, after which
+# armsim's clock resynchronises instead of catching up on the frames it missed (a shorter stall measures the
+# catch-up, not the console). The run used 3 s.
+STALL_S = 1.5
 
 
 def frozen(pid: int) -> bool:
