@@ -21,6 +21,7 @@ from console.errors import UserError
 from console.voice import enrollment, profiles, recognizers
 from console.voice import grammar as grammar_module
 from console.voice.audio import read_wav, write_wav
+from tests.fixtures.audio import finals_of_file
 from console.voice.enrollment_prompts import choose_prompts
 from console.voice.recognizers import sphinx_adaptation
 from tests.helpers import require_tool
@@ -76,12 +77,7 @@ def data_home(built, monkeypatch):
 
 
 def decode_finals(recognizer, path):
-    recognizer.reset()
-    samples, results = read_wav(path), []
-    for start in range(0, samples.size, 480):
-        results += recognizer.accept(samples[start:start + 480])
-    results += recognizer.flush()
-    return [(r.text, r.rejected, r.details.get("grammar_score")) for r in results if r.kind == "final"]
+    return [(r.text, r.rejected, r.details.get("grammar_score")) for r in finals_of_file(recognizer, path)]
 
 
 def test_train_from_a_folder_writes_the_profile_with_its_metadata(built, prompts):

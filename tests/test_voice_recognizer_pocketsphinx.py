@@ -16,7 +16,7 @@ from console.voice import intents, recognizers
 from console.voice.audio import read_wav
 from console.voice.listening import decode_samples
 from console.voice.recognizers.pocketsphinx_backend import word_error_rate
-from tests.fixtures.audio import add_noise, pink_noise, read_clip
+from tests.fixtures.audio import add_noise, finals_of_file, pink_noise, read_clip
 from tests.helpers import require_tool
 
 CLEAR = [  # (sentence, intent name, slots) on the clearest voice: exact matches expected
@@ -305,13 +305,8 @@ def test_the_arm_is_never_told_an_amount_that_was_not_said(clips, recognizer, gr
 
 def _finals_with_scores(recognizer, path):
     """Each final's words and the decoders' raw scores: equal only when the features were equal."""
-    recognizer.reset()
-    samples, results = read_wav(path), []
-    for start in range(0, samples.size, 480):
-        results += recognizer.accept(samples[start:start + 480])
-    results += recognizer.flush()
     return [(r.text, r.rejected, r.details.get("frames"), r.details.get("grammar_score"),
-             r.details.get("phone_score"), r.details.get("ngram_text")) for r in results if r.kind == "final"]
+             r.details.get("phone_score"), r.details.get("ngram_text")) for r in finals_of_file(recognizer, path)]
 
 
 def test_an_utterance_decodes_the_same_after_a_different_one(clips, grammar):
