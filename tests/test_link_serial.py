@@ -81,7 +81,8 @@ async def test_stop_preempts_a_queued_move(sim_arm_factory):
         assert not second.moving
         assert list(second.pulses) == list(first.pulses) == list(second.targets), "the arm holds where it stopped"
         assert between(A, B, second.pulses), "stopped mid-move"
-        assert link.wire_pulses == B, "the queued move never reached the wire"
+        # The queued move (A) never reached the wire, and after the stop the link believes the board's pose.
+        assert link.wire_pulses == list(second.pulses)
         assert link.stats.coalesced == 0
 
 
@@ -293,7 +294,10 @@ async def test_stop_does_not_wait_for_a_full_window(sim_arm_factory):
         await link.wait_idle()
         link.heartbeats_paused = False
         status = await link.request_status()
-        assert not status.moving and list(status.pulses) == [1200] * 6 == link.wire_pulses
+        # The stop flushes what is still in the OS buffer, so the arm holds at one of the three setpoints
+        # (often the last); the link then believes the board, not what it last wrote.
+        assert not status.moving and status.pulses[0] in (1000, 1100, 1200)
+        assert list(status.pulses) == [status.pulses[0]] * 6 == link.wire_pulses
 
 
 async def test_socket_urls_work_too(sim_arm_factory):

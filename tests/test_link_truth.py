@@ -19,7 +19,7 @@ from console.headless import run_headless
 from console.link import protocol
 from console.link.serial_link import LinkState
 from tests.fixtures.engine import Recorder, engine_config
-from tests.fixtures.fake_board import HOLDING, FakeBoard, refuse_motion, wrong_seq
+from tests.fixtures.fake_board import HOLDING, FakeBoard, LosesTheLastSetpoint, refuse_motion, wrong_seq
 from tests.helpers import wait_until_async
 from tests.link_helpers import running_link
 
@@ -94,3 +94,19 @@ async def test_an_engine_on_a_wrong_seq_board_refuses_to_move(tmp_path: Path) ->
     assert refusal is not None and "connecting" in refusal
     assert ok is False
     assert not sent_motion, "nothing was told to move"
+
+
+async def test_after_a_stop_the_link_believes_the_board_not_the_setpoint_it_last_wrote() -> None:
+    """A stop flushes setpoints still in the OS buffer: the pose it holds is the board's, not the last one sent."""
+    with FakeBoard(LosesTheLastSetpoint(lost=1200)) as board:
+        async with running_link(board.path) as link:
+            link.heartbeats_paused = True
+            await link.wait_idle()
+            link.send_targets([1100] * 6, 0)
+            await wait_until_async(lambda: link.wire_pulses == [1100] * 6 and not link.in_flight, 5, "1100 applied")
+            link.send_targets([1200] * 6, 0)
+            await wait_until_async(lambda: link.wire_pulses == [1200] * 6, 5, "1200 written")
+            link.stop()
+            await wait_until_async(lambda: link.wire_pulses == [1100] * 6, 5, "the board's pose adopted")
+            assert link.last_status is not None and list(link.last_status.targets) == [1100] * 6
+    assert [f.message.pulses[0] for f in board.received if isinstance(f.message, protocol.SetTargets)] == [1100, 1200]

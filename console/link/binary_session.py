@@ -77,6 +77,9 @@ class BinarySession(Session):
         self.stalled: str | None = None
         self._stalled_since = 0.0
         self._answered = False  # the board answered in this session: only then can it stall
+        #: When a STOP went out with no setpoint after it: the flush before it may have discarded setpoints
+        #: still in the OS buffer, so the board's next status says where it really holds (see _on_status).
+        self._stopped_at: float | None = None
         now = time.monotonic()
         self._last_write = now
         self._last_poll = now
@@ -208,7 +211,13 @@ class BinarySession(Session):
         if status.watchdog_tripped:
             # Not resumed automatically: the arm holds until the engine (or the user) moves it again.
             link.report_fault("watchdog", f"the firmware held the arm: no frame for {status.watchdog_ms} ms")
-        link.publish_status(status, pending.first_sent if pending is not None else None)
+        asked_at = pending.first_sent if pending is not None else None
+        if self._stopped_at is not None and asked_at is not None and asked_at >= self._stopped_at:
+            # The first status asked after a stop: the board holds its targets, and they, not the last
+            # setpoint written, are the truth (the stop's flush may have discarded setpoints not yet sent).
+            link.wire_pulses = list(status.targets)
+            self._stopped_at = None
+        link.publish_status(status, asked_at)
         if link.status_wanted:
             self.want_status = True  # that one was asked before the caller's request: ask again
 
@@ -489,9 +498,12 @@ class BinarySession(Session):
         link = self.link
         if isinstance(message, protocol.SetTargets):
             link.wire_pulses = list(message.pulses)
+            self._stopped_at = None
         elif isinstance(message, protocol.Limp):
             link.wire_pulses = [0] * CHANNELS
+            self._stopped_at = None
         elif isinstance(message, protocol.Stop):
+            self._stopped_at = time.monotonic()
             self.want_status = True  # learn where the arm stopped
 
     def _input_waiting(self) -> bool:
