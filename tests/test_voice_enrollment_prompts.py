@@ -28,7 +28,7 @@ def test_the_default_prompts_say_every_command_word_number_word_and_unit(grammar
     assert missing(grammar, default_prompts) == {"command": set(), "number": set(), "unit": set()}
     wanted = targets(grammar)
     # the targets are the words the arm is told with, not an empty set that is trivially covered
-    assert {"elbow", "wrist", "gripper", "clockwise", "stop", "halt", "tray"} <= wanted["command"]
+    assert {"elbow", "wrist", "gripper", "clockwise", "stop", "abort", "tray"} <= wanted["command"]
     assert {"one", "nineteen", "ninety", "hundred", "minus", "zero"} <= wanted["number"]
     assert {"degrees", "millimeters", "centimeters", "percent", "times"} <= wanted["unit"]
 

@@ -82,7 +82,9 @@ CASES = [
     ("slow down", "speed", {"change": "slower"}),
     # no slots
     ("stop", "stop", {}),
-    ("halt everything", "stop", {}),
+    ("stop everything", "stop", {}),
+    ("hold", "action", {"name": "hold"}),
+    ("hold the object", "action", {"name": "hold"}),
     ("emergency stop", "emergency_stop", {}),
     ("E-stop!", "emergency_stop", {}),
     ("resume", "resume", {}),
@@ -168,8 +170,8 @@ def test_intent_json_shape_and_confidence_pass_through() -> None:
 
 
 @pytest.mark.parametrize(("partial", "expected"), [
-    ("stop", "stop"), ("please sto", None), ("please stop the", "stop"), ("halt", "stop"),
-    ("freeze everything", "stop"), ("stop listening", "stop"), ("emergency", "emergency_stop"),
+    ("stop", "stop"), ("please sto", None), ("please stop the", "stop"), ("halt", None), ("hold it", None),
+    ("freeze everything", None), ("stop listening", "stop"), ("emergency", "emergency_stop"),
     ("emergency stop", "emergency_stop"), ("e stop", "emergency_stop"), ("E-STOP", "emergency_stop"),
     ("abort", "emergency_stop"), ("turn the base left", None), ("stopwatch", None), ("", None),
     ("nonstop", None),

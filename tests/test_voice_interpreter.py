@@ -70,7 +70,7 @@ def test_a_stop_acts_once_per_utterance(builtin) -> None:
     interpreter = Interpreter(builtin)
     assert interpreter.hear(partial("stop")).stop == "stop"
     assert interpreter.hear(partial("stop it")).stop is None
-    assert interpreter.hear(partial("stop it now halt")).stop is None
+    assert interpreter.hear(partial("stop it now stop")).stop is None
 
 
 def test_an_emergency_stop_after_a_plain_stop_escalates(builtin) -> None:
@@ -83,7 +83,7 @@ def test_an_emergency_stop_after_a_plain_stop_escalates(builtin) -> None:
 def test_a_plain_stop_after_an_emergency_stop_adds_nothing(builtin) -> None:
     interpreter = Interpreter(builtin)
     assert interpreter.hear(partial("emergency")).stop == "emergency_stop"
-    assert interpreter.hear(partial("emergency halt")).stop is None
+    assert interpreter.hear(partial("emergency stop")).stop is None
 
 
 def test_the_next_utterance_starts_clean(builtin) -> None:
@@ -198,7 +198,7 @@ def test_an_empty_line_is_no_utterance(builtin) -> None:
 def test_without_a_grammar_stop_words_still_act_and_commands_are_refused() -> None:
     """A broken grammar file leaves the engine without a grammar: stopping must still work."""
     interpreter = Interpreter(None)
-    assert interpreter.hear(partial("halt")).stop == "stop"
+    assert interpreter.hear(partial("stop")).stop == "stop"
     assert interpreter.typed("open the gripper").rejection.reason == NO_PARSER
     typed_stop = interpreter.typed("stop")
     assert typed_stop.stop == "stop" and typed_stop.rejection.reason == NO_PARSER

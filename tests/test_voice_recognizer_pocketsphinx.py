@@ -190,9 +190,11 @@ def test_zero_padded_and_noisy_files_decode_alike(clips, recognizer, grammar):
 
 def test_every_stop_word_of_the_grammar_is_in_the_dictionary(grammar):
     # a stop word pocketsphinx cannot say could never stop the arm by voice
-    for text in ("stop", "emergency stop", "halt", "freeze", "abort"):
+    for text in ("stop", "emergency stop", "e stop", "abort"):
         assert intents.stop_word(text) is not None
         assert text.split()[-1] in grammar.vocabulary()
+    for words in grammar.stop_words.values():
+        assert {w for phrase in words for w in phrase.split()} <= grammar.vocabulary()
 
 
 async def test_the_async_pipeline_decodes_a_file_in_a_worker_thread(clips, recognizer, grammar):

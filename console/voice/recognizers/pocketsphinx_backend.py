@@ -17,9 +17,12 @@ within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see
 with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
 else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
 (``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
-decoded before. Stop words are different: "stop" heard by either word
-decoder, in a partial or a final, is reported as a partial at once, because stopping wrongly is the safe
-error and a safety word must not depend on one fragile path; from the n-gram decoder only when its whole
+decoded before. Stop words are different: they act from partials, before
+the utterance ends, reported as a partial once ``StopGuard`` (stop_guard.py) lets them: when both word
+decoders have carried the stop for ``STOP_HOLD_S``, one alone for ``STOP_HOLD_ALONE_S``, or the utterance
+ends with it; a safety word must not depend on one fragile path, but a stop word one decoder only passes
+through ("start recording" as "stop it") is no stop. Until then a grammar partial with the stop word is held
+back (the interpreter acts on any stop word it is shown). From the n-gram decoder only when its whole
 hypothesis is a stop command (it wandered through "stop" inside other sentences: 6 of 9 false stops).
 """
 
@@ -35,10 +38,19 @@ from typing import Any
 import numpy as np
 
 from console.voice.recognizers import ModelUnavailable, SpeechResult
+from console.voice.recognizers.stop_guard import StopGuard
 from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, SpeechFrame, SpeechStart,
                                                      UtteranceDetector)
 
 GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
+
+STOP_HOLD_S = 0.03
+"""A stop acts from a partial once both word decoders have carried it this long (``StopGuard``): two 30 ms
+frames. On the stop benchmark this removed every false stop left after "halt" went, for about 30 ms."""
+
+STOP_HOLD_ALONE_S = 0.6
+"""... or once one word decoder alone has carried it this long (the n-gram missed "please e stop"). The longest
+false stop of one decoder measured was 0.54 s (grammar: "start recording" as "stop it")."""
 
 DEFAULT_MAX_PHONE_GAP = 0.15
 """Accept a final only if log(phone-loop score) - log(grammar score) is at most this.
@@ -185,7 +197,8 @@ class PocketsphinxRecognizer:
                  vad_mode: int = 2, vad_window: float = VAD_WINDOW_S, partial_every: int = 1,
                  decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR,
                  fresh_features: bool = True, profile: str | None = None,
-                 profiles_root: str | None = None) -> None:
+                 profiles_root: str | None = None, stop_hold: float = STOP_HOLD_S,
+                 stop_hold_alone: float = STOP_HOLD_ALONE_S) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
         self.fresh_features = fresh_features
@@ -210,10 +223,10 @@ class PocketsphinxRecognizer:
             self._build_with_profile(grammar, sentences, model_path, dictionary, tmp, profile, profiles_root)
 
         self._stop_word = _stop_word_detector(grammar)
+        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone)
         self._parse = _intent_parser()
         self._frames = 0
         self._last_partial = ""
-        self._stop_reported: str | None = None
         self._vad = (vad_mode, vad_window)
 
     def _build_with_profile(self, grammar: Any, sentences: list[str], model_path: str | None, dictionary: str,
@@ -313,7 +326,7 @@ class PocketsphinxRecognizer:
                 decoder.start_utt()
             self._frames = 0
             self._last_partial = ""
-            self._stop_reported = None
+            self._stop_guard.start()
             return []
         if isinstance(event, SpeechFrame):
             data = event.samples.tobytes()
@@ -334,30 +347,29 @@ class PocketsphinxRecognizer:
 
     def _partials(self, audio_time: float) -> list[SpeechResult]:
         results = []
+        stop = self._stop_from_any(audio_time)
         text = self._hyp_text(GRAMMAR)
-        if text and text != self._last_partial:
+        if text and text != self._last_partial and not self._stop_guard.withholds(text):
             self._last_partial = text
             results.append(SpeechResult("partial", text, 0.5, audio_time))
-        stop = self._stop_from_any(audio_time)
+            if stop is not None and stop.text == text and stop.details["decoder"] == GRAMMAR:
+                stop = None  # the grammar partial just emitted already carries it
         if stop is not None:
             results.append(stop)
         return results
 
     def _stop_from_any(self, audio_time: float, final: bool = False) -> SpeechResult | None:
-        """A stop word heard by any word decoder, reported once per utterance as a partial."""
-        if self._stop_reported is not None:
+        """A stop that ``StopGuard`` lets act now, from either word decoder, reported as a partial (once per
+        utterance, again only for a stronger one). From the n-gram only when its whole hypothesis is a stop
+        command: it wanders through "stop" inside other sentences."""
+        texts = {name: self._hyp_text(name) for name in (GRAMMAR, NGRAM) if name in self.decoders}
+        words = {name: self._stop_word(text) if text else None for name, text in texts.items()}
+        if words.get(NGRAM) is not None and not self._is_stop_command(texts[NGRAM]):
+            words[NGRAM] = None
+        source = self._stop_guard.observe(words, audio_time, final)
+        if source is None:
             return None
-        for name in (GRAMMAR, NGRAM):
-            text = self._hyp_text(name)
-            word = self._stop_word(text) if text else None
-            if word is not None and name == NGRAM and not self._is_stop_command(text):
-                word = None  # the n-gram wanders through "stop" inside other sentences: only a whole stop counts
-            if word is not None:
-                self._stop_reported = word
-                if name == GRAMMAR and text == self._last_partial and not final:
-                    return None  # the grammar partial just emitted already carries it
-                return SpeechResult("partial", text, 0.5, audio_time, details={"decoder": name})
-        return None
+        return SpeechResult("partial", texts[source], 0.5, audio_time, details={"decoder": source})
 
     def _is_stop_command(self, text: str) -> bool:
         parsed = self._parse(text) if self._parse is not None else None

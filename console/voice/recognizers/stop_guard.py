@@ -1,0 +1,85 @@
+"""When a stop word in a live hypothesis is a stop the speaker said, not a path the decoder passed through.
+
+A decoder's partial hypothesis is its best guess *so far*: at the start of "open the gripper" or "faster" the
+best path through a command grammar is often a short stop sentence ("halt", "stop that"), which a few frames
+later gives way to the real words; "start recording" kept the grammar decoder on "stop ..." for half a second.
+Acting on the first partial that held a stop word made 1-5 of 24 commands of a new speaker into stops (issue
+12). A word the speaker said is heard by both word decoders (the grammar and the n-gram) and stays; a passing
+guess is usually one decoder's. So a stop acts once both have carried it for a moment, or one alone for much
+longer, or when the utterance ends with it (``StopGuard.observe``; figures: docs/voice.md, "Stop acts from
+partials").
+
+The guard keeps no audio, only when each source's current stop-word streak began; one guard per utterance
+stream, ``start()`` at every utterance.
+
+PURE: standard library only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+__all__ = ["STOP_STRENGTH", "StopGuard", "stronger"]
+
+STOP_STRENGTH = ("stop", "emergency_stop")  # weakest first, as the interpreter orders them
+
+
+def stronger(word: str, than: str | None) -> bool:
+    """Is the stop ``word`` more than the stop ``than`` already did (None: nothing did)?"""
+    return than is None or STOP_STRENGTH.index(word) > STOP_STRENGTH.index(than)
+
+
+class StopGuard:
+    """Per source (a decoder's name): the stop word of its hypothesis and since when it has been there; and
+    the rule that turns those streaks into a stop that acts (``observe``)."""
+
+    def __init__(self, stop_word: Callable[[str], str | None], agree_hold: float, alone_hold: float) -> None:
+        self.stop_word = stop_word
+        self.agree_hold = float(agree_hold)
+        self.alone_hold = float(alone_hold)
+        self._since: dict[str, tuple[str, float]] = {}
+        self.reported: str | None = None  # the strongest stop reported in this utterance
+
+    def start(self) -> None:
+        """A new utterance: no streaks, nothing reported."""
+        self._since.clear()
+        self.reported = None
+
+    def observe(self, words: dict[str, str | None], audio_time: float, final: bool = False) -> str | None:
+        """Record each source's stop word now (None: its hypothesis carries none); return the source whose stop
+        acts now, if any, and remember it as reported.
+
+        A stop acts when every source has carried it for ``agree_hold`` (two decoders that search differently
+        rarely pass through a stop word together), or one source alone for ``alone_hold`` (so a stop one
+        decoder never hears still acts from a partial), or the utterance ends with it (``final``). Only a
+        stop stronger than the one already reported counts: an emergency stop after a plain stop escalates.
+        """
+        held = {source: self._held(source, word, audio_time) for source, word in words.items()}
+        live = {source: held[source] for source, word in words.items() if word is not None and stronger(word, self.reported)}
+        if not live:
+            return None
+        acting = next(iter(live)) if final else None
+        if acting is None and len(live) == len(words) and min(live.values()) >= self.agree_hold - 1e-9:
+            acting = next(iter(live))
+        if acting is None:
+            acting = next((source for source, h in live.items() if h >= self.alone_hold - 1e-9), None)
+        if acting is not None:
+            self.reported = words[acting]
+        return acting
+
+    def _held(self, source: str, word: str | None, audio_time: float) -> float:
+        """How long ``source`` has carried ``word`` without a break (0 when it carries none, or just began)."""
+        if word is None:
+            self._since.pop(source, None)
+            return 0.0
+        previous = self._since.get(source)
+        if previous is None or previous[0] != word:
+            self._since[source] = (word, audio_time)
+            return 0.0
+        return audio_time - previous[1]
+
+    def withholds(self, text: str) -> bool:
+        """Must a plain partial with this text wait? Yes while its stop word has not acted: the interpreter
+        acts on any stop word it is shown, so an unconfirmed one is not shown yet."""
+        word = self.stop_word(text) if text else None
+        return word is not None and stronger(word, self.reported)

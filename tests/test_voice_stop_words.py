@@ -1,0 +1,163 @@
+"""The stop word is heard when said, and only then (issue 12, section 2).
+
+Regression tests on the commands that came out as stops nobody said ("open the gripper" -> "halt",
+"turn left thirty degrees" -> "stop", "faster" -> "stop that", "hold it" -> "halt it"), spoken by voices the
+tuning never used; the paper's "hold" is a command again; and every stop word still acts from a *partial*,
+before the utterance ends. Real synthesized speech through the real recognizer and the console's one
+interpreter (``decode_samples`` -> ``Listener``), nothing mocked. Figures: benchmarks/stop_benchmark.py and
+docs/voice.md.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from console.voice import grammar as grammar_module
+from console.voice import intents, recognizers
+from console.voice.audio import read_wav
+from console.voice.interpreter import STOP_INTENTS
+from console.voice.listening import decode_samples
+from console.voice.recognizers.pocketsphinx_backend import STOP_HOLD_S
+from console.voice.recognizers.stop_guard import StopGuard
+from tests.fixtures.audio import read_clip
+from tests.helpers import require_tool
+
+ACCENTS = ("espeak:en-gb-scotland", "espeak:en-029", "espeak:en-us")
+"""espeak-ng voices the stop figures were not tuned on (the two accents) plus the one the model fits worst."""
+
+CONFUSABLE = ("open the gripper", "turn left thirty degrees", "hold it", "hold the object", "hold", "wrist down",
+              "resume", "start recording sequence one")
+"""Commands that were heard as stops (issue 12, the old comment on "hold" in commands.toml, the stop benchmark).
+Not here: "faster", which espeak en-029 still turns into a *rejected final* "stop that" (docs/voice.md)."""
+
+STOP_LATENCY_S = 0.25  # after the word's end, from the partial: the goal of issue 12
+
+
+@pytest.fixture(scope="module")
+def grammar():
+    return grammar_module.load_grammar()
+
+
+@pytest.fixture(scope="module")
+def recognizer(grammar):
+    return recognizers.create("pocketsphinx", grammar)
+
+
+def decode(recognizer, grammar, path):
+    recognizer.reset()
+    return decode_samples(recognizer, read_wav(path), grammar=grammar)
+
+
+def stops_of(events):
+    return [e for e in events if e.type == "intent" and e.name in STOP_INTENTS]
+
+
+def word_end(path) -> float:
+    samples = read_clip(path)
+    frames = samples[: samples.size // 160 * 160].astype(float).reshape(-1, 160)
+    energy = (frames**2).mean(axis=1)
+    return float(((energy > energy.max() * 1e-4).nonzero()[0][-1] + 1) * 160 / 16000)
+
+
+# ---------------------------------------------------------------------- the grammar
+
+def test_hold_is_a_command_and_halt_no_stop_word(grammar):
+    for text in ("hold", "hold it", "hold the object", "hold on to it"):
+        parsed = intents.parse(text, grammar)
+        assert (parsed.name, parsed.slots) == ("action", {"name": "hold"}), text
+        assert intents.stop_word(text, grammar) is None
+    for dropped in ("halt", "freeze"):  # heard in "hold", "wrist down", "resume": the synonyms went
+        assert intents.stop_word(dropped, grammar) is None and dropped not in grammar.vocabulary()
+
+
+def test_no_stop_word_is_a_command_word(grammar):
+    """A stop synonym that is also a word of a command would stop the arm whenever that command is said.
+    (Sentences that say a stop word on purpose, "stop listening", stop the arm by design.)"""
+    command_words = {word for text, _ in grammar.examples()
+                     if intents.stop_word(text, grammar) is None for word in text.split()}
+    for words in grammar.stop_words.values():
+        for phrase in words:
+            assert not set(phrase.split()) & command_words, phrase
+
+
+# ---------------------------------------------------------------------- the guard (pure)
+
+def _guard() -> StopGuard:
+    return StopGuard(lambda text: intents.stop_word(text), agree_hold=0.03, alone_hold=0.6)
+
+
+def test_a_stop_word_one_decoder_passes_through_does_not_act():
+    """"start recording": the grammar decoder said "stop ..." for half a second, the n-gram "start"."""
+    guard = _guard()
+    for t in (1.14 + 0.03 * i for i in range(18)):  # 0.51 s of "stop" from the grammar alone
+        assert guard.observe({"grammar": "stop", "ngram": None}, t) is None
+    assert guard.withholds("stop it")  # the interpreter is not shown it yet
+    assert guard.observe({"grammar": None, "ngram": None}, 1.71) is None  # "start recording": gone
+    assert guard.observe({"grammar": "stop", "ngram": "stop"}, 1.74) is None  # both, but only just
+
+
+def test_a_stop_both_decoders_hear_acts_after_two_frames_and_an_emergency_still_escalates():
+    guard = _guard()
+    assert guard.observe({"grammar": "stop", "ngram": None}, 1.08) is None
+    assert guard.observe({"grammar": "stop", "ngram": "stop"}, 1.11) is None
+    assert guard.observe({"grammar": "stop", "ngram": "stop"}, 1.14) == "grammar"
+    assert guard.reported == "stop" and not guard.withholds("stop it")
+    assert guard.observe({"grammar": "stop", "ngram": "stop"}, 1.17) is None  # once per utterance
+    assert guard.withholds("stop emergency")  # stronger: it must be confirmed too
+    assert guard.observe({"grammar": "emergency_stop", "ngram": "stop"}, 1.20) is None
+    assert guard.observe({"grammar": "emergency_stop", "ngram": "stop"}, 1.20, final=True) == "grammar"
+    guard.start()
+    assert guard.reported is None
+
+
+def test_one_decoder_alone_acts_after_the_long_hold_and_any_at_the_end_of_the_utterance():
+    guard = _guard()
+    assert guard.observe({"grammar": "emergency_stop", "ngram": None}, 1.0) is None
+    assert guard.observe({"grammar": "emergency_stop", "ngram": None}, 1.59) is None
+    assert guard.observe({"grammar": "emergency_stop", "ngram": None}, 1.60) == "grammar"
+    guard.start()
+    assert guard.observe({"grammar": None, "ngram": "stop"}, 2.0, final=True) == "ngram"
+
+
+# ---------------------------------------------------------------------- real speech
+
+@pytest.mark.parametrize("voice", ACCENTS)
+@pytest.mark.parametrize("sentence", CONFUSABLE)
+def test_a_command_that_sounds_like_a_stop_is_not_a_stop(clips, recognizer, grammar, voice, sentence):
+    require_tool("espeak-ng")
+    events = decode(recognizer, grammar, clips.clip(sentence, voice))
+    assert not stops_of(events), [e.to_json() for e in events if e.type != "partial"]
+
+
+def test_hold_it_is_the_hold_command_not_a_stop(clips, recognizer, grammar):
+    for sentence in ("hold it", "hold the object"):
+        events = decode(recognizer, grammar, clips.clip(sentence, "flite:slt"))
+        told = [(e.name, e.slots) for e in events if e.type == "intent"]
+        assert told == [("action", {"name": "hold"})], [e.to_json() for e in events if e.type != "partial"]
+
+
+@pytest.mark.parametrize("text", ["stop", "stop it", "emergency stop", "e stop", "abort", "please stop"])
+def test_every_stop_word_acts_from_a_partial_within_the_latency_goal(clips, recognizer, grammar, text):
+    path = clips.clip(text, "flite:slt")
+    events = decode(recognizer, grammar, path)
+    stops = stops_of(events)
+    final = next(e for e in events if e.type == "final")
+    expected = intents.stop_word(text, grammar)
+    assert stops and stops[0].name == expected and stops[0].from_partial, [e.to_json() for e in events]
+    assert events.index(stops[0]) < events.index(final)
+    assert stops[0].audio_time - word_end(path) < STOP_LATENCY_S  # audio time: the same on every machine
+
+
+def test_the_guard_is_what_keeps_an_unconfirmed_stop_from_the_interpreter(clips, grammar):
+    """The holds must be able to fail: with holds longer than any word, "stop" acts only when the utterance ends
+    (from its last hypothesis), and no partial showed the interpreter the stop word before that."""
+    assert 0 < STOP_HOLD_S < STOP_LATENCY_S
+    patient = recognizers.create("pocketsphinx", grammar, stop_hold=60.0, stop_hold_alone=60.0)
+    path = clips.clip("stop", "flite:slt")
+    events = decode(patient, grammar, path)
+    final = next(e for e in events if e.type == "final")
+    stops = stops_of(events)
+    assert [e.name for e in stops] == ["stop"]
+    shown = [e for e in events if e.type == "partial" and "stop" in e.text.split()]
+    assert shown and all(e.audio_time >= final.audio_time - 1e-9 for e in shown)  # only with the end of speech
+    assert stops[0].audio_time >= final.audio_time - 1e-9
