@@ -235,6 +235,7 @@ HEADER = f"{'voice':24} {'profile':8} {'false stops':>16} {'heard stops':>16} {'
 def rescore(args, grammar) -> int:
     import pickle
 
+    from console.voice import intents
     from console.voice.recognizers.pocketsphinx_backend import STOP_HOLD_ALONE_S, STOP_HOLD_S
 
     agree = STOP_HOLD_S if args.stop_hold is None else args.stop_hold
@@ -246,6 +247,11 @@ def rescore(args, grammar) -> int:
     rows, latencies = [], []
     for voice, profile, clips, decoded in runs:
         again = []
+        for clip in clips:  # what a clip says is judged by the stop words scored with
+            clip.says_stop = intents.stop_word(clip.text, grammar) is not None
+        kept = [i for i, c in enumerate(clips)  # a stop clip of a dropped synonym is neither stop nor command
+                if c.says_stop or isinstance(intents.parse(c.text, grammar), intents.Intent)]
+        clips, decoded = [clips[i] for i in kept], [decoded[i] for i in kept]
         for clip, d in zip(clips, decoded):
             r = replay(d, grammar, agree, alone)
             if r["latency"] is not None:
@@ -277,6 +283,8 @@ def main() -> int:
     parser.add_argument("--stop-hold-alone", type=float, default=None, help="pocketsphinx stop_hold_alone (s)")
     parser.add_argument("--rescore", metavar="FILE", help="score a --dump file again through StopGuard with the "
                         "holds given (default: the recognizer's), without decoding")
+    parser.add_argument("--grammar", metavar="TOML", help="--rescore with this grammar's stop words instead (e.g. "
+                        "an older commands.toml); --stop-hold 0 --stop-hold-alone 0 is the rule before issue 12")
     parser.add_argument("--dump", metavar="FILE", help="pickle the clips and per-block traces, for analysis")
     parser.add_argument("--verbose", action="store_true", help="list every false stop and missed stop")
     args = parser.parse_args()
@@ -286,7 +294,7 @@ def main() -> int:
 
     grammar = grammar_module.load_grammar()
     if args.rescore:
-        return rescore(args, grammar)
+        return rescore(args, grammar_module.load_grammar([args.grammar], builtin=False) if args.grammar else grammar)
     maker = ClipMaker(cache_dir())
     prompts = {p.text for p in choose_prompts(grammar)}
     commands, stops = command_texts(grammar, args.commands, prompts), stop_texts(grammar)
