@@ -372,7 +372,8 @@ class PocketsphinxRecognizer:
         return SpeechResult("partial", texts[source], 0.5, audio_time, details={"decoder": source})
 
     def _is_stop_command(self, text: str) -> bool:
-        parsed = self._parse(text) if self._parse is not None else None
+        """With this recognizer's grammar: a user's stop word ("cease") is a stop command only in theirs."""
+        parsed = self._parse(text, self.grammar) if self._parse is not None else None
         return getattr(parsed, "name", None) in ("stop", "emergency_stop")
 
     def _final(self, event: SpeechEnd) -> list[SpeechResult]:
