@@ -14,6 +14,7 @@ import contextlib
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
+from console.engine.link_supervisor import SIM_STALL_MS
 from console.link.serial_link import ArmLink, LinkState
 from tests.helpers import wait_until_async
 
@@ -22,7 +23,12 @@ from tests.helpers import wait_until_async
 async def running_link(url: str, baud: int = 115200, up_timeout: float = 10.0,
                        up_states: tuple[LinkState, ...] = (LinkState.UP,), **options) -> AsyncIterator[ArmLink]:
     """``ArmLink(url, baud, **options)`` with its ``run()`` task, once the board has answered (the link is
-    in one of ``up_states``: a faulty wire may make it DEGRADED from the start)."""
+    in one of ``up_states``: a faulty wire may make it DEGRADED from the start).
+
+    The boards here share this machine's CPU, so the stall deadline is the engine's for the simulated arm
+    (SIM_STALL_MS) unless a test sets ``stall_ms`` (0: the real board's automatic 100 ms).
+    """
+    options.setdefault("stall_ms", SIM_STALL_MS)
     link = ArmLink(url, baud, **options)
     task = asyncio.create_task(link.run())
     try:

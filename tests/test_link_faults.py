@@ -225,7 +225,8 @@ async def test_a_board_that_goes_silent_is_a_stall_that_stops_the_motion_and_res
         elif event.type == "fault":
             faults.append(event.data["kind"])
 
-    async with running(url, watchdog_ms=0, on_event=listen) as link:
+    # stall_ms 0: the automatic deadline (100 ms), well inside the 400 ms move
+    async with running(url, watchdog_ms=0, stall_ms=0, on_event=listen) as link:
         link.heartbeats_paused = True
         link.send_targets(A, 0)
         await link.wait_idle()

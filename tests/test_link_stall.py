@@ -127,8 +127,8 @@ async def test_the_stall_is_reported_within_its_deadline(sim_arm_factory) -> Non
     arm = sim_arm_factory(baud=115200)
     faults: list[tuple[str, float]] = []
     frames = np.repeat(np.arange(1500, 1700, 2)[:, None], 6, axis=1)
-    async with running_link(arm.path, on_event=lambda e: e.type == "fault" and faults.append(
-            (e.data["kind"], time.monotonic()))) as link:
+    async with running_link(arm.path, stall_ms=0, on_event=lambda e: e.type == "fault" and faults.append(
+            (e.data["kind"], time.monotonic()))) as link:  # 0: the automatic deadline a real board gets
         handle = link.stream(PlannedSetpoints.from_pulses(frames, 0.02, 40), 0.02)
         await wait_until_async(lambda: handle.frames_sent >= 10, 10, "the stream under way")
         os.kill(arm.process.pid, signal.SIGSTOP)
