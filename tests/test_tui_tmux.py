@@ -65,22 +65,6 @@ class Tmux:
 
         return wait_until(shown, timeout, lambda: f"{pattern!r} appeared; the screen was:\n{last[0]}", 0.2)
 
-    def settle(self, quiet_s: float = 3.0, timeout: float = 60.0) -> str:
-        """Wait until the screen has not changed for quiet_s (ignoring the RTT sparkline and counters)."""
-        def stable(text: str) -> str:
-            return re.sub(r"[▁▂▃▄▅▆▇█]|\d", "", text)
-
-        deadline = time.monotonic() + timeout
-        last, since = stable(self.screen()), time.monotonic()
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            now = stable(self.screen())
-            if now != last:
-                last, since = now, time.monotonic()
-            elif time.monotonic() - since >= quiet_s:
-                return self.screen()
-        pytest.fail(f"the screen kept changing for {timeout} s")
-
     def kill(self) -> None:
         subprocess.run([self.tmux, "-L", self.socket, "kill-server"], capture_output=True)
         # tmux leaves the socket file behind; it is ours, remove it
@@ -137,7 +121,7 @@ def test_the_console_in_tmux_shows_live_values_and_stops_the_arm_when_the_termin
     assert "Joints" in screen and "Voice" in screen and "Intent" in screen and "Log" in screen
     screen = tmux.wait_for(r"heard +(?!no command heard yet)\S|✗ rejected", 40)
     assert re.search(r"in \d+B/\d+f", screen)  # live link counters
-    screen = tmux.settle()  # the demo is over when the screen stops changing
+    screen = tmux.wait_for(r"demo finished", 120)  # every clip played and its command ran
 
     # A jog key moves the base by one step (5 degrees by default) from where the demo left it.
     before = float(joint_row(screen, "base").split()[1].rstrip("→"))

@@ -318,6 +318,10 @@ class ArmConsoleApp(App):
             if not ok:
                 self.notify(f"demo clip {clip.name} could not be played (see the log)", severity="warning")
                 return
+        await self.engine.wait_idle()  # the last clip's command has run: the arm is the operator's again
+        self._dirty = True
+        self._repaint()  # the panels show the final pose in the same frame as the notice
+        self.notify("demo finished (press n to play a sample command again)")
 
     def open_pose_editor(self) -> None:
         if not isinstance(self.screen, PoseEditor):
