@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import statistics
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -58,15 +59,20 @@ class LinkStats:
     rtt_history: deque[float] = field(default_factory=lambda: deque(maxlen=RTT_HISTORY))
     #: The last ``RTT_WINDOW`` round trips (ms), behind the percentiles (benchmarks read them too).
     rtt_samples: deque[float] = field(default_factory=lambda: deque(maxlen=RTT_WINDOW), repr=False)
+    #: The reader thread records round trips while the loop reads them: iterating a deque that another
+    #: thread appends to raises ("deque mutated during iteration"), so both sides copy under this lock.
+    _rtt_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def record_rtt(self, ms: float) -> None:
-        self.rtt_last_ms = ms
-        self.rtt_history.append(ms)
-        self.rtt_samples.append(ms)
+        with self._rtt_lock:
+            self.rtt_last_ms = ms
+            self.rtt_history.append(ms)
+            self.rtt_samples.append(ms)
 
     def rtt_percentile(self, q: float) -> float | None:
         """The ``q`` quantile (0 < q < 1) of the recent round trips, interpolated between samples; None if none."""
-        samples = list(self.rtt_samples)
+        with self._rtt_lock:
+            samples = list(self.rtt_samples)
         if len(samples) < 2:  # statistics.quantiles wants two points (Python < 3.13)
             return samples[0] if samples else None
         return statistics.quantiles(samples, n=100, method="inclusive")[round(q * 100) - 1]
@@ -91,7 +97,9 @@ class LinkStats:
         out["rtt_last_ms"] = _round(self.rtt_last_ms)
         out["rtt_p50_ms"] = _round(self.rtt_p50_ms)
         out["rtt_p95_ms"] = _round(self.rtt_p95_ms)
-        out["rtt_history_ms"] = [round(v, 2) for v in self.rtt_history]
+        with self._rtt_lock:
+            history = list(self.rtt_history)
+        out["rtt_history_ms"] = [round(v, 2) for v in history]
         return out
 
 
