@@ -6,7 +6,10 @@ or a benchmark sees events as they happen. A run does one of three things:
 * ``--script FILE``: one command per line, as it would be spoken ("open the gripper"); blank lines and lines
   starting with ``#`` are skipped. Each line runs after the previous one's motion finished. The run stops at
   the first line that is refused or fails (later lines were written assuming the earlier ones happened),
-  unless ``--keep-going``. Exit status 0 only when every line executed.
+  unless ``--keep-going``. Exit status 0 only when every line executed. Nobody is there to answer a
+  confirmation: a line ``yes`` (or ``cancel``) right after the one that asks answers it; otherwise the
+  asking line fails at once with the question in its reason, unless ``--yes`` answers every question yes
+  (each ``confirmed`` event then says ``"by": "--yes"``).
 * ``--wav FILE ...``: each file through the real recognizer into the same pipeline as a microphone. A file
   succeeds when it produced at least one command and nothing was refused while it played.
 * neither: run until SIGINT/SIGTERM/SIGHUP (listening to the microphone with ``--listen on``).
@@ -29,6 +32,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from console.engine import Engine
+from console.engine.dispatch import ConfirmPolicy
 from console.errors import UserError
 from console.events import Event
 from console.voice.audio import check_wav
@@ -117,6 +121,7 @@ async def run_headless(
     script: Path | None = None,
     listen: str = "off",
     keep_going: bool = False,
+    yes: bool = False,
     out: TextIO | None = None,
     skip_types: frozenset[str] = frozenset(),
     on_engine: Callable[[Engine], None] | None = None,
@@ -155,7 +160,8 @@ async def run_headless(
             engine.emit("error", message="no arm: the link did not come up; nothing was executed")
             status = EXIT_NO_ARM
         else:
-            work = asyncio.create_task(_work(engine, lines, wav_files, keep_going, tally, bool(script or wav_files)))
+            run = _Run(engine, keep_going, yes, tally)
+            work = asyncio.create_task(run.work(lines, wav_files, bool(script or wav_files)))
             status = await work
     except asyncio.CancelledError:
         status = SIGNAL_EXIT.get(caught[0], 130) if caught else 130
@@ -170,28 +176,84 @@ async def run_headless(
     return status
 
 
-async def _work(
-    engine: Engine, lines: list[str], wav_files: tuple[Path, ...], keep_going: bool, tally: Tally, finite: bool
-) -> int:
-    for line in lines:
-        ok = await engine.execute(line, "script")
-        tally.record(line, ok)
-        engine.emit("done", text=line, ok=ok)
-        if not ok and not keep_going:
+class _Run:
+    """The lines and files of one run, and who answers the questions they raise (see ConfirmPolicy)."""
+
+    def __init__(self, engine: Engine, keep_going: bool, yes: bool, tally: Tally) -> None:
+        self.engine = engine
+        self.keep_going = keep_going
+        self.yes = yes
+        self.tally = tally
+
+    async def work(self, lines: list[str], wav_files: tuple[Path, ...], finite: bool) -> int:
+        # A script has nobody to ask: a question fails its line at once unless the next line answers it.
+        self.engine.confirm_policy = ConfirmPolicy.YES if self.yes else ConfirmPolicy.REFUSE
+        if not await self._lines(lines):
             return EXIT_FAILED
-        await asyncio.sleep(0)  # a refused line completes at once: let the loop breathe between lines
-    for wav in wav_files:
+        # A recording can answer for itself ("place ... yes"): the engine asks and waits, as at a desk.
+        self.engine.confirm_policy = ConfirmPolicy.YES if self.yes else ConfirmPolicy.ASK
+        for wav in wav_files:
+            if not await self._wav(wav) and not self.keep_going:
+                return EXIT_FAILED
+        if not finite:
+            await asyncio.Event().wait()  # until a signal cancels us
+        return EXIT_OK if self.tally.failed == 0 else EXIT_FAILED
+
+    async def _lines(self, lines: list[str]) -> bool:
+        """Run the lines in order; False when the run stops at a failed one."""
+        index = 0
+        while index < len(lines):
+            line = lines[index]
+            answer = self.engine.answer_in(lines[index + 1]) if index + 1 < len(lines) else None
+            answered = self._answering(answer)
+            try:
+                ok = await self.engine.execute(line, "script")
+            finally:
+                answered.unsubscribe()
+            self._done(line, ok)
+            if answered.used:
+                index += 1
+                self._done(lines[index], True)  # the yes/cancel line did its job
+            if not ok and not self.keep_going:
+                return False
+            index += 1
+            await asyncio.sleep(0)  # a refused line completes at once: let the loop breathe between lines
+        return True
+
+    def _answering(self, answer: bool | None) -> _Answerer:
+        """While a line runs: answer its question with the next line's yes/cancel, if that is what it is."""
+        answerer = _Answerer(self.engine, answer)
+        answerer.unsubscribe = self.engine.subscribe(answerer)
+        return answerer
+
+    async def _wav(self, wav: Path) -> bool:
         watcher = _Watcher()
-        unsubscribe = engine.subscribe(watcher)
+        unsubscribe = self.engine.subscribe(watcher)
         try:
-            played = await engine.play_wav(wav, realtime=False)
+            played = await self.engine.play_wav(wav, realtime=False)
         finally:
             unsubscribe()
         ok = played and watcher.intents > 0 and watcher.rejected == 0 and watcher.errors == 0
-        tally.record(str(wav), ok)
-        engine.emit("done", text=str(wav), ok=ok, intents=watcher.intents, rejected=watcher.rejected)
-        if not ok and not keep_going:
-            return EXIT_FAILED
-    if not finite:
-        await asyncio.Event().wait()  # until a signal cancels us
-    return EXIT_OK if tally.failed == 0 else EXIT_FAILED
+        self.tally.record(str(wav), ok)
+        self.engine.emit("done", text=str(wav), ok=ok, intents=watcher.intents, rejected=watcher.rejected)
+        return ok
+
+    def _done(self, text: str, ok: bool) -> None:
+        self.tally.record(text, ok)
+        self.engine.emit("done", text=text, ok=ok)
+
+
+class _Answerer:
+    """Answers the first question asked while one script line runs with the next line's yes (or cancel)."""
+
+    def __init__(self, engine: Engine, answer: bool | None) -> None:
+        self.engine = engine
+        self.answer = answer
+        self.used = False
+        self.unsubscribe: Callable[[], None] = lambda: None
+
+    def __call__(self, event: Event) -> None:
+        if event.type != "confirm" or self.answer is None or self.used:
+            return
+        self.used = True
+        (self.engine.confirm if self.answer else self.engine.cancel)("script")

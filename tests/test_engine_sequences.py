@@ -115,6 +115,9 @@ async def test_loop_until_stopped_plays_on_until_stop(make_engine) -> None:
     right[0] -= 15.0
     engine.poses.save_sequence("5", [SequenceStep(joints=tuple(left)), SequenceStep(joints=tuple(right))])
     playing = engine.submit_text("loop sequence five forever", source="voice")
+    asked = await rec.wait_for(lambda e: e.type == "confirm", timeout=10)
+    assert "until you say stop" in asked.data["reason"] and not engine.state.moving, "it asks before it starts"
+    assert await engine.submit_text("yes", source="voice")
     await rec.wait_for(lambda e: e.type == "progress" and e.data.get("loop", 0) >= 2, timeout=30)
     assert engine.state.moving
     engine.submit_text("stop", source="voice")

@@ -126,6 +126,33 @@ def test_gripper_and_holding(ctx):
     assert say("go to pose two", ctx).goal[5] == MODEL.gripper_closed_deg
 
 
+def test_releasing_on_the_table_does_not_ask_and_dropping_from_high_up_does(ctx):
+    grab = say("pick", ctx)
+    assert isinstance(grab, Plan) and grab.holding_after is True and grab.needs_confirmation is None
+    ctx.holding = True
+    ctx.current_joints = grab.goal  # holding it, 50 mm above where it was picked
+    place = assert_plan(say("place", ctx), ctx)
+    assert place.needs_confirmation is None, "putting it down is what place is for"
+    assert place.holding_after is False
+    # The same opening asks, or not, by the fingertip's height when the gripper opens.
+    high = kinematics.forward(MODEL, ctx.current_joints).z
+    assert high > MODEL.z_min + planner.CONFIRM_RELEASE_ABOVE_MM
+    drop = say("open the gripper", ctx)
+    assert f"drop from {high - MODEL.z_min:.0f} mm above the table" in drop.needs_confirmation
+    low = kinematics.inverse(MODEL, 180.0, 0.0, MODEL.z_min + planner.CONFIRM_RELEASE_ABOVE_MM - 5.0, -80.0)
+    ctx.current_joints = np.array([*low[:5], ctx.current_joints[5]])
+    assert say("open the gripper", ctx).needs_confirmation is None, "set down on the table by hand"
+
+
+def test_a_sequence_that_plays_until_stopped_asks_first(ctx):
+    from console.arm.poses import SequenceStep
+    ctx.poses.save_sequence("5", [SequenceStep(pose="2"), SequenceStep(joints=tuple(HOME))])
+    forever = say("loop sequence five forever", ctx)
+    assert isinstance(forever, Plan) and forever.loop_steps
+    assert "plays until you say stop" in forever.needs_confirmation
+    assert say("play sequence five once", ctx).needs_confirmation is None
+
+
 def test_large_fast_moves_ask_first_and_small_or_slow_ones_do_not(ctx):
     ctx.limits = ctx.limits.with_scale(1.0)
     big = say("go to pose two", ctx)  # shoulder turns 30, fine

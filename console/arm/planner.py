@@ -72,8 +72,11 @@ MIN_SPEED_PERCENT = 5
 CONFIRM_LARGE_MOVE_DEG = 75.0
 #: ... at a speed scale of at least this asks first.
 CONFIRM_FAST_SCALE = 0.75
-#: Opening the gripper by more than this while holding something asks first.
+#: Opening the gripper by more than this while holding something ...
 CONFIRM_RELEASE_DEG = 2.0
+#: ... with the fingertip more than this above the lowest point it may reach (z_min, the table plus its
+#: margin) asks first: the object would drop. Placing it on the table (pick/place spots are low) does not.
+CONFIRM_RELEASE_ABOVE_MM = 30.0
 
 #: Pitches tried for move_to when the current one cannot reach the target: closest first, within +-90.
 _PITCH_SEARCH_STEP = 15.0
@@ -356,20 +359,35 @@ _HANDLERS: dict[str, Callable[[dict[str, Any], PlanContext], Plan]] = {
 def needs_confirmation(plan_: Plan, context: PlanContext) -> str | None:
     """The question to ask before running the plan, or None. Thresholds: the CONFIRM_* constants above.
 
-    Asks when (1) the gripper would open while it holds something (the object would drop), or (2) some arm
-    joint would turn CONFIRM_LARGE_MOVE_DEG or more in one step at CONFIRM_FAST_SCALE or more of full speed.
+    Asks where a person would want to be asked: (1) the gripper would open while it holds something, in mid
+    air (the object would drop; putting it down on the table is what "place" is for); (2) some arm joint
+    would turn CONFIRM_LARGE_MOVE_DEG or more in one step at CONFIRM_FAST_SCALE or more of full speed;
+    (3) a sequence would play until stopped.
     """
-    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
-    largest = 0.0
-    for step in plan_.all_steps():
-        joints = step.trajectory.joints
-        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * opening
-        if context.holding and float(np.max(travel)) > CONFIRM_RELEASE_DEG:
-            return "you are holding something: say yes to let it go, or cancel"
-        largest = max(largest, float(np.max(np.abs(joints[-1, :GRIPPER] - joints[0, :GRIPPER]))))
+    if context.holding:
+        height = _release_height(plan_, context)
+        if height is not None and height > context.model.z_min + CONFIRM_RELEASE_ABOVE_MM:
+            return (f"you are holding something and it would drop from {height - context.model.z_min:.0f} mm "
+                    "above the table: say yes to let it go, or cancel")
+    largest = max((float(np.max(np.abs(step.trajectory.joints[-1, :GRIPPER] - step.trajectory.joints[0, :GRIPPER])))
+                   for step in plan_.all_steps()), default=0.0)
     if largest >= CONFIRM_LARGE_MOVE_DEG and context.limits.speed_scale >= CONFIRM_FAST_SCALE:
         return (f"that is a large move ({largest:.0f} degrees) at {context.limits.speed_scale * 100:.0f} % "
                 f"speed: say yes to go ahead, or cancel")
+    if plan_.loop_steps:
+        return "that plays until you say stop: say yes to start it, or cancel"
+    return None
+
+
+def _release_height(plan_: Plan, context: PlanContext) -> float | None:
+    """The fingertip's height where the gripper first opens past CONFIRM_RELEASE_DEG, or None if it never does."""
+    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
+    for step in plan_.all_steps():
+        joints = step.trajectory.joints
+        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * opening
+        opened = np.flatnonzero(travel > CONFIRM_RELEASE_DEG)
+        if opened.size:
+            return kinematics.forward(context.model, joints[opened[0]]).z
     return None
 
 

@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="listening at start (default: the config's [voice] listen; headless: off)")
     parser.add_argument("--profile", metavar="NAME",
                         help="voice profile to use (armconsole train; default: the config's [voice] profile)")
+    parser.add_argument("--yes", action="store_true",
+                        help="headless: answer every confirmation yes (each is logged); without it a question "
+                             "fails its line unless the next line is yes or cancel")
     parser.add_argument("--keep-going", action="store_true",
                         help="headless: go on after a refused line or file (the exit status still says so)")
     parser.add_argument("--no-frames", action="store_true",
@@ -68,6 +71,7 @@ def handle(args: argparse.Namespace) -> int:
             script=args.script,
             listen=args.listen or "off",
             keep_going=args.keep_going,
+            yes=args.yes,
             skip_types=skip,
         )
     )

@@ -42,7 +42,8 @@ from console.arm import motion, safety
 from console.arm.model import FRAME_US, ArmModel
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
-from console.engine.dispatch import Dispatcher, Refused
+from console.engine.commands import CANCEL_WORDS, CONFIRM_WORDS
+from console.engine.dispatch import ConfirmPolicy, Dispatcher, Refused
 from console.engine.link_supervisor import LinkSupervisor
 from console.engine.motion_control import MotionControl
 from console.engine.recording import SequenceRecording
@@ -404,13 +405,31 @@ class Engine:
         """A plan is waiting for the operator's yes or cancel."""
         return self.dispatcher.pending is not None
 
-    def confirm(self) -> bool:
+    def confirm(self, by: str = "operator") -> bool:
         """Answer yes to the pending confirmation; False (nothing done) when there is none."""
-        return self.dispatcher.answer(True)
+        return self.dispatcher.answer(True, by)
 
-    def cancel(self) -> bool:
+    def cancel(self, by: str = "operator") -> bool:
         """Answer no to the pending confirmation; False (nothing done) when there is none."""
-        return self.dispatcher.answer(False)
+        return self.dispatcher.answer(False, by)
+
+    def answer_in(self, text: str) -> bool | None:
+        """Is this line a yes (True), a cancel (False), or neither (None)? Read by the one interpreter."""
+        heard = self.interpreter.typed(text)
+        if heard.intent is None or heard.stop is not None:
+            return None
+        if heard.intent.name in CONFIRM_WORDS:
+            return True
+        return False if heard.intent.name in CANCEL_WORDS else None
+
+    @property
+    def confirm_policy(self) -> ConfirmPolicy:
+        """Who answers a confirmation nobody answered as it was asked (see ConfirmPolicy)."""
+        return self.dispatcher.confirm_policy
+
+    @confirm_policy.setter
+    def confirm_policy(self, policy: ConfirmPolicy | str) -> None:
+        self.dispatcher.confirm_policy = ConfirmPolicy(policy)
 
     # ------------------------------------------------------------------ keyboard actions
 

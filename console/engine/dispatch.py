@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from dataclasses import dataclass
+from enum import Enum
 from typing import TYPE_CHECKING, Any
 
 from console.arm import kinematics, safety
@@ -63,6 +64,23 @@ class Pending:
     reason: str
     answer: asyncio.Future[bool]
     timeout_s: float
+    #: Why it was not confirmed, when the answer came with a reason (a headless run that cannot wait).
+    why_not: str = "not confirmed"
+    #: Who answered: the operator, the script (a yes/cancel line), ``--yes``, or the headless policy.
+    by: str = "operator"
+
+
+class ConfirmPolicy(str, Enum):
+    """Who answers a confirmation: the operator (``ASK``), nobody (``REFUSE``: fail at once) or ``YES``.
+
+    A console at a desk asks and waits. A headless script has nobody to ask: without ``--yes`` a question
+    fails its line at once with the reason (a script can answer it with a ``yes`` line after it, which the
+    runner answers before this policy applies); ``--yes`` answers yes and logs that it did.
+    """
+
+    ASK = "ask"
+    REFUSE = "refuse"
+    YES = "yes"
 
 
 class Dispatcher:
@@ -77,6 +95,7 @@ class Dispatcher:
         self.pending: Pending | None = None
         self.recording: SequenceRecording | None = None
         self.confirm_timeout_s = CONFIRM_TIMEOUT_S
+        self.confirm_policy = ConfirmPolicy.ASK
 
     def start(self) -> asyncio.Task[None]:
         """Create the queue and the worker task that runs queued commands (the engine owns the task)."""
@@ -311,8 +330,9 @@ class Dispatcher:
         if not plan.steps:
             return True  # a plan with nothing to move (a pose saved by voice, a recording step) is done once planned
         if plan.needs_confirmation:
-            if not await self._ask(plan.needs_confirmation):
-                self.publisher.reject(cmd.text, "not confirmed", cmd.source)  # no, cancel, a key, or no answer in time
+            confirmed, why_not = await self._ask(plan.needs_confirmation)
+            if not confirmed:
+                self.publisher.reject(cmd.text, why_not, cmd.source)  # no, cancel, a key, or no answer in time
                 return False
             refusal = self.motion.refusal()
             if refusal:
@@ -429,12 +449,15 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ confirmations and the queue
 
-    async def _ask(self, reason: str) -> bool:
+    async def _ask(self, reason: str) -> tuple[bool, str]:
+        """Ask (an event the views show), then the answer and, when it is no, why (see ConfirmPolicy)."""
         timeout_s = self.confirm_timeout_s
         answer: asyncio.Future[bool] = self._future()
-        self.pending = Pending(reason, answer, timeout_s)
+        pending = self.pending = Pending(reason, answer, timeout_s)
         self.state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
-        self.publisher.emit("confirm", reason=reason, timeout_s=timeout_s)
+        self.publisher.emit("confirm", reason=reason, timeout_s=timeout_s)  # a listener may answer right here
+        if not answer.done():
+            self._apply_policy(pending)
         timed_out = False
         try:
             ok = await asyncio.wait_for(answer, timeout_s)
@@ -443,13 +466,25 @@ class Dispatcher:
         finally:
             self.pending = None
             self.state.pending_confirmation = None
-        self.publisher.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"))
-        return ok
+        self.publisher.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"),
+                            by=pending.by, reason=reason)
+        return ok, pending.why_not
 
-    def answer(self, yes: bool) -> bool:
+    def _apply_policy(self, pending: Pending) -> None:
+        if self.confirm_policy == ConfirmPolicy.YES:
+            pending.by = "--yes"  # the confirmed event says so: the log shows every question answered for you
+            pending.answer.set_result(True)
+        elif self.confirm_policy == ConfirmPolicy.REFUSE:
+            pending.by = "headless"
+            pending.why_not = (f"it needs a yes ({pending.reason}) and nobody is asked in a headless run: "
+                               "put a line 'yes' (or 'cancel') after it, or run with --yes")
+            pending.answer.set_result(False)
+
+    def answer(self, yes: bool, by: str = "operator") -> bool:
         """Answer the pending confirmation; False when nothing is waiting for an answer."""
         if self.pending is None or self.pending.answer.done():
             return False
+        self.pending.by = by
         self.pending.answer.set_result(yes)
         return True
 
