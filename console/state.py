@@ -66,7 +66,9 @@ class ArmState:
     voice_reason: str = "voice not started"
     mic_level_dbfs: float = -120.0
     partial_text: str = ""
-    last_final: dict[str, Any] | None = None  # {"text", "confidence"}
+    last_final: dict[str, Any] | None = None  # {"text", "confidence", "outcome"}: what became of it, once known
+    earlier_final: dict[str, Any] | None = None  # the final before it ("what did you hear", asked by voice)
+    last_reply: dict[str, Any] | None = None  # {"text", "topic"}: the console's latest answer to a question
 
     last_intent: dict[str, Any] | None = None  # {"name", "slots", "confidence", "source", "text"}
     last_rejection: dict[str, Any] | None = None  # {"text", "reason", "source"}

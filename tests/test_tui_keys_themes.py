@@ -40,6 +40,19 @@ def test_the_help_lists_every_binding_with_its_current_key() -> None:
     assert "f6" in home_line
 
 
+def test_the_help_lists_what_to_say_grouped_by_intent() -> None:
+    from console.engine.conversation import phrasebook
+    from console.voice.grammar import load_grammar
+
+    phrases = phrasebook(load_grammar())
+    text = help_markup({}, phrases)
+    say = text[text.index("[b]Say[/b]"):]
+    for intent, examples in phrases.items():
+        line = next(line for line in say.splitlines() if line.strip().startswith(intent + " "))
+        assert all(example in line for example in examples)
+    assert "[b]Say[/b]" not in help_markup({}), "no grammar, no list"
+
+
 def test_bundled_themes_load_and_define_every_meaningful_colour() -> None:
     themes = {theme.name: theme for theme in discover_themes()}
     assert {"dark", "light", "high-contrast"} <= set(themes)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from console.engine import conversation
 from console.arm.planner import apply_speed
 from console.voice.intents import Intent, Rejection
 
@@ -72,9 +73,16 @@ def _speed(engine: Engine, intent: Intent, source: str, text: str) -> bool:
 
 
 def _status(engine: Engine, intent: Intent, source: str, text: str) -> bool:
-    tip = engine.state.tip
     engine.emit("status", **engine.state.to_json())
-    engine.say(f"the fingertip is at x {tip.x:.0f}, y {tip.y:.0f}, z {tip.z:.0f} millimeters")
+    engine.reply(conversation.position_text(engine.state.tip), "position")
+    return True
+
+
+def _question(engine: Engine, intent: Intent, source: str, text: str) -> bool:
+    """A question: answered in words from the state; nothing moves and nothing is written to the link."""
+    reply = conversation.answer(str(intent.slots["topic"]), engine, source)
+    details = {"commands": reply.details} if reply.details else {}
+    engine.reply(reply.text, reply.topic, **details)
     return True
 
 
@@ -89,6 +97,7 @@ CONTROL: dict[str, ControlHandler] = {
     "listen": _listen,
     "speed": _speed,
     "status": _status,
+    "question": _question,
 }
 
 #: Intents that act at once, never waiting behind a motion (they control the motion itself).

@@ -42,6 +42,7 @@ from console.arm import motion, safety
 from console.arm.model import FRAME_US, ArmModel
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
+from console.engine import conversation
 from console.engine.commands import CANCEL_WORDS, CONFIRM_WORDS
 from console.engine.dispatch import ConfirmPolicy, Dispatcher, Refused
 from console.engine.link_supervisor import LinkSupervisor
@@ -159,6 +160,14 @@ class Engine:
     def say(self, text: str) -> None:
         """Speak a reply, where spoken replies are on."""
         self.publisher.say(text)
+
+    def phrasebook(self) -> dict[str, list[str]]:
+        """Example sentences by intent, shortest first: what "what can you do" and the help screen list."""
+        return conversation.phrasebook(self.grammar)
+
+    def reply(self, text: str, topic: str, **details: Any) -> None:
+        """Answer a question in words: on screen, in the log (a ``reply`` event) and spoken."""
+        self.publisher.reply(text, topic, **details)
 
     def motion_refusal(self) -> str | None:
         """Why motion is refused right now (e-stopped, no link, ...), or None when the arm may move."""
@@ -587,7 +596,7 @@ class Engine:
         heard = self.interpreter.final(text, confidence, rejected, acted_stop)
         if not heard.is_utterance:
             return
-        self._state.last_final = {"text": text, "confidence": confidence}
+        self.publisher.heard(text, confidence)
         self.emit("transcript", kind="final", text=text, confidence=round(confidence, 4), rejected=rejected)
         self.dispatcher.dispatch(heard, "voice")
 

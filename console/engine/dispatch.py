@@ -161,6 +161,7 @@ class Dispatcher:
         self.state.last_intent = {"name": intent.name, "slots": dict(intent.slots),
                                   "confidence": float(intent.confidence), "source": source, "text": text}
         self.publisher.emit("intent", **self.state.last_intent)
+        self.publisher.note_outcome(text, source, f"understood it as {intent.name}")
 
     def _refuse(self, done: asyncio.Future[bool], text: str, reason: str, source: str) -> asyncio.Future[bool]:
         self.publisher.reject(text, reason, source)

@@ -48,8 +48,26 @@ class StatePublisher:
     def reject(self, text: str, reason: str, source: str) -> None:
         """A command that will not be carried out: the event, the state's last rejection, the spoken reason."""
         self.state.last_rejection = {"text": text, "reason": reason, "source": source}
+        self.note_outcome(text, source, f"did not act on it: {reason}", final=True)
         self.emit("rejected", text=text, reason=reason, source=source)
         self.say(reason)
+
+    def heard(self, text: str, confidence: float) -> None:
+        """A final utterance: the latest one moves back (the one "what did you hear" asks about)."""
+        self.state.earlier_final = self.state.last_final
+        self.state.last_final = {"text": text, "confidence": confidence, "outcome": None}
+
+    def note_outcome(self, text: str, source: str, outcome: str, *, final: bool = False) -> None:
+        """What became of the latest final (understood, then perhaps refused): kept for "what did you hear"."""
+        heard = self.state.last_final
+        if source == "voice" and heard is not None and heard["text"] == text and (final or not heard["outcome"]):
+            heard["outcome"] = outcome
+
+    def reply(self, text: str, topic: str, **details: Any) -> None:
+        """An answer in words: the panel's reply line, a ``reply`` event, and speech where replies are on."""
+        self.state.last_reply = {"text": text, "topic": topic}
+        self.emit("reply", text=text, topic=topic, **details)
+        self.say(text)
 
     def fail(self, message: str) -> None:
         """Something the operator must know went wrong (kept in ``state.errors`` for the event log)."""

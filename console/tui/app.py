@@ -212,6 +212,8 @@ class ArmConsoleApp(App):
                 self._open_confirmation(event)
             elif event.type == "estop":
                 self.bell()
+            elif event.type == "reply" and event.data.get("topic") == "abilities":
+                self.action_help()  # "what can you do": the spoken summary, and the list on screen
         bindings_key = (state.estopped, state.link.state, state.listening, self.engine_started)
         if bindings_key != self._bindings_key:
             self._bindings_key = bindings_key
@@ -248,7 +250,7 @@ class ArmConsoleApp(App):
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
-            self.push_screen(HelpScreen())
+            self.push_screen(HelpScreen(self.engine.phrasebook()))
 
     def action_next_theme(self) -> None:
         names = self.console_theme_names()

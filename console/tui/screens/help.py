@@ -1,4 +1,4 @@
-"""The help screen: every binding of the console with the key it has *now* (after config remaps)."""
+"""The help screen: every binding of the console with the key it has *now* (after config remaps), and what to say."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _literal(text: str) -> str:
     return text.replace("\\", "\\\\").replace("[", "\\[")
 
 
-def help_markup(keymap: dict[str, str]) -> str:
+def help_markup(keymap: dict[str, str], phrases: dict[str, list[str]] | None = None) -> str:
     groups: dict[str, list[tuple[str, str, str]]] = defaultdict(list)
     for spec in ALL_KEYS:
         groups[spec.group].append((pretty_keys(keymap.get(spec.id, spec.keys)), spec.explanation, spec.id))
@@ -53,14 +53,22 @@ def help_markup(keymap: dict[str, str]) -> str:
         lines.append("")
     lines.append("[b $accent]Other screens[/]")
     lines.extend(f"  {_literal(k.ljust(18))} [$arm-muted]{_literal(where)}:[/] {_literal(d)}" for where, k, d in LOCAL_KEYS)
+    if phrases:
+        lines += ["", "[b]Say[/b]  [$arm-muted](or type after :), for example; docs/voice-commands.md has them all[/]", ""]
+        lines.extend(f"  {_literal(name.ljust(18))} {_literal(' / '.join(examples))}"
+                     for name, examples in phrases.items())
     return "\n".join(lines)
 
 
 class HelpScreen(Screen):
     BINDINGS = [Binding("escape,q,f1", "app.pop_screen", "Back", show=True)]
 
+    def __init__(self, phrases: dict[str, list[str]] | None = None) -> None:
+        super().__init__()
+        self.phrases = phrases or {}
+
     def compose(self) -> ComposeResult:
         keymap = getattr(self.app, "keymap", {})
         with VerticalScroll(id="help"):
-            yield Static(Content.from_markup(help_markup(keymap)), id="help-text")
+            yield Static(Content.from_markup(help_markup(keymap, self.phrases)), id="help-text")
         yield Footer()

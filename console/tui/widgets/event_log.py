@@ -43,6 +43,10 @@ def describe(event: Any) -> str | None:
         return f"{'stopped' if kind == 'stopped' else 'resumed'} by {escape(str(d.get('source', '?')))}"
     if kind == "confirm":
         return f"[$arm-limit]confirm?[/] {escape(str(d.get('reason', '')))}"
+    if kind == "confirmed":
+        return f"confirmed: {escape(str(d.get('answer', '')))} (by {escape(str(d.get('by', '?')))})"
+    if kind == "reply":
+        return f"[$arm-ok]reply[/] {escape(str(d.get('text', '')))}"
     if kind == "speed":
         return f"speed {d.get('percent')}%"
     if kind == "pose":

@@ -14,10 +14,14 @@ class IntentPanel(StatePanel):
     def __init__(self, *, id: str | None = "intent") -> None:
         super().__init__("Intent", id=id)
         self.latest = ""  # "intent" or "rejected": whichever event came last is the verdict shown
+        self.replied = False  # the latest command was a question: its answer replaces the plan line
 
     def note(self, event: Any) -> None:
         if event.type in ("intent", "rejected"):
             self.latest = event.type
+            self.replied = False
+        elif event.type == "reply":
+            self.replied = True
 
     def render_markup(self, state: Any, width: int) -> str:
         intent, rejection = state.last_intent, state.last_rejection
@@ -35,6 +39,8 @@ class IntentPanel(StatePanel):
             verdict = "[$arm-muted]no command yet: speak, or press : and type one[/]\n"
         plan = state.last_plan
         plan_text = escape(str(plan.get("description", ""))) if plan else "[$arm-muted]—[/]"
+        if self.replied and state.last_reply:
+            return "\n".join([verdict, f"[$arm-ok]reply[/] {escape(str(state.last_reply.get('text', '')))}", ""])
         progress = state.progress
         if progress and state.moving:
             label = escape(str(progress.get("label", "")))
