@@ -90,6 +90,7 @@ MAIN_KEYS: tuple[KeySpec, ...] = (
     KeySpec("gripper_open", "o", "gripper('open')", "Open", "Motion", show=True, help="open the gripper"),
     KeySpec("gripper_close", "c", "gripper('close')", "Close", "Motion", show=True, help="close the gripper"),
     KeySpec("home", "home,0", "home", "Home", "Motion", show=True, help="go to the home pose"),
+    KeySpec("undo", "ctrl+z", "undo", "Undo", "Motion", help="undo the last motion: back to the pose before it"),
     KeySpec("speed_down", "minus", "speed(-10)", "slower", "Motion", help="speed -10 %"),
     KeySpec("speed_up", "plus,equals_sign", "speed(10)", "faster", "Motion", help="speed +10 %"),
     KeySpec("listen_toggle", "l", "toggle_listening", "Listen", "Voice", show=True,

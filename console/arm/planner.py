@@ -31,10 +31,11 @@ from console.arm.model import JOINTS, ArmModel
 from console.arm.motion import MotionLimits
 from console.arm.plan import Plan, PlanBuilder, PlanStep
 from console.arm.poses import PoseError, PoseStore, normalise_name
+from console.arm.undo import Before
 from console.errors import UserError
 from console.intent import Intent, Rejection
 
-__all__ = ["Plan", "PlanStep", "PlanContext", "plan", "needs_confirmation", "apply_speed", "save_current_pose",
+__all__ = ["Plan", "PlanStep", "PlanContext", "plan", "undo_plan", "needs_confirmation", "apply_speed", "save_current_pose",
            "JOG_SIGNS", "MOVE_DIRECTIONS", "SPEED_STEPS"]
 
 GRIPPER = JOINTS.index("gripper")
@@ -351,6 +352,28 @@ _HANDLERS: dict[str, Callable[[dict[str, Any], PlanContext], Plan]] = {
     "action": _plan_action,
     "play_sequence": _plan_sequence,
 }
+
+
+def undo_plan(context: PlanContext, before: Before) -> Plan | Rejection:
+    """Back to the pose before the last motion, gripper included, by a checked joint move.
+
+    Undo never opens a gripper that holds something without asking, wherever the arm is.
+    """
+    try:
+        result = actions.go_to(context.model, context.limits, context.current_joints, before.joints,
+                               f"undoing {before.label}", holding=False)
+    except Rejected as err:
+        return Rejection("undo", f"I can't go back: {err.message}")
+    except UserError as err:
+        return Rejection("undo", f"I can't go back: {err}")
+    result.holding_after = before.holding
+    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
+    opens = (before.joints[GRIPPER] - context.current_joints[GRIPPER]) * opening > CONFIRM_RELEASE_DEG
+    if context.holding and opens:
+        result.needs_confirmation = "undo would open the gripper that holds something: say yes to let it go, or cancel"
+    else:
+        result.needs_confirmation = needs_confirmation(result, context)
+    return result
 
 
 # ------------------------------------------------------------------------------------------ confirmation

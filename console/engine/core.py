@@ -457,6 +457,10 @@ class Engine:
     def gripper(self, action: str) -> asyncio.Future[bool]:
         return self.dispatcher.key_intent(f"{action} the gripper", "gripper", {"action": action})
 
+    def undo(self) -> asyncio.Future[bool]:
+        """Back to the pose before the last motion (as the voice command "undo": checked, and it may ask)."""
+        return self.dispatcher.key_intent("undo", "undo", {})
+
     def home(self) -> asyncio.Future[bool]:
         return self.dispatcher.key_intent("go home", "action", {"name": "home"})
 

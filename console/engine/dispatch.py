@@ -24,6 +24,7 @@ from console.arm.plan import Plan
 from console.arm.jog import JogTracker, TipTracker
 from console.arm.planner import PlanContext
 from console.arm.planner import plan as plan_intent
+from console.arm.planner import undo_plan
 from console.engine.commands import IMMEDIATE_INTENTS, act_now
 from console.engine.recording import RecordingError, SequenceRecording
 from console.errors import UserError
@@ -329,6 +330,8 @@ class Dispatcher:
             return False
         self._announce_plan(plan)
         if not plan.steps:
+            if cmd.intent.name == "undo":
+                self.motion.history.forget_last()  # already where it was
             return True  # a plan with nothing to move (a pose saved by voice, a recording step) is done once planned
         if plan.needs_confirmation:
             confirmed, why_not = await self._ask(plan.needs_confirmation)
@@ -343,7 +346,10 @@ class Dispatcher:
 
     async def _execute(self, plan: Plan, cmd: Command) -> bool:
         try:
-            completed = await self.motion.run_plan(plan, cmd.text, cmd.source)
+            undoing = cmd.intent.name == "undo"
+            completed = await self.motion.run_plan(plan, cmd.text, cmd.source, remember=not undoing)
+            if completed and undoing:
+                self.motion.history.forget_last()  # back where it was: the next undo goes one further
         except UserError as err:  # execution.UnsafePlan: the executor's last gate refused it, nothing moved
             self.publisher.reject(cmd.text, str(err), cmd.source)
             return False
@@ -360,7 +366,25 @@ class Dispatcher:
         if cmd.intent.name == "record":
             return self._record_intent(cmd.intent, cmd.text, cmd.source)
         engine = self.engine
-        context = PlanContext(
+        context = self._context()
+        if cmd.intent.name == "undo":
+            before = self.motion.history.last()
+            if before is None:
+                self.publisher.reject(cmd.text, "there is nothing to undo: no motion since the console started",
+                                      cmd.source)
+                return None
+            result = undo_plan(context, before)
+        else:
+            result = plan_intent(cmd.intent, context)
+        if isinstance(result, intents.Rejection):
+            self.publisher.reject(cmd.text, result.reason, cmd.source)
+            return None
+        return result
+
+    def _context(self) -> PlanContext:
+        """What the planner needs to know about the world right now."""
+        engine = self.engine
+        return PlanContext(
             model=engine.model,
             limits=engine.limits,
             current_joints=list(self.state.joints),
@@ -369,11 +393,6 @@ class Dispatcher:
             pick_spot=_spot(engine.config.actions.pick_xyz),
             place_spot=_spot(engine.config.actions.place_xyz),
         )
-        result = plan_intent(cmd.intent, context)
-        if isinstance(result, intents.Rejection):
-            self.publisher.reject(cmd.text, result.reason, cmd.source)
-            return None
-        return result
 
     def _announce_plan(self, plan: Plan) -> None:
         steps = [step.label for step in plan.all_steps()]

@@ -23,6 +23,7 @@ import numpy as np
 from console.arm import servo
 from console.arm.plan import Plan
 from console.arm.model import ArmModel
+from console.arm.undo import MotionHistory
 from console.engine.link_supervisor import LinkSupervisor
 from console.engine.reporting import StatePublisher
 from console.execution import Executor, Progress, Tracker
@@ -54,6 +55,8 @@ class MotionControl:
         #: Why the latest motion failed (the board stalled, refused it, or does not hold what was sent);
         #: None when it completed or was only stopped.
         self.failure: str | None = None
+        #: Where the arm was before each motion (what undo goes back to).
+        self.history = MotionHistory()
 
     # ------------------------------------------------------------------ the link
 
@@ -110,9 +113,15 @@ class MotionControl:
             self.state.progress = None
             self._on_motion_end()
 
-    async def _own(self, coro: Any, name: str, source: str, goal: Any) -> tuple[bool, asyncio.Task[Any]]:
-        """Run ``coro`` as the motion task (what stops cancel): whether it completed, and the task."""
+    async def _own(self, coro: Any, name: str, source: str, goal: Any,
+                   remember: bool = True) -> tuple[bool, asyncio.Task[Any]]:
+        """Run ``coro`` as the motion task (what stops cancel): whether it completed, and the task.
+
+        ``remember``: note where the arm is now in ``history`` (what undo goes back to); undo itself does not.
+        """
         await self.finished()  # defensive: one motion at a time, whatever the timing
+        if remember:
+            self.history.remember(self.state.joints, self.state.holding, name)
         task = asyncio.create_task(coro, name=name)
         self._begin(task, source, goal)
         try:
@@ -126,12 +135,12 @@ class MotionControl:
 
     # ------------------------------------------------------------------ plans
 
-    async def run_plan(self, plan: Plan, name: str, source: str) -> bool:
+    async def run_plan(self, plan: Plan, name: str, source: str, remember: bool = True) -> bool:
         """Play a checked plan; True when it completed and the board holds its end (``failure`` says why
         not, when it was not only stopped). ``UnsafePlan`` (nothing moved) is raised."""
         final = _final_joints(plan)
         self.failure = None
-        completed, task = await self._own(self._run_executor(plan), f"motion {name}", source, final)
+        completed, task = await self._own(self._run_executor(plan), f"motion {name}", source, final, remember)
         if completed:
             completed = await self.confirm_on_board()  # interrupted: the post-stop resync reads the board
         if completed and final is not None and self.task is task:  # no newer motion took over meanwhile

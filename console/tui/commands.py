@@ -27,6 +27,7 @@ def console_commands(app: ArmConsoleApp) -> Iterator[Command]:
         yield f"Go to pose {name}", "move the arm to this saved pose", partial(engine.goto_pose, name)
     yield "Pose editor", "list, save, rename, delete and edit poses", app.open_pose_editor
     yield "Home", "move the arm to its home pose", engine.home
+    yield "Undo last motion", "back to the pose before the last motion (ctrl+z)", engine.undo
     yield "Emergency stop", "stop now and latch until resume", app.action_estop
     yield "Resume", "clear the emergency-stop latch", app.action_resume
     if engine.state.link.up:

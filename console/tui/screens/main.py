@@ -125,6 +125,9 @@ class MainScreen(Screen):
     def action_home(self) -> None:
         self.app.engine.home()
 
+    def action_undo(self) -> None:
+        self.app.engine.undo()
+
     def action_speed(self, delta: int) -> None:
         state = self.app.engine.state
         self.app.engine.set_speed(min(100, max(5, state.speed_percent + delta)))
