@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from dataclasses import dataclass
+from enum import Enum
 from typing import TYPE_CHECKING, Any
 
 from console.arm import kinematics, safety
@@ -23,6 +24,7 @@ from console.arm.plan import Plan
 from console.arm.jog import JogTracker, TipTracker
 from console.arm.planner import PlanContext
 from console.arm.planner import plan as plan_intent
+from console.arm.planner import undo_plan
 from console.engine.commands import IMMEDIATE_INTENTS, act_now
 from console.engine.recording import RecordingError, SequenceRecording
 from console.errors import UserError
@@ -63,6 +65,23 @@ class Pending:
     reason: str
     answer: asyncio.Future[bool]
     timeout_s: float
+    #: Why it was not confirmed, when the answer came with a reason (a headless run that cannot wait).
+    why_not: str = "not confirmed"
+    #: Who answered: the operator, the script (a yes/cancel line), ``--yes``, or the headless policy.
+    by: str = "operator"
+
+
+class ConfirmPolicy(str, Enum):
+    """Who answers a confirmation: the operator (``ASK``), nobody (``REFUSE``: fail at once) or ``YES``.
+
+    A console at a desk asks and waits. A headless script has nobody to ask: without ``--yes`` a question
+    fails its line at once with the reason (a script can answer it with a ``yes`` line after it, which the
+    runner answers before this policy applies); ``--yes`` answers yes and logs that it did.
+    """
+
+    ASK = "ask"
+    REFUSE = "refuse"
+    YES = "yes"
 
 
 class Dispatcher:
@@ -77,6 +96,7 @@ class Dispatcher:
         self.pending: Pending | None = None
         self.recording: SequenceRecording | None = None
         self.confirm_timeout_s = CONFIRM_TIMEOUT_S
+        self.confirm_policy = ConfirmPolicy.ASK
 
     def start(self) -> asyncio.Task[None]:
         """Create the queue and the worker task that runs queued commands (the engine owns the task)."""
@@ -142,6 +162,7 @@ class Dispatcher:
         self.state.last_intent = {"name": intent.name, "slots": dict(intent.slots),
                                   "confidence": float(intent.confidence), "source": source, "text": text}
         self.publisher.emit("intent", **self.state.last_intent)
+        self.publisher.note_outcome(text, source, f"understood it as {intent.name}")
 
     def _refuse(self, done: asyncio.Future[bool], text: str, reason: str, source: str) -> asyncio.Future[bool]:
         self.publisher.reject(text, reason, source)
@@ -309,10 +330,13 @@ class Dispatcher:
             return False
         self._announce_plan(plan)
         if not plan.steps:
+            if cmd.intent.name == "undo":
+                self.motion.history.forget_last()  # already where it was
             return True  # a plan with nothing to move (a pose saved by voice, a recording step) is done once planned
         if plan.needs_confirmation:
-            if not await self._ask(plan.needs_confirmation):
-                self.publisher.reject(cmd.text, "not confirmed", cmd.source)  # no, cancel, a key, or no answer in time
+            confirmed, why_not = await self._ask(plan.needs_confirmation)
+            if not confirmed:
+                self.publisher.reject(cmd.text, why_not, cmd.source)  # no, cancel, a key, or no answer in time
                 return False
             refusal = self.motion.refusal()
             if refusal:
@@ -322,7 +346,10 @@ class Dispatcher:
 
     async def _execute(self, plan: Plan, cmd: Command) -> bool:
         try:
-            completed = await self.motion.run_plan(plan, cmd.text, cmd.source)
+            undoing = cmd.intent.name == "undo"
+            completed = await self.motion.run_plan(plan, cmd.text, cmd.source, remember=not undoing)
+            if completed and undoing:
+                self.motion.history.forget_last()  # back where it was: the next undo goes one further
         except UserError as err:  # execution.UnsafePlan: the executor's last gate refused it, nothing moved
             self.publisher.reject(cmd.text, str(err), cmd.source)
             return False
@@ -339,7 +366,25 @@ class Dispatcher:
         if cmd.intent.name == "record":
             return self._record_intent(cmd.intent, cmd.text, cmd.source)
         engine = self.engine
-        context = PlanContext(
+        context = self._context()
+        if cmd.intent.name == "undo":
+            before = self.motion.history.last()
+            if before is None:
+                self.publisher.reject(cmd.text, "there is nothing to undo: no motion since the console started",
+                                      cmd.source)
+                return None
+            result = undo_plan(context, before)
+        else:
+            result = plan_intent(cmd.intent, context)
+        if isinstance(result, intents.Rejection):
+            self.publisher.reject(cmd.text, result.reason, cmd.source)
+            return None
+        return result
+
+    def _context(self) -> PlanContext:
+        """What the planner needs to know about the world right now."""
+        engine = self.engine
+        return PlanContext(
             model=engine.model,
             limits=engine.limits,
             current_joints=list(self.state.joints),
@@ -348,11 +393,6 @@ class Dispatcher:
             pick_spot=_spot(engine.config.actions.pick_xyz),
             place_spot=_spot(engine.config.actions.place_xyz),
         )
-        result = plan_intent(cmd.intent, context)
-        if isinstance(result, intents.Rejection):
-            self.publisher.reject(cmd.text, result.reason, cmd.source)
-            return None
-        return result
 
     def _announce_plan(self, plan: Plan) -> None:
         steps = [step.label for step in plan.all_steps()]
@@ -429,12 +469,15 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ confirmations and the queue
 
-    async def _ask(self, reason: str) -> bool:
+    async def _ask(self, reason: str) -> tuple[bool, str]:
+        """Ask (an event the views show), then the answer and, when it is no, why (see ConfirmPolicy)."""
         timeout_s = self.confirm_timeout_s
         answer: asyncio.Future[bool] = self._future()
-        self.pending = Pending(reason, answer, timeout_s)
+        pending = self.pending = Pending(reason, answer, timeout_s)
         self.state.pending_confirmation = {"reason": reason, "timeout_s": timeout_s}
-        self.publisher.emit("confirm", reason=reason, timeout_s=timeout_s)
+        self.publisher.emit("confirm", reason=reason, timeout_s=timeout_s)  # a listener may answer right here
+        if not answer.done():
+            self._apply_policy(pending)
         timed_out = False
         try:
             ok = await asyncio.wait_for(answer, timeout_s)
@@ -443,13 +486,25 @@ class Dispatcher:
         finally:
             self.pending = None
             self.state.pending_confirmation = None
-        self.publisher.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"))
-        return ok
+        self.publisher.emit("confirmed", answer="timeout" if timed_out else ("yes" if ok else "no"),
+                            by=pending.by, reason=reason)
+        return ok, pending.why_not
 
-    def answer(self, yes: bool) -> bool:
+    def _apply_policy(self, pending: Pending) -> None:
+        if self.confirm_policy == ConfirmPolicy.YES:
+            pending.by = "--yes"  # the confirmed event says so: the log shows every question answered for you
+            pending.answer.set_result(True)
+        elif self.confirm_policy == ConfirmPolicy.REFUSE:
+            pending.by = "headless"
+            pending.why_not = (f"it needs a yes ({pending.reason}) and nobody is asked in a headless run: "
+                               "put a line 'yes' (or 'cancel') after it, or run with --yes")
+            pending.answer.set_result(False)
+
+    def answer(self, yes: bool, by: str = "operator") -> bool:
         """Answer the pending confirmation; False when nothing is waiting for an answer."""
         if self.pending is None or self.pending.answer.done():
             return False
+        self.pending.by = by
         self.pending.answer.set_result(yes)
         return True
 
