@@ -66,6 +66,22 @@ async def test_undo_after_a_pick_asks_before_it_opens_the_gripper(make_engine) -
     assert not engine.state.holding
 
 
+async def test_undo_after_going_to_a_saved_pose(make_engine) -> None:
+    engine, rec = await make_engine()
+    assert await engine.execute("turn left thirty degrees")
+    engine.save_pose("two")
+    assert await engine.execute("go home")
+    home = joints(engine)
+    assert await engine.execute("elbow up twenty degrees")
+    here = joints(engine)
+    assert await engine.execute("go to pose two")
+    assert not np.allclose(joints(engine), here, atol=0.5)
+    assert await engine.execute("undo")
+    np.testing.assert_allclose(joints(engine), here, atol=0.05)
+    assert await engine.execute("undo")
+    np.testing.assert_allclose(joints(engine), home, atol=0.05)
+
+
 def test_the_history_is_bounded_and_skips_a_start_where_the_last_one_was() -> None:
     history = MotionHistory()
     for i in range(UNDO_DEPTH + 5):

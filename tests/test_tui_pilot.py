@@ -74,6 +74,26 @@ async def test_a_jog_key_changes_the_target_and_the_pulse_on_the_armsim(live_eng
         assert f"{before_target + step:+.1f}" in shown and str(pulse) in shown
 
 
+async def test_ctrl_z_undoes_a_jog_and_the_board_is_back_where_it_was(live_engine) -> None:
+    app = ArmConsoleApp(live_engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await started(pilot, app)
+        engine = live_engine
+        assert await engine.execute("open the gripper")  # every servo driven: the board has a pose to return to
+        before = list(engine.state.joints)
+        before_wire = await board_pulses(engine)
+        await pilot.press("q")
+        await wait_until(pilot, lambda: engine.state.moving or engine.state.joints[0] != before[0], 5, "the jog")
+        await idle(pilot, engine)
+        assert engine.state.joints[0] != before[0]
+        await pilot.press("ctrl+z")
+        await wait_until(pilot, lambda: engine.state.last_plan and "undoing" in engine.state.last_plan["description"],
+                         5, "the undo planned")
+        await idle(pilot, engine)
+        assert engine.state.joints == pytest.approx(before, abs=0.05)
+        assert await board_pulses(engine) == before_wire
+
+
 async def test_a_spoken_command_flows_to_transcript_intent_joints_and_wire(live_engine, clips) -> None:
     require_tool("flite")
     clip = clips.clip("rotate the base right twenty degrees")  # flite's slt voice, 16 kHz mono
