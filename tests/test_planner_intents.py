@@ -279,3 +279,35 @@ def test_a_move_to_an_unsafe_goal_names_the_goal_not_a_sample_on_the_way():
     with pytest.raises(kinematics.Rejected) as err:
         motion.ensure_safe(MODEL, traj)
     assert err.value.message == "base 120.0 deg exceeds its limit 85.0 deg by 35.0 deg at the goal"
+
+
+def test_everyday_phrasings_mean_what_people_mean(ctx):
+    small = say("turn a little to the left", ctx)
+    big = say("turn a lot to the right", ctx)
+    assert small.goal[0] == pytest.approx(ctx.current_joints[0] + 5)
+    assert big.goal[0] == pytest.approx(ctx.current_joints[0] - 30)
+    assert say("close it", ctx).goal[5] == MODEL.gripper_closed_deg
+    assert say("raise the wrist a bit", ctx).goal[3] == pytest.approx(ctx.current_joints[3] + 5)
+    around = say("turn around", ctx)
+    assert isinstance(around, Rejection) and "the base can only go" in around.reason
+    np.testing.assert_allclose(say("come back", ctx).goal, say("go home", ctx).goal)
+
+
+def test_a_bit_and_much_faster_walk_one_and_two_rungs_of_the_speed_ladder(ctx):
+    def speed(text: str) -> float:
+        limits, _ = planner.apply_speed(ctx.limits, intents.parse(text))
+        return limits.speed_scale
+
+    assert ctx.limits.speed_scale == 0.5
+    assert speed("a bit faster") == speed("faster") == 0.75
+    assert speed("much faster") == 1.0
+    assert speed("a little slower") == 0.25 and speed("much slower") == 0.1
+
+
+def test_put_it_down_here_places_under_the_fingertip(ctx):
+    tip = kinematics.forward(MODEL, ctx.current_joints)
+    plan = assert_plan(say("put it down here", ctx), ctx)
+    opened = next(step for step in plan.steps if step.label == "open gripper")
+    at = kinematics.forward(MODEL, opened.trajectory.joints[0])
+    assert (at.x, at.y) == pytest.approx((tip.x, tip.y), abs=1.0)
+    assert at.z == pytest.approx(planner.actions.DEFAULT_PLACE_XYZ[2], abs=1.0)

@@ -285,6 +285,13 @@ def _spot(slots: dict[str, Any], ctx: PlanContext, role: str, prefix: str = "") 
     return Spot(tuple(configured or default), None, f"the {role} spot")  # type: ignore[arg-type]
 
 
+def _spot_below(ctx: PlanContext) -> Spot:
+    """ "Put it down here": on the table under the fingertip, at the place spot's height."""
+    tip = kinematics.forward(ctx.model, ctx.current_joints)
+    height = (ctx.place_spot or actions.DEFAULT_PLACE_XYZ)[2]
+    return Spot((tip.x, tip.y, height), None, "the spot below")
+
+
 def _plan_action(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     name = str(slots["name"])
     m, lim, q, holding = ctx.model, ctx.limits, ctx.current_joints, ctx.holding
@@ -311,6 +318,8 @@ def _plan_action(slots: dict[str, Any], ctx: PlanContext) -> Plan:
         return _refuse_unreachable(lambda: actions.pick_plan(m, lim, q, _spot(slots, ctx, "pick")))
     if name == "place":
         return _refuse_unreachable(lambda: actions.place_plan(m, lim, q, _spot(slots, ctx, "place")))
+    if name == "place_here":
+        return _refuse_unreachable(lambda: actions.place_plan(m, lim, q, _spot_below(ctx)))
     if name in ("pick_place", "pick_and_place"):
         source = _spot(slots, ctx, "pick", "from_")
         target = _spot(slots, ctx, "place", "to_")
@@ -425,18 +434,19 @@ def apply_speed(limits: MotionLimits, intent: Intent) -> tuple[MotionLimits, str
             return Rejection(intent.text, f"speed must be between {MIN_SPEED_PERCENT} and 100 percent")
         scale = percent / 100.0
     else:
-        change = intent.slots.get("change")
+        change = str(intent.slots.get("change"))
+        steps = 2 if change.startswith("much_") else 1  # "much faster": two rungs of the ladder
         now = limits.speed_scale
-        if change == "faster":
+        if change.endswith("faster"):
             higher = [s for s in SPEED_STEPS if s > now + 1e-9]
             if not higher:
                 return Rejection(intent.text, "already at full speed")
-            scale = higher[0]
-        elif change == "slower":
+            scale = higher[min(steps, len(higher)) - 1]
+        elif change.endswith("slower"):
             lower = [s for s in SPEED_STEPS if s < now - 1e-9]
             if not lower:
                 return Rejection(intent.text, f"already at the slowest speed ({now * 100:.0f} percent)")
-            scale = lower[-1]
+            scale = lower[-min(steps, len(lower))]
         else:
             return Rejection(intent.text, "say a speed in percent, faster or slower")
     return limits.with_scale(scale), f"speed {scale * 100:.0f} percent"

@@ -49,6 +49,8 @@ CANONICAL_SLOTS: dict[str, tuple[frozenset[str], ...]] = {
         "cancel": [()],
         "record": [("action", "sequence"), ("action",)],
         "play_sequence": [("sequence", "loops")],
+        "question": [("topic",)],
+        "undo": [()],
     }.items()
 }
 
@@ -57,7 +59,8 @@ CLOSED_VALUES: dict[tuple[str, str], tuple[str, ...]] = {
     ("jog", "joint"): JOINTS,
     ("move", "direction"): ("left", "right", "forward", "back", "up", "down"),
     ("gripper", "action"): ("open", "close"),
-    ("speed", "change"): ("faster", "slower"),
+    ("speed", "change"): ("faster", "slower", "much_faster", "much_slower"),
+    ("question", "topic"): ("abilities", "holding", "pose", "speed", "heard", "link"),
     ("listen", "state"): ("on", "off"),
     ("record", "action"): ("start", "live", "step", "stop", "cancel"),
 }
@@ -68,7 +71,7 @@ NUMERIC_SLOTS: dict[str, tuple[str, ...]] = {
 }
 TEXT_SLOTS: dict[str, tuple[str, ...]] = {
     "goto_pose": ("pose",), "save_pose": ("pose",), "action": ("name", "from_pose", "to_pose"),
-    "record": ("sequence",), "play_sequence": ("sequence",),
+    "record": ("sequence",), "play_sequence": ("sequence",), "question": ("topic",),
 }
 
 #: The order slots are listed in (JSON output, readable lines); others follow in template order.
