@@ -64,6 +64,8 @@ class ArmState:
     listening: str = "off"  # "on" | "off" | "push_to_talk"
     voice_available: bool = False
     voice_reason: str = "voice not started"
+    voice_profile: str = ""  # the voice profile the recognizer uses ("" the base model)
+    voice_profile_problem: str = ""  # why the configured profile is not in use (the base model is)
     mic_level_dbfs: float = -120.0
     partial_text: str = ""
     last_final: dict[str, Any] | None = None  # {"text", "confidence"}
@@ -108,6 +110,8 @@ class ArmState:
             "listening": self.listening,
             "voice_available": self.voice_available,
             "voice_reason": self.voice_reason,
+            "voice_profile": self.voice_profile,
+            "voice_profile_problem": self.voice_profile_problem,
             "last_intent": self.last_intent,
             "last_rejection": self.last_rejection,
             "last_plan": self.last_plan,

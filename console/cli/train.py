@@ -5,6 +5,8 @@
 - ``train NAME --from DIR [--add] [--count N] [--json]``: check every recording, adapt pocketsphinx's model
   to the usable ones and install the profile NAME (``console.voice.enrollment``). Exit 0 when a profile was
   written, 1 when too few recordings were usable (nothing is written then).
+- ``train NAME [--count N] [--device D] [--timeout S] [--restart]``: record the prompts from the microphone,
+  one by one, and build the profile (console/cli/train_mic.py); resumable.
 - ``train --list``, ``train --delete NAME [--yes]``.
 
 Use a profile with ``--profile NAME`` on ``listen`` and ``run``, or ``[voice] profile`` in the config.
@@ -36,6 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--count", type=int, default=None, metavar="N",
                         help="how many prompts (default 30: every command word, number word and unit once); "
                              "build with the count you recorded")
+    parser.add_argument("--device", metavar="DEVICE", default=None,
+                        help="microphone (index or part of its name) for `train NAME`; default: [voice] device")
+    parser.add_argument("--timeout", type=float, default=None, metavar="S",
+                        help="seconds a take waits for speech before it counts as silent (default 8)")
+    parser.add_argument("--restart", action="store_true",
+                        help="`train NAME`: discard the takes of an interrupted session and start over")
     parser.add_argument("--list", action="store_true", help="list the voice profiles")
     parser.add_argument("--delete", metavar="NAME", help="delete a voice profile")
     parser.add_argument("--yes", action="store_true", help="do not ask before deleting")
@@ -54,9 +62,25 @@ def run_train(args: argparse.Namespace) -> int:
         raise UserError("say what to do: `armconsole train prompts`, `train NAME --from DIR`, `train --list` "
                         "or `train --delete NAME`")
     if args.from_dir is None:
-        raise UserError(f"`train {args.name}` needs --from DIR (recordings DIR/<id>.wav of `armconsole train "
-                        "prompts`); recording from the microphone is not in this version yet")
+        return _record(args)
     return _build(args)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from console.cli import train_mic
+    from console.voice import enrollment_session, profiles
+
+    profiles.check_name(args.name)
+    if args.timeout is None:
+        args.timeout = enrollment_session.NO_SPEECH_S
+    train_mic.check_interactive_args(args)
+    from console.voice import enrollment
+    from console.voice.recognizers import sphinx_adaptation
+
+    sphinx_adaptation.tool_paths(enrollment.DEFAULT_METHODS)  # say what to install before anyone reads 30 prompts
+    if args.add and not profiles.profile_dir(args.name).is_dir():
+        raise UserError(f"--add: there is no voice profile {args.name!r} to extend (leave --add out to create it)")
+    return train_mic.record(args, _grammar(args))
 
 
 def _grammar(args: argparse.Namespace) -> Any:

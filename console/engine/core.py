@@ -578,6 +578,13 @@ class Engine:
             self.voice.set_talking(active)
         self.emit("talk", active=bool(active))
 
+    def on_voice_profile(self, name: str, problem: str) -> None:
+        """The recognizer started: ``name`` the profile it uses ("" the base model), ``problem`` why the
+        configured one is not in use. A profile that cannot be used stops nothing: one error, voice goes on."""
+        self._state.voice_profile, self._state.voice_profile_problem = name, problem
+        if problem:
+            self.fail(f"voice profile: {problem}")
+
     def on_level(self, dbfs: float) -> None:
         self._state.mic_level_dbfs = dbfs
         self.emit("level", dbfs=round(dbfs, 1))

@@ -101,8 +101,8 @@ class VoicePipeline:
         process = RecognizerProcess(backend, files, str(model_path) if model_path else None,
                                     profile=getattr(voice, "profile", "") or None)
         await asyncio.to_thread(process.start)
-        if process.profile_problem:  # the base model is in use: say so, voice goes on
-            self.engine.fail(f"voice profile: {process.profile_problem}")
+        asked = process.settings.get("profile") or ""
+        self.engine.on_voice_profile("" if process.profile_problem else asked, process.profile_problem or "")
         self._process, self.backend = process, backend
         self._writer = threading.Thread(target=self._write_loop, name="recognizer-writer", daemon=True)
         self._reader = threading.Thread(target=self._read_loop, name="recognizer-reader", daemon=True)

@@ -38,6 +38,7 @@ from console.tui.screens.help import HelpScreen
 from console.tui.screens.main import MainScreen
 from console.tui.screens.poses import PoseEditor
 from console.tui.screens.ports import PortChooser
+from console.tui.screens.training import TrainingScreen
 from console.tui.themes import DEFAULT_THEME, STYLESHEET, VARIABLE_DEFAULTS, discover_themes
 
 DEMO_DIR = Path(__file__).resolve().parent / "demo"
@@ -100,6 +101,7 @@ class ArmConsoleApp(App):
         self._hangup: HangupGuard | None = None
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
+        self.voice_training = False  # the training screen is open: listening stays off meanwhile
         self._repaint_timer: Any = None
         self.repaints = 0  # counted by the benchmark
         # Loaded here, not on mount: a broken theme file is a ConfigError the CLI prints, not a crash.
@@ -286,6 +288,10 @@ class ArmConsoleApp(App):
         self.set_listening(mode)
 
     def set_listening(self, mode: str) -> None:
+        if self.voice_training and mode != "off":
+            self.notify("voice training: listening stays off until the training screen is closed (escape)",
+                        severity="warning", timeout=3)
+            return
         self.run_worker(self.engine.set_listening(mode), group="listening", exclusive=True)
 
     def toggle_talking(self) -> None:
@@ -322,6 +328,17 @@ class ArmConsoleApp(App):
     def open_pose_editor(self) -> None:
         if not isinstance(self.screen, PoseEditor):
             self.push_screen(PoseEditor())
+
+    def open_training(self, name: str | None = None, **options: Any) -> None:
+        """The "Train my voice" screen for profile ``name`` (default: [voice] profile, else the login name);
+        ``options`` go to TrainingScreen (count, no_speech_s, device)."""
+        from console.voice.enrollment_session import default_name
+
+        if isinstance(self.screen, TrainingScreen):
+            return
+        voice = getattr(self.config, "voice", None)
+        self.workers.cancel_group(self, "demo")  # no demo clip plays into a training session
+        self.push_screen(TrainingScreen(name or default_name(getattr(voice, "profile", "") or ""), **options))
 
     def open_port_chooser(self) -> None:
         def chosen(port: str | None | bool) -> None:

@@ -350,6 +350,19 @@ class MicrophoneSource(AudioSource):
                 self._queue.get_nowait()
                 self._queue.put_nowait(None)
 
+    def discard_queued(self) -> int:
+        """Drop the blocks waiting to be read (audio from before now: enrollment starts each take fresh);
+        returns how many. A failure marker stays, so a device that went away is still reported."""
+        dropped = 0
+        queue = self._queue
+        while queue is not None and not queue.empty():
+            block = queue.get_nowait()
+            if block is None:
+                queue.put_nowait(None)
+                break
+            dropped += 1
+        return dropped
+
     async def blocks(self) -> AsyncIterator[AudioBlock]:
         loop = asyncio.get_running_loop()
         if self._stream is None:
@@ -359,8 +372,11 @@ class MicrophoneSource(AudioSource):
         try:
             while not self._closed:
                 try:
-                    raw = await asyncio.wait_for(self._queue.get(), timeout=patience)
-                except asyncio.TimeoutError:
+                    # asyncio.timeout, not wait_for: in Python 3.11 wait_for loses a cancellation that arrives
+                    # as a block does (seen: Ctrl-C in `train NAME` went unheard and the flow recorded on)
+                    async with asyncio.timeout(patience):
+                        raw = await self._queue.get()
+                except TimeoutError:
                     raw = None
                     self._failure = self._failure or f"no audio from the input device for {patience:.0f} s"
                 patience = self.STALL_S

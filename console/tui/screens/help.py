@@ -22,6 +22,7 @@ LOCAL_KEYS = (
     ("Pose editor", "f2", "rename the selected pose to the name typed"),
     ("Pose editor", "f8", "delete the selected pose (asks first)"),
     ("Pose editor", "escape", "back to the console"),
+    ("Voice training", "escape", "back to the console (accepted takes are kept: the next visit continues)"),
     ("Dialogs", "y / enter", "yes"),
     ("Dialogs", "n / escape", "no, close"),
     ("Command line", "up / down", "previous / next command"),

@@ -144,6 +144,9 @@ class MainScreen(Screen):
     def action_poses(self) -> None:
         self.app.open_pose_editor()
 
+    def action_train_voice(self) -> None:
+        self.app.open_training()
+
     def action_ports(self) -> None:
         self.app.open_port_chooser()
 

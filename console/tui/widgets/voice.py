@@ -1,4 +1,5 @@
-"""Voice panel: listening mode, microphone level, the partial transcript as it forms, the last final."""
+"""Voice panel: listening mode and voice profile, microphone level, the partial transcript as it forms, the
+last final."""
 
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ class VoicePanel(StatePanel):
         mode = LISTENING_LABELS.get(state.listening, escape(str(state.listening)))
         if not state.voice_available:
             mode = f"[$arm-muted]voice off: {escape(state.voice_reason)}[/]"
+        else:
+            mode += profile_markup(state)
         level = f"{state.mic_level_dbfs:4.0f} dB" if state.mic_level_dbfs > -120 else "  — dB"
         meter_width = max(4, width - 9)
         partial = escape(state.partial_text) if state.partial_text else "[$arm-muted]…[/]"
@@ -36,3 +39,14 @@ class VoicePanel(StatePanel):
             f"[$arm-muted]hearing[/] [$arm-partial][i]{partial}[/i][/]",
             f"[$arm-muted]heard[/]   {final_text}",
         ])
+
+
+def profile_markup(state: Any) -> str:
+    """The voice profile in use, or that the base model is used instead and why (the rest of the mode line:
+    the panel cuts it at its width; the full message is in the log)."""
+    problem = getattr(state, "voice_profile_problem", "")
+    if problem:
+        why = problem.removesuffix("; using the base model")
+        return f"  [$arm-limit]base model[/] [$arm-muted]({escape(why)})[/]"
+    name = getattr(state, "voice_profile", "")
+    return f"  [$arm-muted]voice[/] [b]{escape(name)}[/b]" if name else ""
