@@ -80,6 +80,8 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
         assert await say_prompt(pilot, screen, mic, clips) == "p01"
         await wait_until(pilot, lambda: screen.prompt.prompt_id == "p02", 10, "the next prompt")
         assert await say_prompt(pilot, screen, mic, clips) == "p02"
+        assert screen.spoke  # the level meter showed the speech
+        assert "no speech" in screen.query_one("#training-rejections").render().plain  # and the reason
         await wait_until(pilot, lambda: screen.prompt.prompt_id == "p03", 10, "the third prompt")
         await pilot.press("escape")  # leave halfway: the two accepted takes are kept
         await wait_until(pilot, lambda: engine.state.listening == "on", 30, "listening restored")
@@ -91,6 +93,8 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
                                   5, "the training screen again")
         await wait_until(pilot, lambda: screen.prompt is not None, 60, "the prompt it resumes at")
         assert screen.prompt.prompt_id == "p03" and screen.accepted == 2
+        progress = screen.query_one("#training-progress").render().plain
+        assert f"prompt 3 of {COUNT}" in progress and "2 accepted" in progress
         for expected in ("p03", "p04", "p05"):
             await wait_until(pilot, lambda: screen.prompt.prompt_id == expected, 10, f"prompt {expected}")
             assert await say_prompt(pilot, screen, mic, clips) == expected

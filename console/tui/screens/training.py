@@ -94,6 +94,7 @@ class TrainingScreen(Screen):
         self.rejections: list[str] = []
         self.finished = False
         self.result: str = ""  # the last status line (tests and the report read it)
+        self.spoke = False  # the meter showed speech at least once
         self._resume_listening = "off"
         self._last_level = 0.0
 
@@ -110,18 +111,32 @@ class TrainingScreen(Screen):
     def on_mount(self) -> None:
         self.app.voice_training = True
         self._resume_listening = self.app.engine.state.listening
-        self.run_worker(self._flow(), name="voice-training", group="voice-training", exclusive=True)
+        self.run_worker(self._guarded_flow(), name="voice-training", group="voice-training", exclusive=True,
+                        exit_on_error=False)
 
     def on_unmount(self) -> None:
         self.app.voice_training = False
-        if self._resume_listening != "off":
-            self.app.set_listening(self._resume_listening)
 
     def action_leave(self) -> None:
+        """Back to the console: the flow stops (accepted takes are on disk) and listening is as it was.
+        (Quitting from here restores nothing: the engine is shutting down.)"""
         self.workers.cancel_group(self, "voice-training")
+        self.app.voice_training = False
+        if self._resume_listening != "off":
+            self.app.set_listening(self._resume_listening)
         self.app.pop_screen()
 
     # ----------------------------------------------------------------- the worker (posts messages only)
+
+    async def _guarded_flow(self) -> None:
+        """The flow; whatever goes wrong in it is a line on this screen, never the end of the console."""
+        try:
+            await self._flow()
+        except UserError as err:  # the microphone went away, a tool failed: the accepted takes are kept
+            self.post_message(Status(f"{err} (accepted takes are kept: open this screen again to continue)",
+                                     done=True, error=True))
+        except Exception as err:  # noqa: BLE001 - a bug here must not take the arm's console down
+            self.post_message(Status(f"voice training failed: {type(err).__name__}: {err}", done=True, error=True))
 
     async def _flow(self) -> None:
         from console.voice.audio import MicrophoneSource
@@ -214,6 +229,7 @@ class TrainingScreen(Screen):
         self._show_progress()
 
     def on_level(self, message: Level) -> None:
+        self.spoke = self.spoke or message.speaking
         state = "[$arm-ok]speech[/]" if message.speaking else "[$arm-muted]listening[/]"
         width = max(10, self.query_one("#training-meter").content_size.width - 20)
         self.query_one("#training-meter", MarkupLine).set_markup(
