@@ -25,20 +25,22 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 SIZE = (100, 32)
 COUNT = 5
 VOICE = "flite:slt"
+NO_SPEECH_S = 6.0  # a take's wait for speech: paplay can take seconds to start on a loaded machine
 
 
 async def say_prompt(pilot, screen: TrainingScreen, mic, clips) -> str:
     """Speak the prompt the screen shows until it is accepted; its id."""
     while True:
         prompt = screen.prompt
-        accepted, rejected = screen.accepted, len(screen.rejections)
+        accepted, rejected = screen.accepted, screen.rejected_takes
         player = mic.play(clips.clip(prompt.text, VOICE))
         await wait_until(pilot, lambda: player.poll() is not None, 60, "the clip played")
-        await wait_until(pilot, lambda: screen.accepted > accepted or len(screen.rejections) > rejected, 60,
+        await wait_until(pilot, lambda: screen.accepted > accepted or screen.rejected_takes > rejected, 60,
                          f"a verdict on {prompt.prompt_id}")
         if screen.accepted > accepted:
             return prompt.prompt_id
         await wait_until(pilot, lambda: screen.prompt is not prompt, 10, "the prompt asked again")
+        assert screen.prompt.prompt_id == prompt.prompt_id, f"{prompt.prompt_id} given up: {screen.rejections}"
 
 
 async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes(
@@ -62,7 +64,7 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
         assert "Train my voice" in [title for title, _, _ in app_commands(app)]  # ... and the palette
 
         since = len(engine.state.errors)
-        app.open_training("tester", count=COUNT, no_speech_s=2.5)
+        app.open_training("tester", count=COUNT, no_speech_s=NO_SPEECH_S)
         screen = await wait_until(pilot, lambda: app.screen if isinstance(app.screen, TrainingScreen) else None,
                                   5, "the training screen")
         await wait_until(pilot, lambda: screen.prompt is not None, 60, "the first prompt")
@@ -88,7 +90,7 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
         pending = profiles.voices_dir() / ".pending" / "tester"
         assert sorted(p.name for p in pending.glob("*.wav")) == ["p01.wav", "p02.wav"]
 
-        app.open_training("tester", no_speech_s=2.5)  # a pending session keeps its own prompts
+        app.open_training("tester", no_speech_s=NO_SPEECH_S)  # a pending session keeps its own prompts
         screen = await wait_until(pilot, lambda: app.screen if isinstance(app.screen, TrainingScreen) else None,
                                   5, "the training screen again")
         await wait_until(pilot, lambda: screen.prompt is not None, 60, "the prompt it resumes at")

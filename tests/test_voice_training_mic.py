@@ -28,6 +28,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 COUNT = 5
 VOICE = "flite:slt"
+TIMEOUT = "6"  # a take's wait for speech: paplay can take seconds to start on a loaded machine
 PROMPT_LINE = re.compile(r"^(p\d+)  (\d+) of (\d+)  say: (.+)$")
 
 
@@ -107,7 +108,7 @@ def say(flow: Flow, mic, clips) -> tuple[str, str]:
 
 def test_training_by_microphone_rejects_silence_asks_again_and_resumes_after_ctrl_c(env, pulse_microphone, clips):
     mic = pulse_microphone
-    first = Flow(env, "tester", "--count", str(COUNT), "--timeout", "2.5")
+    first = Flow(env, "tester", "--count", str(COUNT), "--timeout", TIMEOUT)
     try:
         shown = first.next_line(lambda line: PROMPT_LINE.match(line) is not None)
         assert shown.startswith(f"p01  1 of {COUNT}  say: ")
@@ -134,7 +135,7 @@ def test_training_by_microphone_rejects_silence_asks_again_and_resumes_after_ctr
     assert sorted(p.name for p in pending.glob("*.wav")) == ["p01.wav", "p02.wav"]
     assert profiles.list_profiles() == []  # pending takes are no profile
 
-    second = Flow(env, "tester", "--timeout", "2.5")
+    second = Flow(env, "tester", "--timeout", TIMEOUT)
     try:
         resumed = second.next_line(lambda line: line.startswith("continuing"))
         assert f"2 of {COUNT} takes kept" in resumed
@@ -159,3 +160,22 @@ def test_no_microphone_is_one_clear_line(tmp_path: Path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("armconsole: error: microphone: "), out.stderr
     assert "no-such-microphone" in lines[0] or "PortAudio" in lines[0]
+
+
+def test_a_pending_session_keeps_its_prompts_and_restart_discards_it(tmp_path: Path):
+    import numpy as np
+
+    from console.errors import UserError
+    from console.voice import grammar as grammar_module
+    from console.voice.enrollment_session import TrainingSession
+
+    grammar = grammar_module.load_grammar()
+    session = TrainingSession.open("tester", grammar, 5, root=tmp_path)
+    session.keep(session.prompts[0], np.zeros(1600, dtype=np.int16))
+    again = TrainingSession.open("tester", grammar, root=tmp_path)
+    assert again.prompts == session.prompts and [p.id for p in again.remaining()] == ["p02", "p03", "p04", "p05"]
+    with pytest.raises(UserError, match="pending.*--restart"):
+        TrainingSession.open("tester", grammar, 30, root=tmp_path)
+    fresh = TrainingSession.open("tester", grammar, 30, root=tmp_path, restart=True)
+    assert len(fresh.remaining()) == 30 and not fresh.started
+    assert profiles.list_profiles(tmp_path) == []  # a pending session is never listed as a profile

@@ -336,6 +336,9 @@ class ArmConsoleApp(App):
 
         if isinstance(self.screen, TrainingScreen):
             return
+        if not self.engine_started:  # its start-up may still switch listening on, under the training
+            self.notify("voice training: wait until the engine has started", severity="warning", timeout=3)
+            return
         voice = getattr(self.config, "voice", None)
         self.workers.cancel_group(self, "demo")  # no demo clip plays into a training session
         self.push_screen(TrainingScreen(name or default_name(getattr(voice, "profile", "") or ""), **options))

@@ -91,7 +91,8 @@ class TrainingScreen(Screen):
         self.total = 0
         self.accepted = 0
         self.prompt: Prompted | None = None
-        self.rejections: list[str] = []
+        self.rejections: list[str] = []  # the last few shown, "id: reason"
+        self.rejected_takes = 0
         self.finished = False
         self.result: str = ""  # the last status line (tests and the report read it)
         self.spoke = False  # the meter showed speech at least once
@@ -238,6 +239,7 @@ class TrainingScreen(Screen):
     def on_verdict(self, message: Verdict) -> None:
         self.accepted = message.accepted
         if message.reason is not None:
+            self.rejected_takes += 1
             self.rejections = [*self.rejections, f"{message.prompt_id}: {message.reason}"][-REJECTIONS_SHOWN:]
             lines = "\n".join(f"[$arm-rejected]rejected[/] {escape(r)}" for r in self.rejections)
             self.query_one("#training-rejections", Static).update(lines)
