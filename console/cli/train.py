@@ -59,8 +59,8 @@ def run_train(args: argparse.Namespace) -> int:
     if args.name == PROMPTS:
         return _print_prompts(args)
     if not args.name:
-        raise UserError("say what to do: `armconsole train prompts`, `train NAME --from DIR`, `train --list` "
-                        "or `train --delete NAME`")
+        raise UserError("say what to do: `armconsole train NAME` (record from the microphone), `train prompts`, "
+                        "`train NAME --from DIR`, `train --list` or `train --delete NAME`")
     if args.from_dir is None:
         return _record(args)
     return _build(args)
@@ -68,15 +68,13 @@ def run_train(args: argparse.Namespace) -> int:
 
 def _record(args: argparse.Namespace) -> int:
     from console.cli import train_mic
-    from console.voice import enrollment_session, profiles
+    from console.voice import enrollment, enrollment_session, profiles
+    from console.voice.recognizers import sphinx_adaptation
 
     profiles.check_name(args.name)
     if args.timeout is None:
         args.timeout = enrollment_session.NO_SPEECH_S
     train_mic.check_interactive_args(args)
-    from console.voice import enrollment
-    from console.voice.recognizers import sphinx_adaptation
-
     sphinx_adaptation.tool_paths(enrollment.DEFAULT_METHODS)  # say what to install before anyone reads 30 prompts
     if args.add and not profiles.profile_dir(args.name).is_dir():
         raise UserError(f"--add: there is no voice profile {args.name!r} to extend (leave --add out to create it)")
