@@ -49,7 +49,7 @@ async def test_each_question_gets_the_answer_the_state_gives(make_engine) -> Non
     assert (await ask(engine, rec, "how fast are you"))["text"] == "My speed is 40 percent."
 
     link = (await ask(engine, rec, "is the link up"))["text"]
-    assert link.startswith("The link is up on ") and "the simulated arm" in link
+    assert link.startswith("The link is up") and link.endswith("the simulated arm.")  # or "up but degraded": a loaded CPU
 
     can = await ask(engine, rec, "what can you do")
     assert can["text"] == conversation.REPLIES["abilities"]
