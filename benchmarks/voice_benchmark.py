@@ -14,6 +14,9 @@ out-of-grammar and noise clips, latency from the end of speech to the final inte
 curve of the phone-loop threshold: accuracy against false accepts, with and without n-gram agreement, which
 is how ``DEFAULT_MAX_PHONE_GAP`` was chosen.
 
+``--enroll``: per voice, enroll a profile from the default prompts and compare pocketsphinx without it, with
+it, and Whisper tiny.en on the same clips (benchmarks/voice_enroll_benchmark.py).
+
 Latency here = (stream time when the result came out - true end of speech in the clip) + the compute time of
 the call that produced it: what a live microphone would see, without waiting in real time.
 """
@@ -24,6 +27,7 @@ import argparse
 import os
 import sys
 import time
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,36 +108,57 @@ def key_of(intent) -> tuple:
     return (intent.name, tuple(sorted((k, str(v)) for k, v in intent.slots.items())))
 
 
-def build_corpus(args, grammar) -> list[Clip]:
+def command_clips(maker: ClipMaker, voice: str, speed: float, commands, conditions) -> list[Clip]:
+    """Each command spoken by ``voice`` at ``speed``, once per condition ("clean", "20dB", ...)."""
+    clips = []
+    for text, intent in commands:
+        clean = maker.clean(text, voice, speed)
+        end = true_speech_end(read_clip(clean))
+        for condition in conditions:
+            snr = None if condition == "clean" else float(condition.rstrip("dB"))
+            # crc32, not hash(): str hashes differ per process, and so did the noise of every clip
+            path = maker.clip(text, voice, speed, snr, seed=zlib.crc32(f"{text}|{voice}".encode()) % 1000)
+            clips.append(Clip(str(path), "command", condition, voice, speed, text, key_of(intent), end))
+    return clips
+
+
+def stop_clips(maker: ClipMaker, voice: str, speeds) -> list[Clip]:
+    clips = []
+    for text in STOP_PHRASES:
+        for speed in speeds:
+            path = maker.clean(text, voice, speed)
+            clips.append(Clip(str(path), "stop", "clean", voice, speed, text, None, true_speech_end(read_clip(path))))
+    return clips
+
+
+def oog_clips(maker: ClipMaker, voice: str, count: int, grammar) -> list[Clip]:
     from console.voice import intents
 
+    clips = []
+    for text in OUT_OF_GRAMMAR[:count]:
+        if isinstance(intents.parse(text, grammar), intents.Intent):
+            continue  # a sentence the grammar does accept is not out of grammar
+        clips.append(Clip(str(maker.clean(text, voice, 1.0)), "oog", "clean", voice, 1.0, text))
+    return clips
+
+
+def noise_clips(maker: ClipMaker, seeds: int) -> list[Clip]:
+    clips = [Clip(str(maker.noise_only(2.5, level, seed)), "noise", f"{level}dBFS", "-", 1.0)
+             for level in NOISE_LEVELS_DBFS for seed in range(seeds)]
+    return clips + [Clip(str(maker.silence(2.0)), "noise", "silence", "-", 1.0)]
+
+
+def build_corpus(args, grammar) -> list[Clip]:
     maker = ClipMaker(cache_dir())
     commands = grammar.sentences_for_corpus(args.commands, seed=0)
     clips: list[Clip] = []
     t0 = time.monotonic()
     for voice in args.voices:
         for speed in args.speeds:
-            for text, intent in commands:
-                clean = maker.clean(text, voice, speed)
-                end = true_speech_end(read_clip(clean))
-                for condition in args.conditions:
-                    snr = None if condition == "clean" else float(condition.rstrip("dB"))
-                    path = maker.clip(text, voice, speed, snr, seed=hash((text, voice)) % 1000)
-                    clips.append(Clip(str(path), "command", condition, voice, speed, text, key_of(intent), end))
-        for text in STOP_PHRASES:
-            for speed in args.speeds:
-                path = maker.clean(text, voice, speed)
-                clips.append(Clip(str(path), "stop", "clean", voice, speed, text, None,
-                                  true_speech_end(read_clip(path))))
-        for text in OUT_OF_GRAMMAR[: args.oog]:
-            if isinstance(intents.parse(text, grammar), intents.Intent):
-                continue  # a sentence the grammar does accept is not out of grammar
-            path = maker.clean(text, voice, 1.0)
-            clips.append(Clip(str(path), "oog", "clean", voice, 1.0, text))
-    for level in NOISE_LEVELS_DBFS:
-        for seed in range(args.noise_seeds):
-            clips.append(Clip(str(maker.noise_only(2.5, level, seed)), "noise", f"{level}dBFS", "-", 1.0))
-    clips.append(Clip(str(maker.silence(2.0)), "noise", "silence", "-", 1.0))
+            clips += command_clips(maker, voice, speed, commands, args.conditions)
+        clips += stop_clips(maker, voice, args.speeds)
+        clips += oog_clips(maker, voice, args.oog, grammar)
+    clips += noise_clips(maker, args.noise_seeds)
     print(f"corpus: {len(clips)} clips in {cache_dir()} ({time.monotonic() - t0:.0f} s to prepare)", flush=True)
     return clips
 
@@ -172,21 +197,27 @@ def decode(clip: Clip) -> dict:
     recognizer.reset()
     interpreter = Interpreter(_STATE["grammar"])  # the console's stop-word rule, the grammar's stop words
     samples = read_wav(clip.path)
-    finals, stop_latency, compute = [], None, 0.0
+    finals, stop_latency, compute, stopped = [], None, 0.0, False
     for start in range(0, samples.size + 480, 480):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         results = recognizer.accept(samples[start:start + 480]) if start < samples.size else recognizer.flush()
-        dt = time.perf_counter() - t0
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
         compute += dt
         for result in results:
+            stop = interpreter.act_on_stop(result)  # the console acts on a stop word in any result, final too
+            stopped = stopped or stop is not None
             if result.kind == "partial":
-                if stop_latency is None and interpreter.act_on_stop(result) is not None:
+                if stop_latency is None and stop is not None:
                     stop_latency = result.audio_time - clip.speech_end + dt
             else:
+                interpreter.close_utterance()
+                # latency_cpu: with the call's CPU time instead of its wall time, what a machine whose other
+                # work does not queue ahead of the decoder would see (the benchmark runs nice'd on shared cores)
                 finals.append({"text": result.text, "rejected": result.rejected, "latency":
-                               result.audio_time - clip.speech_end + dt, "details": {
+                               result.audio_time - clip.speech_end + dt,
+                               "latency_cpu": result.audio_time - clip.speech_end + cpu, "details": {
                                    k: v for k, v in result.details.items() if k != "words"}})
-    return {"finals": finals, "stop_latency": stop_latency, "compute": compute,
+    return {"finals": finals, "stop_latency": stop_latency, "stopped": stopped, "compute": compute,
             "duration": samples.size / 16000, "rss_peak": rss_mb("VmHWM"), "rss_model": _STATE["rss_model"],
             "load_s": _STATE["load_s"]}
 
@@ -196,11 +227,13 @@ def decode(clip: Clip) -> dict:
 @dataclass
 class Policy:
     """How a pocketsphinx final is judged: n-gram disagreement (word error rate) and phone-loop gap limits
-    (None: that check is off), and whether amounts must agree too (``amount_disagreement``)."""
+    (None: that check is off), and whether amounts must agree too (``amount_disagreement``). ``verdict``: the
+    recognizer's own decision instead (decoded with its defaults: what the console does, whatever its rules)."""
 
     max_dis: float | None = None
     max_gap: float | None = None
     amounts: bool = False
+    verdict: bool = False
 
     def accepts(self, final: dict, parse_same) -> bool:
         from console.voice.recognizers.pocketsphinx_backend import amount_disagreement, word_error_rate
@@ -208,7 +241,7 @@ class Policy:
         d = final["details"]
         if not final["text"]:
             return False
-        if "ngram_text" not in d:  # vosk: its own decision
+        if self.verdict or "ngram_text" not in d:  # vosk, whisper: their own decision
             return final["rejected"] is None
         other = d.get("ngram_text") or ""
         if (self.max_dis is not None and word_error_rate(final["text"], other) > self.max_dis
@@ -220,6 +253,12 @@ class Policy:
         return not (self.max_gap is not None and gap is not None and gap > self.max_gap)
 
 
+MOTION_INTENTS = frozenset({"jog", "move", "move_to", "gripper", "goto_pose", "action", "play_sequence", "resume"})
+"""Intents the planner turns into arm movement: a wrong one of these is the dangerous error."""
+
+STOP_INTENTS = ("stop", "emergency_stop")
+
+
 @dataclass
 class Score:
     n: int = 0
@@ -227,9 +266,24 @@ class Score:
     wrong: int = 0
     rejected: int = 0
     latencies: list = field(default_factory=list)
+    latencies_cpu: list = field(default_factory=list)  # the same, with CPU time for compute (see decode)
+    wrong_motion: int = 0  # clips on which a motion intent other than the one said was accepted
+    quiet: int = 0  # clips that say no stop word ...
+    false_stops: int = 0  # ... on which the console stopped anyway (a stop word in any result, or a stop intent)
 
 
-def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar) -> dict[str, Score]:
+def default_group(clip: Clip) -> str:
+    return clip.kind + ":" + clip.condition if clip.kind == "command" else clip.kind
+
+
+def says_stop(clip: Clip, grammar) -> bool:
+    from console.voice import intents
+
+    return clip.kind == "stop" or bool(clip.text and intents.stop_word(clip.text, grammar))
+
+
+def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group=default_group) -> dict[str, Score]:
+    """Per ``group(clip)`` (default: kind and condition): right, wrong, rejected, wrong motions, false stops."""
     from console.voice import intents
     from console.voice.recognizers.pocketsphinx_backend import _same_command
 
@@ -243,21 +297,26 @@ def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar) -> di
     for clip, out in zip(clips, outputs):
         if clip.kind == "stop":
             continue
-        s = table.setdefault(clip.kind + ":" + clip.condition if clip.kind == "command" else clip.kind, Score())
+        s = table.setdefault(group(clip), Score())
         s.n += 1
         accepted = []
         for final in out["finals"]:
             if policy.accepts(final, same):
                 parsed = parse(final["text"])
                 if isinstance(parsed, intents.Intent):
-                    accepted.append((key_of(parsed), final["latency"]))
+                    accepted.append((key_of(parsed), final["latency"], final.get("latency_cpu")))
+        if not says_stop(clip, grammar):
+            s.quiet += 1
+            s.false_stops += bool(out.get("stopped") or any(a[0][0] in STOP_INTENTS for a in accepted))
         if not accepted:
             s.rejected += 1
-        elif clip.kind == "command" and all(k == clip.expected for k, _ in accepted):
+        elif clip.kind == "command" and all(a[0] == clip.expected for a in accepted):
             s.correct += 1
             s.latencies.append(accepted[-1][1])
+            s.latencies_cpu.append(accepted[-1][2])
         else:
             s.wrong += 1
+            s.wrong_motion += any(a[0][0] in MOTION_INTENTS and a[0] != clip.expected for a in accepted)
     return table
 
 
@@ -367,7 +426,12 @@ def vosk_korean_costs(args) -> None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    if "--enroll" in sys.argv[1:]:  # enrollment and Whisper figures: a mode with options of its own
+        from benchmarks import voice_enroll_benchmark
+
+        return voice_enroll_benchmark.main([a for a in sys.argv[1:] if a != "--enroll"])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     epilog="--enroll [--help]: the enrollment and Whisper figures (issue 12)")
     parser.add_argument("--backend", choices=("pocketsphinx", "vosk", "all"), default="all")
     parser.add_argument("--model", default=os.environ.get("VOSK_MODEL_PATH"), help="an ENGLISH vosk model")
     parser.add_argument("--voices", nargs="+", default=list(VOICES))
