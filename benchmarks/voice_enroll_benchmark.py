@@ -38,6 +38,7 @@ VOICES = vb.VOICES + NEW_VOICES
 CONDITIONS = ("clean", "20dB")
 BASE, PROFILE, WHISPER = "pocketsphinx", "pocketsphinx + profile", "whisper tiny.en"
 COLUMNS = (BASE, PROFILE, WHISPER)
+COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "whisper": WHISPER}
 
 GOALS = {
     "clean": "profile: >= 97 % right, <= 1 % wrong motions, <= 1 % false stops",
@@ -78,22 +79,24 @@ def enroll(voice: str) -> dict:
             "seconds": report.seconds, "adaptation_seconds": report.details["adaptation_seconds"]}
 
 
-def startup_seconds(voice: str, repeats: int = 1) -> tuple[float, float]:
-    """Recognizer start-up without and with ``voice``'s profile (the minimum of ``repeats``, alternating)."""
+def startup_seconds(voice: str, repeats: int = 1) -> dict[str, float]:
+    """Recognizer start-up without and with ``voice``'s profile, wall and CPU seconds (the minimum of
+    ``repeats``, alternating). CPU time is what a quiet machine would wait: the benchmark shares its cores."""
     from console.voice import grammar as grammar_module, recognizers
 
     g = grammar_module.load_grammar()
     recognizers.create("pocketsphinx", g)  # warm: imports and the model's files in the page cache
-    times: dict[bool, list[float]] = {False: [], True: []}
+    times: dict[str, list[float]] = {"base": [], "profile": [], "base_cpu": [], "profile_cpu": []}
     for _ in range(repeats):
-        for with_profile in (False, True):
-            t0 = time.perf_counter()
-            r = recognizers.create("pocketsphinx", g, profile=profile_name(voice) if with_profile else None,
+        for kind in ("base", "profile"):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = recognizers.create("pocketsphinx", g, profile=profile_name(voice) if kind == "profile" else None,
                                    profiles_root=str(profiles_root()))
-            times[with_profile].append(time.perf_counter() - t0)
-            if with_profile and r.profile is None:
+            times[kind].append(time.perf_counter() - t0)
+            times[kind + "_cpu"].append(time.process_time() - c0)
+            if kind == "profile" and r.profile is None:
                 raise RuntimeError(f"profile of {voice} not in use: {r.profile_problem}")
-    return min(times[False]), min(times[True])
+    return {kind: min(values) for kind, values in times.items()}
 
 
 # -- decoding: (column, clip) tasks, each worker keeps the last recognizer it built ------------------------
@@ -187,12 +190,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--oog", type=int, default=20, help="out-of-grammar sentences per voice")
     parser.add_argument("--noise-seeds", type=int, default=2)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--no-whisper", action="store_true", help="skip the Whisper column")
+    parser.add_argument("--columns", nargs="+", choices=list(COLUMN_NAMES), default=list(COLUMN_NAMES),
+                        help="recognizers to measure (a column measured in another run: --report FILE FILE ...)")
     parser.add_argument("--reuse-profiles", action="store_true",
                         help="keep the profiles (and their enrollment figures) an earlier run built")
     parser.add_argument("--dump", metavar="FILE", default=str(vb.cache_dir().parent / "enroll-benchmark.pickle"),
                         help="pickle everything measured (default: %(default)s)")
-    parser.add_argument("--report", metavar="FILE", help="print the tables of a --dump file again, decoding nothing")
+    parser.add_argument("--report", metavar="FILE", nargs="+",
+                        help="print the tables of --dump files again, decoding nothing (the columns of several "
+                             "runs on the same clips together; the first file's enrollment and start-up figures)")
     args = parser.parse_args(argv)
     if args.report:
         return report_dump(args.report)
@@ -211,16 +217,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"enrolled {e['voice']}: {e['used']}/{e['prompts']} takes used, adaptation {e['adaptation_seconds']:.1f} s,"
               f" whole build {e['seconds']:.1f} s" + "".join(f"\n  rejected {r['id']}: {r['reason']}" for r in e["rejected"]),
               flush=True)
-    startup = {voice: startup_seconds(voice) for voice in args.voices}
+    startup = {voice: startup_seconds(voice) for voice in args.voices} if "profile" in args.columns else {}
     loads.append(os.getloadavg()[0])
 
-    columns = [BASE, PROFILE]
-    if args.no_whisper:
-        print("whisper: skipped (--no-whisper)")
-    elif model_dir() is None:
+    columns = [COLUMN_NAMES[c] for c in args.columns]
+    if WHISPER in columns and model_dir() is None:
         print(f"whisper: not installed, column skipped; to measure it: {INSTALL}")
-    else:
-        columns.append(WHISPER)
+        columns.remove(WHISPER)
     results: dict[str, tuple[list, list]] = {}
     for column in columns:
         tasks = tasks_for(column, per_voice, noise)
@@ -244,16 +247,21 @@ def save(path: str, measured: dict) -> None:
     os.replace(path + ".tmp", path)
 
 
-def report_dump(path: str) -> int:
+def report_dump(paths: list[str]) -> int:
     import pickle
 
     from benchmarks.voice_enroll_report import print_report
     from console.voice import grammar as grammar_module
 
-    with open(path, "rb") as dump:
-        d = pickle.load(dump)
-    print_report(grammar_module.load_grammar(), d["args"], d["enrolled"], d["startup"], d["results"], d["loads"],
-                 d["elapsed"])
+    dumps = []
+    for path in paths:
+        with open(path, "rb") as dump:
+            dumps.append(pickle.load(dump))
+    first = dumps[0]
+    results = {column: r for d in dumps for column, r in d["results"].items()}
+    startup = next((d["startup"] for d in dumps if d["startup"]), {})
+    print_report(grammar_module.load_grammar(), first["args"], first["enrolled"], startup, results,
+                 [x for d in dumps for x in d["loads"]], max(d["elapsed"] for d in dumps))
     return 0
 
 

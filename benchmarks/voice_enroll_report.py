@@ -104,9 +104,18 @@ def print_timing(t: dict, results: dict, columns: list[str], enrolled: list[dict
           f"(median {statistics.median(adapt):.1f}); the whole build with the take checks "
           f"{min(build):.1f}-{max(build):.1f} s; takes used: "
           + ", ".join(f"{e['voice']} {e['used']}" for e in enrolled))
-    added = [with_ - without for without, with_ in startup.values()]
-    print(f"- start-up a profile adds: median {statistics.median(added):.2f} s, max {max(added):.2f} s "
-          f"(base {statistics.median(w for w, _ in startup.values()):.2f} s)")
+    if not startup:
+        return print_columns_timing(t, results, columns, loads, elapsed)
+    added = [s["profile_cpu"] - s["base_cpu"] for s in startup.values()]
+    wall = [s["profile"] - s["base"] for s in startup.values()]
+    print(f"- start-up a profile adds: CPU time median {statistics.median(added):.2f} s, max {max(added):.2f} s "
+          f"(base recognizer {statistics.median(s['base_cpu'] for s in startup.values()):.2f} s CPU); wall on the "
+          f"loaded machine median {statistics.median(wall):.2f} s, max {max(wall):.2f} s "
+          f"(base {statistics.median(s['base'] for s in startup.values()):.2f} s)")
+    print_columns_timing(t, results, columns, loads, elapsed)
+
+
+def print_columns_timing(t: dict, results: dict, columns: list[str], loads: list[float], elapsed: float) -> None:
     for column in columns:
         lat = t[column]["all|clean"].latencies + t[column]["all|20dB"].latencies
         cpu = t[column]["all|clean"].latencies_cpu + t[column]["all|20dB"].latencies_cpu
@@ -121,7 +130,7 @@ def print_timing(t: dict, results: dict, columns: list[str], enrolled: list[dict
               f"{compute / duration:.2f} wall")
     print(f"- machine load (1-min average) at start, after enrollment, after each column: "
           + ", ".join(f"{x:.1f}" for x in loads) + " (2 cores, shared)")
-    print(f"- whole run: {elapsed / 60:.1f} min")
+    print(f"- whole run: {elapsed / 60:.1f} min (of several runs merged by --report: the longest)")
 
 
 def verdict(ok: bool) -> str:
@@ -130,6 +139,8 @@ def verdict(ok: bool) -> str:
 
 def print_goals(t: dict, args: Any, enrolled: list[dict], startup: dict, columns: list[str]) -> None:
     print("\n## Goals (issue 12)\n")
+    if PROFILE not in t or BASE not in t or not startup:
+        return
     p, b = t[PROFILE], t[BASE]
     for voice in args.voices:
         c, n = p.get(f"{voice}|clean"), p.get(f"{voice}|20dB")
@@ -148,9 +159,9 @@ def print_goals(t: dict, args: Any, enrolled: list[dict], startup: dict, columns
         print(f"- out-of-grammar false accepts, {column}: {pct(s.wrong, s.n):.1f} % "
               f"{verdict(pct(s.wrong, s.n) <= 2)} ({GOALS['oog']})")
     adapt = max(e["adaptation_seconds"] for e in enrolled)
-    added = max(w - wo for wo, w in startup.values())
+    added = max(s["profile_cpu"] - s["base_cpu"] for s in startup.values())
     print(f"- adaptation max {adapt:.1f} s {verdict(adapt <= 60)} ({GOALS['adaptation']})")
-    print(f"- profile start-up max {added:.2f} s {verdict(added <= 0.3)} ({GOALS['startup']})")
+    print(f"- profile start-up max {added:.2f} s CPU time {verdict(added <= 0.3)} ({GOALS['startup']})")
     for column in columns:
         lat = t[column]["all|clean"].latencies_cpu + t[column]["all|20dB"].latencies_cpu
         p95 = 1000 * percentile(lat, .95)
