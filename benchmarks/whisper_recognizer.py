@@ -68,7 +68,10 @@ class WhisperRecognizer:
         return self._results(self._detector.flush())
 
     def reset(self) -> None:
-        self._detector.reset()
+        """A fresh stream: a new detector, so audio_time starts at 0 again (latency is measured against it)."""
+        from console.voice.recognizers.endpointing import UtteranceDetector
+
+        self._detector = UtteranceDetector()
         self._speech = []
 
     def _results(self, events) -> list:
