@@ -37,9 +37,14 @@ def examples(grammar: Grammar, n: int | None = None, seed: int = 0) -> list[tupl
                 sentence = " ".join(words)
                 found.setdefault(sentence, Intent(rule.intent, slots, 1.0, sentence))
         return list(found.items())
+    # One random stream per rule, seeded by the rule itself: adding or changing a command does not re-sample
+    # the sentences of the others (the recognizer's n-gram is trained on this sample; a grammar change once
+    # re-sampled the amounts it knew and "twenty degrees" was heard as "twenty three").
+    streams = [random.Random(f"{seed}:{rule.intent}:{rule.template}") for rule in grammar.rules]
     attempts = 0
     while len(found) < n and attempts < 50 * n:
-        rule = grammar.rules[attempts % len(grammar.rules)]
+        index = attempts % len(grammar.rules)
+        rule, rng = grammar.rules[index], streams[index]
         attempts += 1
         words, slots = random_sentence(grammar, rule.tree, rng)
         before, after = _random_fillers(grammar, rng)
