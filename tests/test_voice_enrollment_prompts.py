@@ -24,7 +24,7 @@ def default_prompts(grammar):
 
 
 def test_the_default_prompts_say_every_command_word_number_word_and_unit(grammar, default_prompts):
-    assert len(default_prompts) == DEFAULT_COUNT == 30
+    assert len(default_prompts) == DEFAULT_COUNT == 31  # 30 until the questions, undo and phrasings of issue 13
     assert missing(grammar, default_prompts) == {"command": set(), "number": set(), "unit": set()}
     wanted = targets(grammar)
     # the targets are the words the arm is told with, not an empty set that is trivially covered
@@ -36,8 +36,8 @@ def test_the_default_prompts_say_every_command_word_number_word_and_unit(grammar
 def test_prompts_are_grammar_sentences_short_first_with_sequential_ids(grammar, default_prompts):
     lengths = [len(p.text.split()) for p in default_prompts]
     assert lengths == sorted(lengths)
-    assert [p.id for p in default_prompts] == [f"p{i:02d}" for i in range(1, 31)]
-    assert len({p.text for p in default_prompts}) == 30
+    assert [p.id for p in default_prompts] == [f"p{i:02d}" for i in range(1, DEFAULT_COUNT + 1)]
+    assert len({p.text for p in default_prompts}) == DEFAULT_COUNT
     for prompt in default_prompts:
         assert isinstance(grammar.match(prompt.text), tuple), prompt.text
 

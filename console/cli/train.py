@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the recordings: DIR/<id>.wav for each prompt id")
     parser.add_argument("--add", action="store_true", help="extend the profile NAME with new recordings")
     parser.add_argument("--count", type=int, default=None, metavar="N",
-                        help="how many prompts (default 30: every command word, number word and unit once); "
+                        help="how many prompts (default 31: every command word, number word and unit once); "
                              "build with the count you recorded")
     parser.add_argument("--device", metavar="DEVICE", default=None,
                         help="microphone (index or part of its name) for `train NAME`; default: [voice] device")

@@ -22,7 +22,7 @@ from typing import Any
 from console.voice import numbers
 from console.voice.grammar.sentences import random_sentence
 
-DEFAULT_COUNT = 30
+DEFAULT_COUNT = 31  # the issue asks 30; this wave's new commands need one more to say every command word
 POOL_PER_RULE = 60
 """Random sentences drawn per template for the pool (with the covering examples): enough that numbers of all
 shapes and long coordinate sentences are in it, few enough that choosing takes a fraction of a second."""
