@@ -74,13 +74,19 @@ def channel_map(config: Config) -> list[str]:
     return []
 
 
-def joint_limits(config: Config) -> list[str]:
+def _ordered(config: Config, table: str, low: str, high: str) -> list[str]:
+    """Each joint's ``[table.joint] low`` must be below its ``high`` (limits in degrees, pulse windows in us)."""
     problems = []
     for name in JOINTS:
-        j = config.joints[name]
-        if j.min_deg >= j.max_deg:
-            problems.append(f"[joints.{name}] min_deg ({j.min_deg:g}) must be below max_deg ({j.max_deg:g})")
+        section = getattr(config, table)[name]
+        below, above = getattr(section, low), getattr(section, high)
+        if below >= above:
+            problems.append(f"[{table}.{name}] {low} ({below:g}) must be below {high} ({above:g})")
     return problems
+
+
+def joint_limits(config: Config) -> list[str]:
+    return _ordered(config, "joints", "min_deg", "max_deg")
 
 
 def rest_poses_in_limits(config: Config) -> list[str]:
@@ -98,12 +104,7 @@ def rest_poses_in_limits(config: Config) -> list[str]:
 
 
 def pulse_windows(config: Config) -> list[str]:
-    problems = []
-    for name in JOINTS:
-        s = config.servo[name]
-        if s.min_us >= s.max_us:
-            problems.append(f"[servo.{name}] min_us ({s.min_us}) must be below max_us ({s.max_us})")
-    return problems
+    return _ordered(config, "servo", "min_us", "max_us")
 
 
 def spots(config: Config) -> list[str]:

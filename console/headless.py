@@ -205,11 +205,12 @@ class _Run:
         while index < len(lines):
             line = lines[index]
             answer = self.engine.answer_in(lines[index + 1]) if index + 1 < len(lines) else None
-            answered = self._answering(answer)
+            answered = _Answerer(self.engine, answer)
+            unsubscribe = self.engine.subscribe(answered)  # while the line runs, its question is answered
             try:
                 ok = await self.engine.execute(line, "script")
             finally:
-                answered.unsubscribe()
+                unsubscribe()
             self._done(line, ok)
             if answered.used:
                 index += 1
@@ -219,12 +220,6 @@ class _Run:
             index += 1
             await asyncio.sleep(0)  # a refused line completes at once: let the loop breathe between lines
         return True
-
-    def _answering(self, answer: bool | None) -> _Answerer:
-        """While a line runs: answer its question with the next line's yes/cancel, if that is what it is."""
-        answerer = _Answerer(self.engine, answer)
-        answerer.unsubscribe = self.engine.subscribe(answerer)
-        return answerer
 
     async def _wav(self, wav: Path) -> bool:
         watcher = _Watcher()
@@ -250,7 +245,6 @@ class _Answerer:
         self.engine = engine
         self.answer = answer
         self.used = False
-        self.unsubscribe: Callable[[], None] = lambda: None
 
     def __call__(self, event: Event) -> None:
         if event.type != "confirm" or self.answer is None or self.used:

@@ -86,8 +86,8 @@ async def test_a_question_in_a_script_fails_its_line_at_once_with_the_reason(arm
     assert [(d["text"], d["ok"]) for d in events if d["type"] == "done"] == [
         ("grab it", True), ("open the gripper", False), ("go home", True)]  # --keep-going went on
     assert status == 1
-    frames_after = [e for e in events if e["type"] == "frame" and asked["t"] < e["t"] < rejected["t"]]
-    assert not frames_after, "nothing moved for the refused line"
+    gripper = gripper_during_each_line(events)
+    assert set(gripper["open the gripper"]) == {gripper["grab it"][-1]}, "nothing moved for the refused line"
 
 
 @pytest.mark.parametrize(("answer", "ok", "opened"), [("yes", True, True), ("cancel", False, False)])

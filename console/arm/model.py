@@ -186,6 +186,11 @@ class ArmModel:
         return tuple(j.max_deg for j in self.joints)
 
     @property
+    def gripper_opening(self) -> float:
+        """+1 when a larger gripper angle is more open, else -1 (the config may mount the servo either way)."""
+        return 1.0 if self.gripper_open_deg >= self.gripper_closed_deg else -1.0
+
+    @property
     def reach(self) -> float:
         """Longest distance from the shoulder axis to the wrist point (the arm stretched)."""
         return self.l1 + self.l2

@@ -126,9 +126,8 @@ def plan(intent: Intent, context: PlanContext) -> Plan | Rejection:
 
 def _jog_sign(model: ArmModel, joint: str, direction: str) -> float:
     if joint == "gripper":
-        opening = 1.0 if model.gripper_open_deg >= model.gripper_closed_deg else -1.0
         if direction in ("open", "close"):
-            return opening if direction == "open" else -opening
+            return model.gripper_opening if direction == "open" else -model.gripper_opening
     elif (joint, direction) in JOG_SIGNS:
         return JOG_SIGNS[(joint, direction)]
     raise _Refusal(f"I don't know how to move the {joint.replace('_', ' ')} {direction}")
@@ -376,8 +375,8 @@ def undo_plan(context: PlanContext, before: Before) -> Plan | Rejection:
     except UserError as err:
         return Rejection("undo", f"I can't go back: {err}")
     result.holding_after = before.holding
-    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
-    opens = (before.joints[GRIPPER] - context.current_joints[GRIPPER]) * opening > CONFIRM_RELEASE_DEG
+    opens = ((before.joints[GRIPPER] - context.current_joints[GRIPPER]) * context.model.gripper_opening
+             > CONFIRM_RELEASE_DEG)
     if context.holding and opens:
         result.needs_confirmation = "undo would open the gripper that holds something: say yes to let it go, or cancel"
     else:
@@ -413,10 +412,9 @@ def needs_confirmation(plan_: Plan, context: PlanContext) -> str | None:
 
 def _release_height(plan_: Plan, context: PlanContext) -> float | None:
     """The fingertip's height where the gripper first opens past CONFIRM_RELEASE_DEG, or None if it never does."""
-    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
     for step in plan_.all_steps():
         joints = step.trajectory.joints
-        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * opening
+        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * context.model.gripper_opening
         opened = np.flatnonzero(travel > CONFIRM_RELEASE_DEG)
         if opened.size:
             return kinematics.forward(context.model, joints[opened[0]]).z

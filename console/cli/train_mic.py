@@ -20,15 +20,14 @@ from typing import Any
 from console.errors import UserError
 
 METER_WIDTH = 30
-METER_FLOOR_DB = -60.0
 
 
 def meter_text(dbfs: float, speaking: bool, width: int = METER_WIDTH) -> str:
-    """The level meter as rich markup: -60 dBFS empty, 0 dBFS full, red near clipping."""
-    filled = round(min(1.0, max(0.0, (dbfs - METER_FLOOR_DB) / -METER_FLOOR_DB)) * width)
-    colour = "red" if dbfs > -6.0 else "green"
+    """The TUI's level meter in rich's colours: -60 dBFS empty, 0 dBFS full, red near clipping."""
+    from console.tui.widgets.render import level_meter
+
     state = "speech" if speaking else "listening"
-    return f"  [{colour}]{'█' * filled}[/][dim]{'░' * (width - filled)}[/] {dbfs:4.0f} dB  {state}"
+    return f"  {level_meter(dbfs, width, colours=('green', 'red', 'dim'))} {dbfs:4.0f} dB  {state}"
 
 
 def record(args: argparse.Namespace, grammar: Any) -> int:

@@ -27,6 +27,7 @@ REPLIES: dict[str, str] = {
     "heard_none": "I have not heard anything yet.",
     "heard": "I heard \u201c{text}\u201d and {outcome}.",
     "link_up": "The link is up on {port}, {board}.",
+    "link_degraded": "The link is up but degraded on {port}, {board}.",
     "link_other": "The link is {state}{where}.",
 }
 
@@ -49,7 +50,7 @@ def answer(topic: str, engine: Any, source: str) -> Reply:
     """The reply to a question about ``topic``, from what the engine knows now."""
     state = engine.state
     if topic == "abilities":
-        return Reply(REPLIES["abilities"], topic, phrasebook(engine.grammar))
+        return Reply(REPLIES["abilities"], topic, engine.phrasebook())
     if topic == "position":
         return Reply(position_text(state.tip), topic)
     if topic == "holding":
@@ -95,23 +96,20 @@ def _heard_text(state: Any, source: str) -> str:
 def _link_text(link: Any) -> str:
     if link.state in ("up", "degraded") and link.port:
         board = "the simulated arm" if link.simulated else f"a {link.board or 'board'} board"
-        text = REPLIES["link_up"].format(port=link.port, board=board)
-        return text if link.state == "up" else text.replace("is up", "is up but degraded")
+        return REPLIES["link_up" if link.state == "up" else "link_degraded"].format(port=link.port, board=board)
     where = f" ({link.port})" if link.port else ""
     return REPLIES["link_other"].format(state=link.state, where=where)
 
 
-_PHRASEBOOK: list[Any] = [None, {}]  # the grammar it was made from, and the book: grammars do not change
-
-
 def phrasebook(grammar: Any) -> dict[str, list[str]]:
-    """Example sentences grouped by intent, shortest first: the help screen's list and "what can you do"."""
+    """Example sentences grouped by intent, shortest first: the help screen's list and "what can you do".
+
+    It walks the grammar's covering examples (a fifth of a second): ``Engine.phrasebook`` keeps the result.
+    """
     if grammar is None:
         return {}
-    if _PHRASEBOOK[0] is not grammar:
-        grouped: dict[str, list[str]] = defaultdict(list)
-        for sentence, intent in grammar.examples():
-            grouped[intent.name].append(sentence)
-        _PHRASEBOOK[:] = [grammar, {name: sorted(set(s), key=lambda t: (len(t), t))[:EXAMPLES_PER_INTENT]
-                                    for name, s in grouped.items()}]
-    return _PHRASEBOOK[1]
+    grouped: dict[str, list[str]] = defaultdict(list)
+    for sentence, intent in grammar.examples():
+        grouped[intent.name].append(sentence)
+    return {name: sorted(set(sentences), key=lambda t: (len(t), t))[:EXAMPLES_PER_INTENT]
+            for name, sentences in grouped.items()}

@@ -106,6 +106,7 @@ class Engine:
         self.model: ArmModel | None = None
         self.limits: motion.MotionLimits | None = None
         self.grammar: Any = None
+        self._phrasebook: dict[str, list[str]] | None = None
         self.interpreter = Interpreter(None)  # until prepare(): no grammar, only the built-in stop words act
         self.poses: PoseStore | None = None
         self.publisher = StatePublisher(self._state, EventBus())
@@ -163,7 +164,9 @@ class Engine:
 
     def phrasebook(self) -> dict[str, list[str]]:
         """Example sentences by intent, shortest first: what "what can you do" and the help screen list."""
-        return conversation.phrasebook(self.grammar)
+        if self._phrasebook is None and self.grammar is not None:
+            self._phrasebook = conversation.phrasebook(self.grammar)  # the grammar is fixed once prepared
+        return self._phrasebook or {}
 
     def reply(self, text: str, topic: str, **details: Any) -> None:
         """Answer a question in words: on screen, in the log (a ``reply`` event) and spoken."""

@@ -104,8 +104,7 @@ class TrainingSession:
         count = DEFAULT_COUNT if count is None else count
         if count < 1:
             raise UserError(f"--count must be at least 1 (got {count})")
-        session = cls(name, choose_prompts(grammar, count), grammar, root)
-        return session
+        return cls(name, choose_prompts(grammar, count), grammar, root)
 
     # ----------------------------------------------------------------- where the session is
 
@@ -135,14 +134,13 @@ class TrainingSession:
 
     def check(self, prompt: Prompt, samples: np.ndarray) -> enrollment.Take:
         """enrollment.py's checks: no speech, too quiet, clipped, not the prompted sentence."""
-        if self._checker is None:
-            self._checker = enrollment.PromptChecker(self.grammar, self.prompts)
-        return enrollment.check_take(prompt, samples, self._checker)
+        return enrollment.check_take(prompt, samples, self.prepare())
 
-    def prepare(self) -> None:
+    def prepare(self) -> enrollment.PromptChecker:
         """Load the checker's decoder now (about a second), not after the first take."""
         if self._checker is None:
             self._checker = enrollment.PromptChecker(self.grammar, self.prompts)
+        return self._checker
 
     def keep(self, prompt: Prompt, samples: np.ndarray) -> Path:
         """Store an accepted take (written beside, then renamed: an interrupted write leaves no half take)."""

@@ -37,12 +37,19 @@ def limit_bar(value: float, target: float, low: float, high: float, width: int) 
     return f"[{colour}]{''.join(cells)}[/]"
 
 
-def level_meter(dbfs: float, width: int, floor_db: float = -60.0) -> str:
+#: The meter's colours: (level, loud, empty). Theme variables here; the terminal's ``train`` flow passes rich's.
+METER_COLOURS = ("$arm-ok", "$arm-limit", "$arm-muted")
+#: Louder than this is drawn in the loud colour: close to clipping.
+METER_LOUD_DBFS = -6.0
+
+
+def level_meter(dbfs: float, width: int, floor_db: float = -60.0,
+                colours: tuple[str, str, str] = METER_COLOURS) -> str:
     """A microphone level meter from floor_db (empty) to 0 dBFS (full); loud input turns limit-coloured."""
     width = max(1, width)
     filled = round(fraction(dbfs, floor_db, 0.0) * width)
-    colour = "$arm-limit" if dbfs > -6.0 else "$arm-ok"
-    return f"[{colour}]{'█' * filled}[/][$arm-muted]{'░' * (width - filled)}[/]"
+    level, loud, empty = colours
+    return f"[{loud if dbfs > METER_LOUD_DBFS else level}]{'█' * filled}[/][{empty}]{'░' * (width - filled)}[/]"
 
 
 def progress_bar(done: float, width: int) -> str:
