@@ -159,6 +159,26 @@ async def test_a_missing_device_is_audio_unavailable_with_advice():
             pass
 
 
+async def test_a_microphone_that_appears_after_portaudio_started_is_found(pulse_microphone, monkeypatch):
+    """PortAudio lists devices once, at initialisation: a microphone (or sound server) that comes up later
+    must still be found when the console opens it, not reported missing until a restart."""
+    import sounddevice as sd
+
+    # Bring PortAudio up while no microphone exists: the sound server is out of reach (private API, only to
+    # set the scene; MicrophoneSource must cope without it).
+    server = pulse_microphone.env["PULSE_SERVER"]
+    monkeypatch.setenv("PULSE_SERVER", "unix:/nonexistent/armtest")
+    sd._terminate()
+    sd._initialize()
+    with pytest.raises((ValueError, sd.PortAudioError)):
+        sd.query_devices(None, kind="input")
+
+    monkeypatch.setenv("PULSE_SERVER", server)  # the microphone is plugged in
+    async for block in audio.MicrophoneSource():
+        assert block.samples.size > 0
+        break
+
+
 # ------------------------------------------------------------------------------------ every WAV a user has
 
 GUID_TAIL = b"\x00\x00\x00\x00\x10\x00\x80\x00\x00\xaa\x00\x38\x9b\x71"

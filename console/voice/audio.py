@@ -19,10 +19,11 @@ import math
 import sys
 import threading
 import wave
+import weakref
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -293,7 +294,7 @@ class MicrophoneSource(AudioSource):
     def _open(self, loop: asyncio.AbstractEventLoop) -> None:
         sd = self._sounddevice()
         try:
-            info = sd.query_devices(self.device, kind="input")
+            info = _query_input(sd, self.device)
         except (ValueError, sd.PortAudioError) as err:
             raise AudioUnavailable(
                 f"no input device {self.device!r} ({err}); list them with "
@@ -335,6 +336,7 @@ class MicrophoneSource(AudioSource):
             self._stream = sd.InputStream(
                 device=device, channels=1, dtype="int16", samplerate=rate,
                 blocksize=rate * self.block_ms // 1000, callback=callback, finished_callback=finished)
+            _LIVE_SOURCES.add(self)
             self._stream.start()
         except sd.PortAudioError as err:
             raise AudioUnavailable(f"cannot open input device {info.get('name', device)!r}: {err}; "
@@ -409,7 +411,38 @@ class MicrophoneSource(AudioSource):
         closer.join(self.CLOSE_WAIT_S)
         if closer.is_alive():
             log.warning("the input device did not close within %.1f s (it vanished?); left behind", self.CLOSE_WAIT_S)
+            global _STUCK_STREAMS
+            _STUCK_STREAMS += 1
             _skip_portaudio_terminate()
+
+
+def _query_input(sd: Any, device: int | str | None) -> Any:
+    """The input device's info, rescanning once if it is not there.
+
+    PortAudio lists the devices once, when it is initialised: a microphone plugged in (or a sound server
+    started) after that stays invisible to this process for good. Before saying "no input device", list them
+    afresh. Re-initialising closes every open PortAudio stream, so it is done only when this process has none
+    (sounddevice's init/terminate pair is private API, hence the guard)."""
+    try:
+        return sd.query_devices(device, kind="input")
+    except (ValueError, sd.PortAudioError):
+        terminate, initialize = getattr(sd, "_terminate", None), getattr(sd, "_initialize", None)
+        if terminate is None or initialize is None or _streams_open():
+            raise
+        terminate()
+        initialize()
+        return sd.query_devices(device, kind="input")
+
+
+def _streams_open() -> bool:
+    """Whether this process holds a PortAudio stream: a microphone in use, or one left stuck in PortAudio
+    (re-initialising would hang on that one as the exit handler would)."""
+    return _STUCK_STREAMS > 0 or any(source._stream is not None for source in _LIVE_SOURCES)
+
+
+#: Every MicrophoneSource whose stream is open (only this module opens PortAudio streams).
+_LIVE_SOURCES: weakref.WeakSet[MicrophoneSource] = weakref.WeakSet()
+_STUCK_STREAMS = 0
 
 
 def _skip_portaudio_terminate() -> None:
