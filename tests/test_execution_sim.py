@@ -18,6 +18,7 @@ from console.arm.model import ArmModel
 from console.arm.plan import Plan, PlanStep
 from console.execution import LEAD_FRAMES, Executor, UnsafePlan
 from console.intent import Intent, Rejection
+from console.link import protocol
 from console.link.serial_link import ArmLink
 from tests.helpers import wait_until_async
 from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
@@ -30,10 +31,19 @@ US_PER_DEG = np.array([j.servo.us_per_deg for j in MODEL.joints])
 #: A channel's pulse change in one servo frame at the speed limit, plus 1 us of rounding on our side and 1 us
 #: in the firmware's interpolation. The setpoints handed to the link obey it exactly.
 MAX_STEP_US = LIMITS.speed * US_PER_DEG * 0.02 + 2.0
-#: On the servo output, a frame that received two setpoints (timing jitter between two unsynchronised
-#: clocks) moves up to 1 + 1/LEAD_FRAMES times that (console/execution.py); over WINDOW frames the speed
-#: limit holds to within the lag's swing of LEAD_FRAMES samples.
-BUNCH_FACTOR = 1.0 + 1.0 / LEAD_FRAMES
+#: The firmware's own ceiling per channel and servo frame, sent at connect as the engine sends it (SLEW_CFG
+#: from the configured top speeds). Two setpoints can land in one servo frame (two unsynchronised clocks, and
+#: armsim descheduled on a loaded machine receives a burst): the firmware spreads such a burst over the next
+#: frames, so no frame on the servo output ever moves a channel more than this, whatever the host's timing.
+def _channel_slew_limits() -> tuple[int, ...]:
+    us_per_deg, deg_s = [1.0] * 6, [1.0] * 6
+    for spec, speed in zip(MODEL.joints, LIMITS.max_speed_deg_s):
+        us_per_deg[spec.channel], deg_s[spec.channel] = spec.servo.us_per_deg, float(speed)
+    return protocol.slew_us_per_frame(us_per_deg, deg_s)
+
+
+SLEW_US = _channel_slew_limits()
+#: Over WINDOW frames the speed limit holds to within the lag's swing of LEAD_FRAMES samples.
 WINDOW = 10
 WINDOW_FACTOR = 1.0 + LEAD_FRAMES / WINDOW
 
@@ -99,8 +109,9 @@ def assert_trace_within_limits(frames: np.ndarray, pulses: np.ndarray) -> None:
         # The trace lists only frames where a pulse changed: fill in the frames between (nothing moved).
         every = np.arange(frames[0], frames[-1] + 1)
         held = joints[np.searchsorted(frames, every, side="right") - 1]
-        per_frame = np.max(np.abs(np.diff(held, axis=0)) / MAX_STEP_US, axis=0)
-        assert np.all(per_frame <= BUNCH_FACTOR), f"a servo jumped in one frame: {per_frame}"
+        per_frame = np.max(np.abs(np.diff(held, axis=0)), axis=0)
+        ceiling = by_joint(np.array(SLEW_US, dtype=float))
+        assert np.all(per_frame <= ceiling), f"a servo jumped in one frame: {per_frame} us > {ceiling}"
         if len(held) > WINDOW:
             windowed = np.max(np.abs(held[WINDOW:] - held[:-WINDOW]) / (WINDOW * MAX_STEP_US), axis=0)
             assert np.all(windowed <= WINDOW_FACTOR), f"a servo moved faster than its limit: {windowed}"
@@ -113,7 +124,7 @@ def assert_setpoints_within_limits(sent: list[list[int]]) -> None:
 
 async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running_link(arm.path) as link:
+    async with running_link(arm.path, slew_us_per_frame=SLEW_US) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         skip = await power_up_at_home(link, arm)
@@ -151,7 +162,7 @@ async def test_every_action_reaches_the_wire_within_limits(sim_arm_factory):
 
 async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running_link(arm.path) as link:
+    async with running_link(arm.path, slew_us_per_frame=SLEW_US) as link:
         ex = Executor(Tap(link), MODEL)
         skip = await power_up_at_home(link, arm)
         plan = actions.turn(MODEL, LIMITS, np.array(MODEL.home), "right", 60)
@@ -170,7 +181,7 @@ async def test_a_turn_progresses_monotonically_on_the_wire(sim_arm_factory):
 
 async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running_link(arm.path) as link:
+    async with running_link(arm.path, slew_us_per_frame=SLEW_US) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         await power_up_at_home(link, arm)
@@ -201,7 +212,7 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
 
 async def test_a_plan_leaving_the_workspace_is_rejected_before_the_first_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running_link(arm.path) as link:
+    async with running_link(arm.path, slew_us_per_frame=SLEW_US) as link:
         tap = Tap(link)
         ex = Executor(tap, MODEL)
         skip = await power_up_at_home(link, arm)
