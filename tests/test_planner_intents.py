@@ -126,6 +126,33 @@ def test_gripper_and_holding(ctx):
     assert say("go to pose two", ctx).goal[5] == MODEL.gripper_closed_deg
 
 
+def test_releasing_on_the_table_does_not_ask_and_dropping_from_high_up_does(ctx):
+    grab = say("pick", ctx)
+    assert isinstance(grab, Plan) and grab.holding_after is True and grab.needs_confirmation is None
+    ctx.holding = True
+    ctx.current_joints = grab.goal  # holding it, 50 mm above where it was picked
+    place = assert_plan(say("place", ctx), ctx)
+    assert place.needs_confirmation is None, "putting it down is what place is for"
+    assert place.holding_after is False
+    # The same opening asks, or not, by the fingertip's height when the gripper opens.
+    high = kinematics.forward(MODEL, ctx.current_joints).z
+    assert high > MODEL.z_min + planner.CONFIRM_RELEASE_ABOVE_MM
+    drop = say("open the gripper", ctx)
+    assert f"drop from {high - MODEL.z_min:.0f} mm above the table" in drop.needs_confirmation
+    low = kinematics.inverse(MODEL, 180.0, 0.0, MODEL.z_min + planner.CONFIRM_RELEASE_ABOVE_MM - 5.0, -80.0)
+    ctx.current_joints = np.array([*low[:5], ctx.current_joints[5]])
+    assert say("open the gripper", ctx).needs_confirmation is None, "set down on the table by hand"
+
+
+def test_a_sequence_that_plays_until_stopped_asks_first(ctx):
+    from console.arm.poses import SequenceStep
+    ctx.poses.save_sequence("5", [SequenceStep(pose="2"), SequenceStep(joints=tuple(HOME))])
+    forever = say("loop sequence five forever", ctx)
+    assert isinstance(forever, Plan) and forever.loop_steps
+    assert "plays until you say stop" in forever.needs_confirmation
+    assert say("play sequence five once", ctx).needs_confirmation is None
+
+
 def test_large_fast_moves_ask_first_and_small_or_slow_ones_do_not(ctx):
     ctx.limits = ctx.limits.with_scale(1.0)
     big = say("go to pose two", ctx)  # shoulder turns 30, fine
@@ -252,3 +279,35 @@ def test_a_move_to_an_unsafe_goal_names_the_goal_not_a_sample_on_the_way():
     with pytest.raises(kinematics.Rejected) as err:
         motion.ensure_safe(MODEL, traj)
     assert err.value.message == "base 120.0 deg exceeds its limit 85.0 deg by 35.0 deg at the goal"
+
+
+def test_everyday_phrasings_mean_what_people_mean(ctx):
+    small = say("turn a little to the left", ctx)
+    big = say("turn a lot to the right", ctx)
+    assert small.goal[0] == pytest.approx(ctx.current_joints[0] + 5)
+    assert big.goal[0] == pytest.approx(ctx.current_joints[0] - 30)
+    assert say("close it", ctx).goal[5] == MODEL.gripper_closed_deg
+    assert say("raise the wrist a bit", ctx).goal[3] == pytest.approx(ctx.current_joints[3] + 5)
+    around = say("turn around", ctx)
+    assert isinstance(around, Rejection) and "the base can only go" in around.reason
+    np.testing.assert_allclose(say("come back", ctx).goal, say("go home", ctx).goal)
+
+
+def test_a_bit_and_much_faster_walk_one_and_two_rungs_of_the_speed_ladder(ctx):
+    def speed(text: str) -> float:
+        limits, _ = planner.apply_speed(ctx.limits, intents.parse(text))
+        return limits.speed_scale
+
+    assert ctx.limits.speed_scale == 0.5
+    assert speed("a bit faster") == speed("faster") == 0.75
+    assert speed("much faster") == 1.0
+    assert speed("a little slower") == 0.25 and speed("much slower") == 0.1
+
+
+def test_put_it_down_here_places_under_the_fingertip(ctx):
+    tip = kinematics.forward(MODEL, ctx.current_joints)
+    plan = assert_plan(say("put it down here", ctx), ctx)
+    opened = next(step for step in plan.steps if step.label == "open gripper")
+    at = kinematics.forward(MODEL, opened.trajectory.joints[0])
+    assert (at.x, at.y) == pytest.approx((tip.x, tip.y), abs=1.0)
+    assert at.z == pytest.approx(planner.actions.DEFAULT_PLACE_XYZ[2], abs=1.0)

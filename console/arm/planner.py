@@ -31,10 +31,11 @@ from console.arm.model import JOINTS, ArmModel
 from console.arm.motion import MotionLimits
 from console.arm.plan import Plan, PlanBuilder, PlanStep
 from console.arm.poses import PoseError, PoseStore, normalise_name
+from console.arm.undo import Before
 from console.errors import UserError
 from console.intent import Intent, Rejection
 
-__all__ = ["Plan", "PlanStep", "PlanContext", "plan", "needs_confirmation", "apply_speed", "save_current_pose",
+__all__ = ["Plan", "PlanStep", "PlanContext", "plan", "undo_plan", "needs_confirmation", "apply_speed", "save_current_pose",
            "JOG_SIGNS", "MOVE_DIRECTIONS", "SPEED_STEPS"]
 
 GRIPPER = JOINTS.index("gripper")
@@ -72,8 +73,11 @@ MIN_SPEED_PERCENT = 5
 CONFIRM_LARGE_MOVE_DEG = 75.0
 #: ... at a speed scale of at least this asks first.
 CONFIRM_FAST_SCALE = 0.75
-#: Opening the gripper by more than this while holding something asks first.
+#: Opening the gripper by more than this while holding something ...
 CONFIRM_RELEASE_DEG = 2.0
+#: ... with the fingertip more than this above the lowest point it may reach (z_min, the table plus its
+#: margin) asks first: the object would drop. Placing it on the table (pick/place spots are low) does not.
+CONFIRM_RELEASE_ABOVE_MM = 30.0
 
 #: Pitches tried for move_to when the current one cannot reach the target: closest first, within +-90.
 _PITCH_SEARCH_STEP = 15.0
@@ -122,9 +126,8 @@ def plan(intent: Intent, context: PlanContext) -> Plan | Rejection:
 
 def _jog_sign(model: ArmModel, joint: str, direction: str) -> float:
     if joint == "gripper":
-        opening = 1.0 if model.gripper_open_deg >= model.gripper_closed_deg else -1.0
         if direction in ("open", "close"):
-            return opening if direction == "open" else -opening
+            return model.gripper_opening if direction == "open" else -model.gripper_opening
     elif (joint, direction) in JOG_SIGNS:
         return JOG_SIGNS[(joint, direction)]
     raise _Refusal(f"I don't know how to move the {joint.replace('_', ' ')} {direction}")
@@ -281,6 +284,13 @@ def _spot(slots: dict[str, Any], ctx: PlanContext, role: str, prefix: str = "") 
     return Spot(tuple(configured or default), None, f"the {role} spot")  # type: ignore[arg-type]
 
 
+def _spot_below(ctx: PlanContext) -> Spot:
+    """ "Put it down here": on the table under the fingertip, at the place spot's height."""
+    tip = kinematics.forward(ctx.model, ctx.current_joints)
+    height = (ctx.place_spot or actions.DEFAULT_PLACE_XYZ)[2]
+    return Spot((tip.x, tip.y, height), None, "the spot below")
+
+
 def _plan_action(slots: dict[str, Any], ctx: PlanContext) -> Plan:
     name = str(slots["name"])
     m, lim, q, holding = ctx.model, ctx.limits, ctx.current_joints, ctx.holding
@@ -307,6 +317,8 @@ def _plan_action(slots: dict[str, Any], ctx: PlanContext) -> Plan:
         return _refuse_unreachable(lambda: actions.pick_plan(m, lim, q, _spot(slots, ctx, "pick")))
     if name == "place":
         return _refuse_unreachable(lambda: actions.place_plan(m, lim, q, _spot(slots, ctx, "place")))
+    if name == "place_here":
+        return _refuse_unreachable(lambda: actions.place_plan(m, lim, q, _spot_below(ctx)))
     if name in ("pick_place", "pick_and_place"):
         source = _spot(slots, ctx, "pick", "from_")
         target = _spot(slots, ctx, "place", "to_")
@@ -350,26 +362,62 @@ _HANDLERS: dict[str, Callable[[dict[str, Any], PlanContext], Plan]] = {
 }
 
 
+def undo_plan(context: PlanContext, before: Before) -> Plan | Rejection:
+    """Back to the pose before the last motion, gripper included, by a checked joint move.
+
+    Undo never opens a gripper that holds something without asking, wherever the arm is.
+    """
+    try:
+        result = actions.go_to(context.model, context.limits, context.current_joints, before.joints,
+                               f"undoing {before.label}", holding=False)
+    except Rejected as err:
+        return Rejection("undo", f"I can't go back: {err.message}")
+    except UserError as err:
+        return Rejection("undo", f"I can't go back: {err}")
+    result.holding_after = before.holding
+    opens = ((before.joints[GRIPPER] - context.current_joints[GRIPPER]) * context.model.gripper_opening
+             > CONFIRM_RELEASE_DEG)
+    if context.holding and opens:
+        result.needs_confirmation = "undo would open the gripper that holds something: say yes to let it go, or cancel"
+    else:
+        result.needs_confirmation = needs_confirmation(result, context)
+    return result
+
+
 # ------------------------------------------------------------------------------------------ confirmation
 
 
 def needs_confirmation(plan_: Plan, context: PlanContext) -> str | None:
     """The question to ask before running the plan, or None. Thresholds: the CONFIRM_* constants above.
 
-    Asks when (1) the gripper would open while it holds something (the object would drop), or (2) some arm
-    joint would turn CONFIRM_LARGE_MOVE_DEG or more in one step at CONFIRM_FAST_SCALE or more of full speed.
+    Asks where a person would want to be asked: (1) the gripper would open while it holds something, in mid
+    air (the object would drop; putting it down on the table is what "place" is for); (2) some arm joint
+    would turn CONFIRM_LARGE_MOVE_DEG or more in one step at CONFIRM_FAST_SCALE or more of full speed;
+    (3) a sequence would play until stopped.
     """
-    opening = 1.0 if context.model.gripper_open_deg >= context.model.gripper_closed_deg else -1.0
-    largest = 0.0
-    for step in plan_.all_steps():
-        joints = step.trajectory.joints
-        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * opening
-        if context.holding and float(np.max(travel)) > CONFIRM_RELEASE_DEG:
-            return "you are holding something: say yes to let it go, or cancel"
-        largest = max(largest, float(np.max(np.abs(joints[-1, :GRIPPER] - joints[0, :GRIPPER]))))
+    if context.holding:
+        height = _release_height(plan_, context)
+        if height is not None and height > context.model.z_min + CONFIRM_RELEASE_ABOVE_MM:
+            return (f"you are holding something and it would drop from {height - context.model.z_min:.0f} mm "
+                    "above the table: say yes to let it go, or cancel")
+    largest = max((float(np.max(np.abs(step.trajectory.joints[-1, :GRIPPER] - step.trajectory.joints[0, :GRIPPER])))
+                   for step in plan_.all_steps()), default=0.0)
     if largest >= CONFIRM_LARGE_MOVE_DEG and context.limits.speed_scale >= CONFIRM_FAST_SCALE:
         return (f"that is a large move ({largest:.0f} degrees) at {context.limits.speed_scale * 100:.0f} % "
                 f"speed: say yes to go ahead, or cancel")
+    if plan_.loop_steps:
+        return "that plays until you say stop: say yes to start it, or cancel"
+    return None
+
+
+def _release_height(plan_: Plan, context: PlanContext) -> float | None:
+    """The fingertip's height where the gripper first opens past CONFIRM_RELEASE_DEG, or None if it never does."""
+    for step in plan_.all_steps():
+        joints = step.trajectory.joints
+        travel = (joints[:, GRIPPER] - joints[0, GRIPPER]) * context.model.gripper_opening
+        opened = np.flatnonzero(travel > CONFIRM_RELEASE_DEG)
+        if opened.size:
+            return kinematics.forward(context.model, joints[opened[0]]).z
     return None
 
 
@@ -384,18 +432,19 @@ def apply_speed(limits: MotionLimits, intent: Intent) -> tuple[MotionLimits, str
             return Rejection(intent.text, f"speed must be between {MIN_SPEED_PERCENT} and 100 percent")
         scale = percent / 100.0
     else:
-        change = intent.slots.get("change")
+        change = str(intent.slots.get("change"))
+        steps = 2 if change.startswith("much_") else 1  # "much faster": two rungs of the ladder
         now = limits.speed_scale
-        if change == "faster":
+        if change.endswith("faster"):
             higher = [s for s in SPEED_STEPS if s > now + 1e-9]
             if not higher:
                 return Rejection(intent.text, "already at full speed")
-            scale = higher[0]
-        elif change == "slower":
+            scale = higher[min(steps, len(higher)) - 1]
+        elif change.endswith("slower"):
             lower = [s for s in SPEED_STEPS if s < now - 1e-9]
             if not lower:
                 return Rejection(intent.text, f"already at the slowest speed ({now * 100:.0f} percent)")
-            scale = lower[-1]
+            scale = lower[-min(steps, len(lower))]
         else:
             return Rejection(intent.text, "say a speed in percent, faster or slower")
     return limits.with_scale(scale), f"speed {scale * 100:.0f} percent"

@@ -42,7 +42,9 @@ from console.arm import motion, safety
 from console.arm.model import FRAME_US, ArmModel
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
-from console.engine.dispatch import Dispatcher, Refused
+from console.engine import conversation
+from console.engine.commands import CANCEL_WORDS, CONFIRM_WORDS
+from console.engine.dispatch import ConfirmPolicy, Dispatcher, Refused
 from console.engine.link_supervisor import LinkSupervisor
 from console.engine.motion_control import MotionControl
 from console.engine.recording import SequenceRecording
@@ -104,6 +106,7 @@ class Engine:
         self.model: ArmModel | None = None
         self.limits: motion.MotionLimits | None = None
         self.grammar: Any = None
+        self._phrasebook: dict[str, list[str]] | None = None
         self.interpreter = Interpreter(None)  # until prepare(): no grammar, only the built-in stop words act
         self.poses: PoseStore | None = None
         self.publisher = StatePublisher(self._state, EventBus())
@@ -158,6 +161,16 @@ class Engine:
     def say(self, text: str) -> None:
         """Speak a reply, where spoken replies are on."""
         self.publisher.say(text)
+
+    def phrasebook(self) -> dict[str, list[str]]:
+        """Example sentences by intent, shortest first: what "what can you do" and the help screen list."""
+        if self._phrasebook is None and self.grammar is not None:
+            self._phrasebook = conversation.phrasebook(self.grammar)  # the grammar is fixed once prepared
+        return self._phrasebook or {}
+
+    def reply(self, text: str, topic: str, **details: Any) -> None:
+        """Answer a question in words: on screen, in the log (a ``reply`` event) and spoken."""
+        self.publisher.reply(text, topic, **details)
 
     def motion_refusal(self) -> str | None:
         """Why motion is refused right now (e-stopped, no link, ...), or None when the arm may move."""
@@ -404,13 +417,31 @@ class Engine:
         """A plan is waiting for the operator's yes or cancel."""
         return self.dispatcher.pending is not None
 
-    def confirm(self) -> bool:
+    def confirm(self, by: str = "operator") -> bool:
         """Answer yes to the pending confirmation; False (nothing done) when there is none."""
-        return self.dispatcher.answer(True)
+        return self.dispatcher.answer(True, by)
 
-    def cancel(self) -> bool:
+    def cancel(self, by: str = "operator") -> bool:
         """Answer no to the pending confirmation; False (nothing done) when there is none."""
-        return self.dispatcher.answer(False)
+        return self.dispatcher.answer(False, by)
+
+    def answer_in(self, text: str) -> bool | None:
+        """Is this line a yes (True), a cancel (False), or neither (None)? Read by the one interpreter."""
+        heard = self.interpreter.typed(text)
+        if heard.intent is None or heard.stop is not None:
+            return None
+        if heard.intent.name in CONFIRM_WORDS:
+            return True
+        return False if heard.intent.name in CANCEL_WORDS else None
+
+    @property
+    def confirm_policy(self) -> ConfirmPolicy:
+        """Who answers a confirmation nobody answered as it was asked (see ConfirmPolicy)."""
+        return self.dispatcher.confirm_policy
+
+    @confirm_policy.setter
+    def confirm_policy(self, policy: ConfirmPolicy | str) -> None:
+        self.dispatcher.confirm_policy = ConfirmPolicy(policy)
 
     # ------------------------------------------------------------------ keyboard actions
 
@@ -428,6 +459,10 @@ class Engine:
 
     def gripper(self, action: str) -> asyncio.Future[bool]:
         return self.dispatcher.key_intent(f"{action} the gripper", "gripper", {"action": action})
+
+    def undo(self) -> asyncio.Future[bool]:
+        """Back to the pose before the last motion (as the voice command "undo": checked, and it may ask)."""
+        return self.dispatcher.key_intent("undo", "undo", {})
 
     def home(self) -> asyncio.Future[bool]:
         return self.dispatcher.key_intent("go home", "action", {"name": "home"})
@@ -568,7 +603,7 @@ class Engine:
         heard = self.interpreter.final(text, confidence, rejected, acted_stop)
         if not heard.is_utterance:
             return
-        self._state.last_final = {"text": text, "confidence": confidence}
+        self.publisher.heard(text, confidence)
         self.emit("transcript", kind="final", text=text, confidence=round(confidence, 4), rejected=rejected)
         self.dispatcher.dispatch(heard, "voice")
 
@@ -577,6 +612,13 @@ class Engine:
         if self.voice is not None:
             self.voice.set_talking(active)
         self.emit("talk", active=bool(active))
+
+    def on_voice_profile(self, name: str, problem: str) -> None:
+        """The recognizer started: ``name`` the profile it uses ("" the base model), ``problem`` why the
+        configured one is not in use. A profile that cannot be used stops nothing: one error, voice goes on."""
+        self._state.voice_profile, self._state.voice_profile_problem = name, problem
+        if problem:
+            self.fail(f"voice profile: {problem}")
 
     def on_level(self, dbfs: float) -> None:
         self._state.mic_level_dbfs = dbfs

@@ -38,6 +38,7 @@ from console.tui.screens.help import HelpScreen
 from console.tui.screens.main import MainScreen
 from console.tui.screens.poses import PoseEditor
 from console.tui.screens.ports import PortChooser
+from console.tui.screens.training import TrainingScreen
 from console.tui.themes import DEFAULT_THEME, STYLESHEET, VARIABLE_DEFAULTS, discover_themes
 
 DEMO_DIR = Path(__file__).resolve().parent / "demo"
@@ -100,6 +101,7 @@ class ArmConsoleApp(App):
         self._hangup: HangupGuard | None = None
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
+        self.voice_training = False  # the training screen is open: listening stays off meanwhile
         self._repaint_timer: Any = None
         self.repaints = 0  # counted by the benchmark
         # Loaded here, not on mount: a broken theme file is a ConfigError the CLI prints, not a crash.
@@ -212,6 +214,8 @@ class ArmConsoleApp(App):
                 self._open_confirmation(event)
             elif event.type == "estop":
                 self.bell()
+            elif event.type == "reply" and event.data.get("topic") == "abilities":
+                self.action_help()  # "what can you do": the spoken summary, and the list on screen
         bindings_key = (state.estopped, state.link.state, state.listening, self.engine_started)
         if bindings_key != self._bindings_key:
             self._bindings_key = bindings_key
@@ -248,7 +252,7 @@ class ArmConsoleApp(App):
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
-            self.push_screen(HelpScreen())
+            self.push_screen(HelpScreen(self.engine.phrasebook()))
 
     def action_next_theme(self) -> None:
         names = self.console_theme_names()
@@ -286,6 +290,10 @@ class ArmConsoleApp(App):
         self.set_listening(mode)
 
     def set_listening(self, mode: str) -> None:
+        if self.voice_training and mode != "off":
+            self.notify("voice training: listening stays off until the training screen is closed (escape)",
+                        severity="warning", timeout=3)
+            return
         self.run_worker(self.engine.set_listening(mode), group="listening", exclusive=True)
 
     def toggle_talking(self) -> None:
@@ -318,10 +326,28 @@ class ArmConsoleApp(App):
             if not ok:
                 self.notify(f"demo clip {clip.name} could not be played (see the log)", severity="warning")
                 return
+        await self.engine.wait_idle()  # the last clip's command has run: the arm is the operator's again
+        self._dirty = True
+        self._repaint()  # the panels show the final pose in the same frame as the notice
+        self.notify("demo finished (press n to play a sample command again)")
 
     def open_pose_editor(self) -> None:
         if not isinstance(self.screen, PoseEditor):
             self.push_screen(PoseEditor())
+
+    def open_training(self, name: str | None = None, **options: Any) -> None:
+        """The "Train my voice" screen for profile ``name`` (default: [voice] profile, else the login name);
+        ``options`` go to TrainingScreen (count, no_speech_s, device)."""
+        from console.voice.enrollment_session import default_name
+
+        if isinstance(self.screen, TrainingScreen):
+            return
+        if not self.engine_started:  # its start-up may still switch listening on, under the training
+            self.notify("voice training: wait until the engine has started", severity="warning", timeout=3)
+            return
+        voice = getattr(self.config, "voice", None)
+        self.workers.cancel_group(self, "demo")  # no demo clip plays into a training session
+        self.push_screen(TrainingScreen(name or default_name(getattr(voice, "profile", "") or ""), **options))
 
     def open_port_chooser(self) -> None:
         def chosen(port: str | None | bool) -> None:
