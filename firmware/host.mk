@@ -8,7 +8,6 @@
 # -funsigned-char, because SDCC pic16 treats char as unsigned.
 HOST_CC   ?= cc
 FUZZ_CC   ?= clang
-BUILD     ?= build
 HOSTBUILD := $(BUILD)/host
 FUZZ_SECONDS ?= 20
 
@@ -21,15 +20,17 @@ SAN       := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-fr
 
 virtual: $(BUILD)/armsim
 
-$(BUILD)/armsim: host/armsim.c $(CORE_SRC) $(CORE_HDR) host.mk
+ARMSIM_SRC := host/armsim.c host/sim_eeprom.c host/servo_model.c host/baud_guard.c
+
+$(BUILD)/armsim: $(ARMSIM_SRC) host/armsim.h $(CORE_SRC) $(CORE_HDR) host.mk $(REV_STAMP)
 	@mkdir -p $(BUILD)
-	$(HOST_CC) $(CORE_WARN) -O2 -o $@ host/armsim.c $(CORE_SRC)
+	$(HOST_CC) $(CORE_WARN) $(REV_DEFS) -O2 -o $@ $(ARMSIM_SRC) $(CORE_SRC) -lm
 
-TEST_SRC  := host/test_core.c host/test_defences.c host/harness.c
+TEST_SRC  := host/test_core.c host/test_defences.c host/test_limits.c host/harness.c
 
-$(HOSTBUILD)/test_core: $(TEST_SRC) host/harness.h host/test_util.h $(CORE_SRC) $(CORE_HDR) host.mk
+$(HOSTBUILD)/test_core: $(TEST_SRC) host/harness.h host/test_util.h $(CORE_SRC) $(CORE_HDR) host.mk $(REV_STAMP)
 	@mkdir -p $(HOSTBUILD)
-	$(HOST_CC) $(CORE_WARN) -g -O1 $(SAN) -o $@ $(TEST_SRC) $(CORE_SRC)
+	$(HOST_CC) $(CORE_WARN) $(REV_DEFS) -g -O1 $(SAN) -o $@ $(TEST_SRC) $(CORE_SRC)
 
 $(HOSTBUILD)/fuzz_parser: host/fuzz_parser.c $(CORE_SRC) $(CORE_HDR) host.mk
 	@mkdir -p $(HOSTBUILD)

@@ -2,6 +2,7 @@
  * armsim.c - the simulated arm: the real firmware core on the host, on a pty.
  *
  *   armsim [--link PATH] [--baud N] [--debug] [--fd N] [--control-fd N]
+ *          [--eeprom FILE] [--miscalibrate SEED | --servos FILE] [--angles PATH] [--ssc32-only]
  *
  * Prints the pty slave path alone on the first line of stdout, then runs the
  * core with real 20 ms frames on CLOCK_MONOTONIC. Every event (a byte
@@ -27,6 +28,12 @@
  * parent that died before armsim got going is seen too (the pipe is already
  * closed: POLLHUP at once).
  *
+ * --eeprom FILE keeps the board's data EEPROM (the pulse limits) in FILE
+ * (sim_eeprom.c). --miscalibrate SEED / --servos FILE give the servos their
+ * own centre, gain and direction, and --angles PATH reports where each horn
+ * physically is (servo_model.c). On a pty the client's termios speed must be
+ * --baud (baud_guard.c). --ssc32-only plays a stock SSC-32 (below).
+ *
  * With no client on the slave, Linux fails master reads with EIO and poll
  * reports POLLHUP forever: armsim then retries once per frame and drops its
  * replies, so a client may close and reopen the port at any time.
@@ -45,6 +52,7 @@
 #include <unistd.h>
 
 #include "../src/core/core.h"
+#include "armsim.h"
 
 #define QUEUE_SIZE 8192u /* power of two */
 #define NS_PER_S 1000000000LL
@@ -61,7 +69,19 @@ static struct byte_queue rxq, txq;
 static int64_t byte_ns; /* 0 = unpaced */
 static int64_t sim_now; /* time of the event being processed */
 static unsigned long tx_dropped;
+static unsigned long rx_wrong_baud;
 static volatile sig_atomic_t stop_requested;
+static int ssc32_only;
+
+/* --ssc32-only: a stock Lynxmotion SSC-32 speaks no binary protocol, so the
+ * bytes only a binary frame has (0x80 and above, control characters other
+ * than CR, LF, ESC and tab) never reach the core (it would start a frame at
+ * 0xA5), and VER answers an SSC-32 version line instead of ARMFW. The
+ * SSC-32 subset itself is the firmware's, unchanged. */
+#define SSC32_VERSION "SSC32-V2.50USB\r"
+static const char armfw_prefix[] = "ARMFW ";
+static uint8_t held[64];  /* reply bytes that may be the start of an ARMFW line */
+static unsigned held_len;
 
 static int64_t now_ns(void)
 {
@@ -86,10 +106,48 @@ static int queue_push(struct byte_queue *q, uint8_t b, int64_t t)
     return 1;
 }
 
-void hal_tx_byte(uint8_t b)
+static void tx_push(uint8_t b)
 {
     if (!queue_push(&txq, b, sim_now))
         tx_dropped++;
+}
+
+static void tx_flush_held(void)
+{
+    unsigned i;
+    for (i = 0; i < held_len; i++)
+        tx_push(held[i]);
+    held_len = 0;
+}
+
+void hal_tx_byte(uint8_t b)
+{
+    const char *v;
+    if (!ssc32_only) {
+        tx_push(b);
+        return;
+    }
+    if (held_len < sizeof armfw_prefix - 1 && b != (uint8_t)armfw_prefix[held_len]) {
+        tx_flush_held(); /* not a version line after all */
+        if (b == (uint8_t)armfw_prefix[0])
+            held[held_len++] = b;
+        else
+            tx_push(b);
+        return;
+    }
+    if (b == '\r') { /* the end of "ARMFW x.y.z+rev": say what a stock board says */
+        held_len = 0;
+        for (v = SSC32_VERSION; *v; v++)
+            tx_push((uint8_t)*v);
+        return;
+    }
+    if (held_len < sizeof held)
+        held[held_len++] = b;
+}
+
+static int ssc32_byte(uint8_t b)
+{
+    return (b >= 0x20 && b < 0x7F) || b == '\r' || b == '\n' || b == 0x1B || b == '\t';
 }
 
 static void on_signal(int sig)
@@ -101,11 +159,17 @@ static void on_signal(int sig)
 static void usage(void)
 {
     fprintf(stderr, "usage: armsim [--link PATH] [--baud N] [--debug] [--fd N] [--control-fd N]\n"
+                    "              [--eeprom FILE] [--miscalibrate SEED | --servos FILE] [--angles PATH] [--ssc32-only]\n"
                     "  --link PATH       also make PATH a symlink to the pty slave\n"
                     "  --baud N          pace the wire at N/10 bytes/s (default 115200, 0 = unpaced)\n"
                     "  --debug           print changed pulses per frame on stderr\n"
                     "  --fd N            use the open file descriptor N instead of a new pty\n"
-                    "  --control-fd N    exit when the pipe on fd N is closed by its writer\n");
+                    "  --control-fd N    exit when the pipe on fd N is closed by its writer\n"
+                    "  --eeprom FILE     keep the board's data EEPROM (pulse limits) in FILE across runs\n"
+                    "  --miscalibrate SEED  servos with their own centre, gain and direction (seeded)\n"
+                    "  --servos FILE     the same from FILE: '<ch> <offset us> <us per deg> <1|-1>' per line\n"
+                    "  --angles PATH     keep 'frame=<n> pulses=... deg=...' (the horns' angles) in PATH\n"
+                    "  --ssc32-only      answer like a stock SSC-32: no binary protocol, SSC-32 VER\n");
 }
 
 static int parse_uint(const char *s, long max, long *out)
@@ -175,6 +239,29 @@ static int control_closed(int cfd)
     return n == 0 || (errno != EAGAIN && errno != EINTR);
 }
 
+/* The physical horn angles, rewritten whenever an output changed (and once at start). */
+static void report_angles(const char *path, unsigned long frame)
+{
+    static uint16_t last[CORE_NUM_CHANNELS], resting[CORE_NUM_CHANNELS];
+    static int started;
+    uint16_t p[CORE_NUM_CHANNELS];
+    uint8_t ch;
+    int changed = !started;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        p[ch] = core_pulse_us(ch);
+        if (!started)
+            resting[ch] = 1500; /* where the horn is before the first pulse: unknown, say centre */
+        if (p[ch] != last[ch])
+            changed = 1;
+        if (p[ch] != 0)
+            resting[ch] = p[ch];
+        last[ch] = p[ch];
+    }
+    started = 1;
+    if (changed)
+        servo_model_report(path, frame, p, resting);
+}
+
 static void debug_frame(unsigned long frame)
 {
     static uint16_t last[CORE_NUM_CHANNELS];
@@ -193,7 +280,8 @@ static void debug_frame(unsigned long frame)
 
 int main(int argc, char **argv)
 {
-    const char *link = NULL;
+    const char *link = NULL, *eeprom_path = NULL, *servo_file = NULL, *angles_path = NULL;
+    long seed = -1;
     long baud = 115200, given_fd = -1, control_fd = -1, v;
     int debug = 0, fd, i, hup = 0, own_pty = 0;
     char path[4096];
@@ -211,6 +299,16 @@ int main(int argc, char **argv)
             given_fd = v, i++;
         else if (!strcmp(argv[i], "--control-fd") && i + 1 < argc && parse_uint(argv[i + 1], 1000000L, &v))
             control_fd = v, i++;
+        else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc)
+            eeprom_path = argv[++i];
+        else if (!strcmp(argv[i], "--miscalibrate") && i + 1 < argc && parse_uint(argv[i + 1], 0xFFFFFFFFL, &v))
+            seed = v, i++;
+        else if (!strcmp(argv[i], "--servos") && i + 1 < argc)
+            servo_file = argv[++i];
+        else if (!strcmp(argv[i], "--angles") && i + 1 < argc)
+            angles_path = argv[++i];
+        else if (!strcmp(argv[i], "--ssc32-only"))
+            ssc32_only = 1;
         else if (!strcmp(argv[i], "--debug"))
             debug = 1;
         else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
@@ -223,6 +321,19 @@ int main(int argc, char **argv)
         }
     }
     byte_ns = baud ? (10LL * NS_PER_S + baud / 2) / baud : 0;
+    if (seed >= 0 && servo_file) {
+        fprintf(stderr, "armsim: --miscalibrate and --servos exclude each other\n");
+        return 2;
+    }
+    servo_model_defaults();
+    if (seed >= 0)
+        servo_model_miscalibrate((uint32_t)seed);
+    if (servo_file && !servo_model_load(servo_file))
+        return 2;
+    if (debug && (seed >= 0 || servo_file))
+        servo_model_describe(stderr);
+    if (!sim_eeprom_open(eeprom_path))
+        return 2;
 
     if (given_fd >= 0) {
         fd = (int)given_fd;
@@ -247,8 +358,10 @@ int main(int argc, char **argv)
         }
         fcntl((int)control_fd, F_SETFL, fcntl((int)control_fd, F_GETFL) | O_NONBLOCK);
     }
-    if (isatty(fd))
+    if (isatty(fd)) {
         make_raw(fd);
+        baud_guard_init(fd, baud);
+    }
     fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
     if (link && own_pty && !make_link(link, path))
         return 1;
@@ -269,6 +382,8 @@ int main(int argc, char **argv)
     fflush(stdout);
 
     core_init();
+    if (angles_path)
+        report_angles(angles_path, 0);
     next_tick = now_ns() + FRAME_NS;
 
     while (!stop_requested) {
@@ -282,11 +397,15 @@ int main(int argc, char **argv)
             uint8_t buf[512];
             unsigned room = QUEUE_SIZE - queue_count(&rxq);
             ssize_t n = read(fd, buf, room < sizeof buf ? room : sizeof buf);
-            if (n > 0) {
+            if (n > 0 && !baud_guard_matches(fd)) {
+                hup = 0;
+                rx_wrong_baud += (unsigned long)n; /* framing errors: nothing reaches the firmware */
+            } else if (n > 0) {
                 ssize_t k;
                 hup = 0;
                 for (k = 0; k < n; k++)
-                    queue_push(&rxq, buf[k], now);
+                    if (!ssc32_only || ssc32_byte(buf[k]))
+                        queue_push(&rxq, buf[k], now);
             } else if (n == 0 && !own_pty && !isatty(fd)) {
                 break; /* EOF on a pipe or socket: nobody will ever talk again */
             } else if (n < 0 && errno == EIO) {
@@ -311,6 +430,8 @@ int main(int argc, char **argv)
                 frame++;
                 if (debug)
                     debug_frame(frame);
+                if (angles_path)
+                    report_angles(angles_path, frame);
                 next_tick += FRAME_NS;
                 if (now - next_tick > 50 * FRAME_NS) /* stalled for > 1 s: resync */
                     next_tick = now + FRAME_NS;
@@ -328,6 +449,8 @@ int main(int argc, char **argv)
                 out[n] = txq.data[(txq.head + n) % QUEUE_SIZE];
                 n++;
             }
+            if (n > 0 && !baud_guard_matches(fd))
+                memset(out, 0, n); /* read at the wrong rate: garbage */
             if (n > 0) {
                 ssize_t w = write(fd, out, n);
                 if (w > 0)
@@ -376,5 +499,7 @@ int main(int argc, char **argv)
         remove_link(link, path);
     if (debug && tx_dropped)
         fprintf(stderr, "armsim: %lu reply bytes dropped (client not reading)\n", tx_dropped);
+    if (debug && rx_wrong_baud)
+        fprintf(stderr, "armsim: %lu bytes discarded: the client's speed is not %ld baud\n", rx_wrong_baud, baud);
     return 0;
 }

@@ -6,12 +6,15 @@
  *   odd:  structured: records of [len%49, seq, type, ticks, payload...] turned
  *         into binary frames with a correct CRC (random bytes almost never pass
  *         a CRC, so this is how the fuzzer reaches the message handlers),
- *         optionally followed by raw bytes taken from the record.
+ *         optionally followed by raw bytes taken from the record, and
+ *         optionally by a power cycle (core_init() keeping the EEPROM image,
+ *         so limits a LIMITS_SET stored are loaded back as at a real boot).
  * After every byte and tick the invariants are checked: no output ever leaves
  * its channel's limits (0 = off is allowed), and no output that stays on
  * changes by more than its channel's slew limit (when one is set) from one
  * check to the next. A violation aborts, so libFuzzer reports it like a crash. The core needs no reset between inputs to be
- * correct, but core_init() makes every input reproducible on its own.
+ * correct, but core_init() on a blank EEPROM makes every input reproducible
+ * on its own.
  */
 #include <stdint.h>
 #include <stdlib.h>
@@ -20,8 +23,13 @@
 #include "../src/core/core.h"
 #include "../src/core/crc16.h"
 #include "../src/core/limits.h"
+#include "../src/core/eeprom.h"
 
 static unsigned long tx_count;
+static uint8_t eeprom[EEPROM_SIZE];
+
+uint8_t hal_eeprom_read(uint8_t addr) { return eeprom[addr]; }
+void hal_eeprom_write(uint8_t addr, uint8_t b) { eeprom[addr] = b; }
 
 void hal_tx_byte(uint8_t b)
 {
@@ -90,6 +98,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (size == 0)
         return 0;
     mode = data[0];
+    for (i = 0; i < EEPROM_SIZE; i++)
+        eeprom[i] = 0xFF;
+    i = 1;
     core_init();
     check_limits(); /* all off: the slew check starts afresh */
     if ((mode & 1) == 0) {
@@ -103,7 +114,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         while (i + 4 <= size) {
             uint8_t len = (uint8_t)(data[i] % 49u);
             uint8_t seq = data[i + 1];
-            uint8_t type = (uint8_t)(data[i + 2] % 8u); /* 0 (unknown) and every host type 1..7 */
+            uint8_t type = (uint8_t)(data[i + 2] % 10u); /* 0 (unknown) and every host type 1..9 */
             uint8_t nticks = data[i + 3];
             uint8_t t;
             i += 4;
@@ -117,6 +128,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 uint8_t n = (uint8_t)((nticks >> 3) & 7u);
                 while (n-- && i < size)
                     rx(data[i++]);
+            }
+            if ((nticks & 0x48u) == 0x48u) { /* a power cycle: boot from the EEPROM as it is */
+                core_init();
+                check_limits();
             }
         }
     }

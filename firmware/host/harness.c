@@ -9,6 +9,18 @@
 
 uint8_t tx[8192];
 unsigned tx_len;
+uint8_t eeprom[256];
+unsigned eeprom_writes;
+int eeprom_stuck;
+
+uint8_t hal_eeprom_read(uint8_t addr) { return eeprom[addr]; }
+
+void hal_eeprom_write(uint8_t addr, uint8_t b)
+{
+    if (!eeprom_stuck)
+        eeprom[addr] = b;
+    eeprom_writes++;
+}
 
 void hal_tx_byte(uint8_t b)
 {
@@ -17,6 +29,12 @@ void hal_tx_byte(uint8_t b)
 }
 
 void reset(void)
+{
+    memset(eeprom, 0xFF, sizeof eeprom);
+    power_cycle();
+}
+
+void power_cycle(void)
 {
     core_init();
     tx_len = 0;
@@ -147,7 +165,7 @@ int status_at(uint8_t seq)
     const uint8_t *p;
     int i;
     send_frame(seq, 0x04, NULL, 0);
-    if (reply_at(at, seq, 0x82) != 42)
+    if (reply_at(at, seq, 0x82) != 46)
         return 0;
     p = tx + at + 4;
     for (i = 0; i < 6; i++) {
@@ -163,6 +181,7 @@ int status_at(uint8_t seq)
     st.frame_count = get16(p + 35);
     memcpy(st.ver, p + 37, 3);
     st.seq_ref = get16(p + 40);
+    st.revision = (uint32_t)get16(p + 42) | ((uint32_t)get16(p + 44) << 16);
     tx_len = at; /* the status reply is not part of what the test looks at */
     return 1;
 }

@@ -12,7 +12,12 @@
 extern uint8_t tx[8192];  /* every reply byte since the last reset (tests may rewind tx_len) */
 extern unsigned tx_len;
 
-void reset(void);                              /* core_init() and an empty reply buffer */
+extern uint8_t eeprom[256]; /* the board's data EEPROM (hal_eeprom_read/write) */
+extern unsigned eeprom_writes; /* bytes written since the test started counting */
+extern int eeprom_stuck;       /* non-zero: writes are counted but change nothing (a worn-out cell) */
+
+void reset(void);                              /* a blank (0xFF) EEPROM, then power_cycle() */
+void power_cycle(void);                        /* core_init() keeping the EEPROM, an empty reply buffer */
 void feed(const uint8_t *b, unsigned n);
 void send_text(const char *s);                 /* SSC-32 text */
 void ticks(unsigned n);                        /* n frame ticks */
@@ -36,6 +41,7 @@ struct status {
     uint16_t wd_ms, frames_ok, crc_errors, other_errors, ascii_errors, frame_count;
     uint8_t ver[3];
     uint16_t seq_ref; /* 0xFFFF: none */
+    uint32_t revision; /* the git revision's first 8 hex digits, 0 = unknown */
 };
 
 extern struct status st;

@@ -11,7 +11,10 @@
 #include "../src/core/core.h"
 #include "../src/core/crc16.h"
 #include "../src/core/limits.h"
+#include "../src/core/config.h"
 #include "harness.h"
+
+#define VER_LINE ("ARMFW 1.2.0+" FW_REVISION "\r")
 #include "test_util.h"
 
 static void test_crc_check_value(void)
@@ -36,7 +39,9 @@ static void test_boot_outputs_off_at_park(void)
     CHECK(get_status());
     CHECK_EQ(st.flags, 0x10);
     CHECK_EQ(st.frame_count, 10);
-    CHECK(st.ver[0] == 1 && st.ver[1] == 1 && st.ver[2] == 0);
+    CHECK(st.ver[0] == FW_VERSION_MAJOR && st.ver[1] == FW_VERSION_MINOR && st.ver[2] == FW_VERSION_PATCH);
+    CHECK(st.ver[0] == 1 && st.ver[1] == 2 && st.ver[2] == 0);
+    CHECK(st.revision == (uint32_t)FW_REVISION_NUM);
     /* the first command starts the output from park: a ramp begins at 1500 */
     send_text("#3P1700T100\r");
     CHECK_EQ(core_pulse_us(3), 1500);
@@ -169,7 +174,7 @@ static void test_q_qp_ver(void)
     CHECK(tx_len == 1 && tx[0] == '+');
     tx_len = 0;
     send_text("ver\r");
-    CHECK(tx_len == 12 && memcmp(tx, "ARMFW 1.1.0\r", 12) == 0);
+    CHECK(tx_len == strlen(VER_LINE) && memcmp(tx, VER_LINE, tx_len) == 0);
     /* the 9th query overflows the line: discarded */
     tx_len = 0;
     send_text("Q Q Q Q Q Q Q Q Q\r");
@@ -519,6 +524,9 @@ static void test_random_soak_stays_in_limits(void)
 /* test_defences.c */
 extern const struct test_case defence_tests[];
 extern const int defence_test_count;
+/* test_limits.c */
+extern const struct test_case limits_tests[];
+extern const int limits_test_count;
 
 int main(void)
 {
@@ -541,7 +549,7 @@ int main(void)
         { "watchdog", test_watchdog },
         { "random_soak_stays_in_limits", test_random_soak_stays_in_limits },
     };
-    const struct test_case *const lists[2] = { tests, defence_tests };
-    const int counts[2] = { (int)(sizeof tests / sizeof tests[0]), defence_test_count };
-    return run_tests(lists, counts, 2);
+    const struct test_case *const lists[3] = { tests, defence_tests, limits_tests };
+    const int counts[3] = { (int)(sizeof tests / sizeof tests[0]), defence_test_count, limits_test_count };
+    return run_tests(lists, counts, 3);
 }

@@ -93,6 +93,50 @@ static void set_slew(uint8_t *p)
     motion_retime();
 }
 
+/* LIMITS_SET: 6 x { u16 min, u16 max }. Refused unless every channel's
+ * window lies within its compiled bounds (narrowing only) and every output
+ * that is on, with its target, lies within the new window: the board never
+ * jumps a servo to obey new limits, the host moves it first. Resting (off)
+ * channels remember a position clamped into the window. Returns a NAK
+ * reason, 0 when stored and in force. */
+static uint8_t set_limits(uint8_t *p)
+{
+    uint8_t ch;
+    uint16_t mn[CORE_NUM_CHANNELS], mx[CORE_NUM_CHANNELS], at;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        mn[ch] = get_u16(p, (uint8_t)(ch * 4u));
+        mx[ch] = get_u16(p, (uint8_t)(ch * 4u + 2u));
+    }
+    if (!limits_valid(mn, mx))
+        return NAK_LIMITS;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        at = motion_output(ch);
+        if (at != 0 && (at < mn[ch] || at > mx[ch]))
+            return NAK_POSITION;
+        at = motion_target_out(ch);
+        if (at != 0 && (at < mn[ch] || at > mx[ch]))
+            return NAK_POSITION;
+    }
+    if (!limits_store(mn, mx))
+        return NAK_EEPROM;
+    motion_clamp_resting();
+    return 0;
+}
+
+/* LIMITS: u8 table, u8 origin, 6 x { u16 min, u16 max }. */
+static void send_limits(uint8_t seq, uint8_t table)
+{
+    uint8_t ch;
+    frame_send_begin(seq, MSG_LIMITS, LIMITS_LEN);
+    frame_send_byte(table);
+    frame_send_byte(table == LIMITS_TABLE_COMPILED ? LIMITS_FROM_COMPILED : limits_origin());
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        frame_send_u16(table == LIMITS_TABLE_COMPILED ? limits_abs_min(ch) : limits_min(ch));
+        frame_send_u16(table == LIMITS_TABLE_COMPILED ? limits_abs_max(ch) : limits_max(ch));
+    }
+    frame_send_end();
+}
+
 static void send_status(uint8_t seq)
 {
     uint8_t ch;
@@ -124,6 +168,8 @@ static void send_status(uint8_t seq)
     frame_send_byte(FW_VERSION_MINOR);
     frame_send_byte(FW_VERSION_PATCH);
     frame_send_u16(ref_set ? (uint16_t)ref_seq : STATUS_NO_SEQ_REF);
+    frame_send_u16((uint16_t)(FW_REVISION_NUM & 0xFFFFu));
+    frame_send_u16((uint16_t)(FW_REVISION_NUM >> 16));
     frame_send_end();
 }
 
@@ -142,22 +188,26 @@ static uint8_t expected_len(uint8_t type)
         return 2;
     case MSG_SLEW_CFG:
         return 12;
+    case MSG_LIMITS_REQ:
+        return 1;
+    case MSG_LIMITS_SET:
+        return 24;
     default:
         return 0xFF;
     }
 }
 
-/* Applies a well-formed frame; returns 0 when it was refused as stale. */
+/* Applies a well-formed frame; returns 0, or the reason to NAK it with. */
 static uint8_t apply(uint8_t seq, uint8_t type, uint8_t *p)
 {
-    uint8_t ch;
+    uint8_t ch, why;
     switch (type) {
     case MSG_SET_TARGETS:
         if (motion_is_newer(seq)) {
             set_targets(p);
             take_reference(seq);
         } else if (seq_ahead(seq) != 0)
-            return 0;
+            return NAK_STALE;
         break; /* seq == reference: a retry, answered again only */
     case MSG_STOP:
     case MSG_LIMP:
@@ -176,23 +226,30 @@ static uint8_t apply(uint8_t seq, uint8_t type, uint8_t *p)
         set_slew(p);
         carry_reference(seq);
         break;
-    default: /* STATUS_REQ, HEARTBEAT: nothing to change */
+    case MSG_LIMITS_SET:
+        carry_reference(seq);
+        why = set_limits(p);
+        if (why)
+            return why;
+        break;
+    default: /* STATUS_REQ, HEARTBEAT, LIMITS_REQ: nothing to change */
         carry_reference(seq);
         break;
     }
-    return 1;
+    return 0;
 }
 
 void binary_handle(uint8_t seq, uint8_t type, uint8_t *p, uint8_t len)
 {
     uint8_t want = expected_len(type);
+    uint8_t refused;
 
     if (want == 0xFF) {
         stats.other_errors++;
         frame_send_nak(seq, NAK_TYPE);
         return;
     }
-    if (len != want) {
+    if (len != want || (type == MSG_LIMITS_REQ && p[0] > LIMITS_TABLE_COMPILED)) {
         stats.other_errors++;
         frame_send_nak(seq, NAK_PAYLOAD);
         return;
@@ -202,10 +259,13 @@ void binary_handle(uint8_t seq, uint8_t type, uint8_t *p, uint8_t len)
     if (type == MSG_WATCHDOG_CFG || watchdog_tripped())
         ref_set = 0;
     watchdog_feed();
-    if (!apply(seq, type, p))
-        frame_send_nak(seq, NAK_STALE);
+    refused = apply(seq, type, p);
+    if (refused)
+        frame_send_nak(seq, refused);
     else if (type == MSG_STATUS_REQ)
         send_status(seq);
+    else if (type == MSG_LIMITS_REQ)
+        send_limits(seq, p[0]);
     else {
         frame_send_begin(seq, MSG_ACK, 0);
         frame_send_end();

@@ -12,12 +12,18 @@
 #define MSG_HEARTBEAT 0x05u
 #define MSG_WATCHDOG_CFG 0x06u
 #define MSG_SLEW_CFG 0x07u
+#define MSG_LIMITS_REQ 0x08u
+#define MSG_LIMITS_SET 0x09u
 /* board -> host */
 #define MSG_ACK 0x80u
 #define MSG_NAK 0x81u
 #define MSG_STATUS 0x82u
+#define MSG_LIMITS 0x83u
 
-#define STATUS_LEN 42u
+#define STATUS_LEN 46u
+#define LIMITS_LEN 26u
+#define LIMITS_TABLE_IN_FORCE 0u /* LIMITS_REQ: the limits every pulse is clamped to now */
+#define LIMITS_TABLE_COMPILED 1u /* LIMITS_REQ: the compiled absolute bounds */
 #define STATUS_NO_SEQ_REF 0xFFFFu /* STATUS seq_ref when there is no reference */
 
 /* STATUS flags */

@@ -6,8 +6,18 @@
 #define CORE_CONFIG_H
 
 #define FW_VERSION_MAJOR 1
-#define FW_VERSION_MINOR 1
+#define FW_VERSION_MINOR 2
 #define FW_VERSION_PATCH 0
+
+/* The git revision the firmware was built from: the first 8 hex digits of
+ * the commit, as text (VER: "ARMFW 1.2.0+1a2b3c4d") and as a number (STATUS).
+ * firmware/Makefile passes both; a build outside git says "unknown" / 0. */
+#ifndef FW_REVISION
+#define FW_REVISION "unknown"
+#endif
+#ifndef FW_REVISION_NUM
+#define FW_REVISION_NUM 0ul
+#endif
 
 /* Frame period in milliseconds (CORE_FRAME_US / 1000). */
 #define FRAME_MS 20u

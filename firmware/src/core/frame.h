@@ -16,6 +16,9 @@
 #define NAK_PAYLOAD 4u
 #define NAK_TIMEOUT 5u
 #define NAK_STALE 6u /* a SET_TARGETS older than the newest applied one */
+#define NAK_LIMITS 7u   /* LIMITS_SET: min >= max, or outside the compiled bounds */
+#define NAK_POSITION 8u /* LIMITS_SET: an output that is on sits or goes outside the new limits */
+#define NAK_EEPROM 9u   /* LIMITS_SET: the EEPROM did not read back what was written */
 
 void frame_init(void);
 uint8_t frame_busy(void);   /* 1 while a frame is partly received */

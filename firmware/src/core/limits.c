@@ -1,38 +1,66 @@
 /*
- * limits.c - the servo limits table.
+ * limits.c - the servo limits tables.
  *
  * The firmware, not the PC, is the last line of defence: whatever arrives on
- * the wire, a pulse outside these bounds is never generated, and no channel
- * moves faster than its slew limit. Edit the table to match a measured arm
- * (the console has its own, usually tighter, limits).
+ * the wire, a pulse outside the limits in force is never generated, and no
+ * channel moves faster than its slew limit.
  * Channel order: base, shoulder, elbow, wrist pitch, wrist rotate, gripper.
  *
- * The pulse bounds are constants in flash. The slew limits are in RAM: the
- * host sends them (SLEW_CFG) at every connect, computed from the same
- * per-joint speed limits its planner uses. They are 0 (no limit) at boot:
- * the firmware cannot know which servos and which speeds the user's arm has,
- * a compiled-in guess would be wrong for some arm either way, and 0 keeps the
- * stock SSC-32 behaviour (a line without T or S jumps) for hosts that never
- * send SLEW_CFG. A host that streams motion sends SLEW_CFG before it moves.
+ * abs_min/abs_max are the compiled absolute bounds, in flash: edit them to
+ * match a measured arm (the console has its own, usually tighter, limits).
+ * The limits in force (RAM) are those bounds, or a narrower table the host
+ * stored in the data EEPROM with LIMITS_SET (limits_store.c): the host may
+ * narrow the bounds, never widen them, so a bad EEPROM or a bad host can at
+ * worst give back the compiled table.
+ *
+ * The slew limits are in RAM: the host sends them (SLEW_CFG) at every
+ * connect, computed from the same per-joint speed limits its planner uses.
+ * They are 0 (no limit) at boot: the firmware cannot know which servos and
+ * which speeds the user's arm has, a compiled-in guess would be wrong for some
+ * arm either way, and 0 keeps the stock SSC-32 behaviour (a line without T or
+ * S jumps) for hosts that never send SLEW_CFG. A host that streams motion
+ * sends SLEW_CFG before it moves.
  */
 #include "limits.h"
+#include "limits_store.h"
 #include "core.h"
 
-static const uint16_t min_us[CORE_NUM_CHANNELS] = { 500, 500, 500, 500, 500, 500 };
-static const uint16_t max_us[CORE_NUM_CHANNELS] = { 2500, 2500, 2500, 2500, 2500, 2500 };
+static const uint16_t abs_min[CORE_NUM_CHANNELS] = { 500, 500, 500, 500, 500, 500 };
+static const uint16_t abs_max[CORE_NUM_CHANNELS] = { 2500, 2500, 2500, 2500, 2500, 2500 };
 static const uint16_t park_us[CORE_NUM_CHANNELS] = { 1500, 1500, 1500, 1500, 1500, 1500 };
+static uint16_t min_us[CORE_NUM_CHANNELS];
+static uint16_t max_us[CORE_NUM_CHANNELS];
 static uint16_t slew_us[CORE_NUM_CHANNELS];
+static uint8_t origin;
+
+static void use(const uint16_t *mn, const uint16_t *mx, uint8_t from)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
+        min_us[ch] = mn[ch];
+        max_us[ch] = mx[ch];
+    }
+    origin = from;
+}
 
 void limits_init(void)
 {
     uint8_t ch;
+    uint16_t mn[CORE_NUM_CHANNELS], mx[CORE_NUM_CHANNELS];
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
         slew_us[ch] = 0;
+    if (lstore_load(mn, mx) && limits_valid(mn, mx))
+        use(mn, mx, LIMITS_FROM_EEPROM);
+    else
+        use(abs_min, abs_max, LIMITS_FROM_COMPILED);
 }
 
 uint16_t limits_min(uint8_t ch) { return min_us[ch]; }
 uint16_t limits_max(uint8_t ch) { return max_us[ch]; }
-uint16_t limits_park(uint8_t ch) { return park_us[ch]; }
+uint16_t limits_abs_min(uint8_t ch) { return abs_min[ch]; }
+uint16_t limits_abs_max(uint8_t ch) { return abs_max[ch]; }
+uint8_t limits_origin(void) { return origin; }
+uint16_t limits_park(uint8_t ch) { return limits_clamp(ch, park_us[ch]); }
 uint16_t limits_slew(uint8_t ch) { return slew_us[ch]; }
 void limits_set_slew(uint8_t ch, uint16_t us_per_frame) { slew_us[ch] = us_per_frame; }
 
@@ -43,4 +71,21 @@ uint16_t limits_clamp(uint8_t ch, uint16_t p)
     if (p > max_us[ch])
         return max_us[ch];
     return p;
+}
+
+uint8_t limits_valid(const uint16_t *mn, const uint16_t *mx)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        if (mn[ch] < abs_min[ch] || mx[ch] > abs_max[ch] || mn[ch] >= mx[ch])
+            return 0;
+    return 1;
+}
+
+uint8_t limits_store(const uint16_t *mn, const uint16_t *mx)
+{
+    if (!lstore_save(mn, mx))
+        return 0;
+    use(mn, mx, LIMITS_FROM_EEPROM);
+    return 1;
 }

@@ -138,6 +138,16 @@ void motion_limp(uint8_t ch)
     on_mask &= (uint8_t)~(1u << ch);
 }
 
+void motion_clamp_resting(void)
+{
+    uint8_t ch;
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+        if (!(on_mask & (uint8_t)(1u << ch))) {
+            pos[ch] = limits_clamp(ch, pos[ch]);
+            target[ch] = pos[ch];
+        }
+}
+
 void motion_tick(void)
 {
     uint8_t ch;

@@ -24,6 +24,9 @@ void motion_retime(void);
 void motion_hold(uint8_t ch);      /* stop where it is now, output unchanged */
 void motion_hold_all(void);
 void motion_limp(uint8_t ch);      /* output off, motion cancelled */
+/* The limits changed: every channel whose output is off remembers a
+ * position within them (it starts from there when it is next commanded). */
+void motion_clamp_resting(void);
 void motion_tick(void);
 
 uint16_t motion_position(uint8_t ch); /* current pulse, remembered even when off */

@@ -62,6 +62,7 @@ static uint8_t queries[SSC_MAX_QUERIES];
 static uint8_t nqueries;
 
 static const char version_text[] = "ARMFW ";
+static const char revision_text[] = FW_REVISION;
 static const char word_stop[] = "STOP";
 static const char word_ver[] = "VER";
 
@@ -164,6 +165,8 @@ static void send_version(void)
     send_digit_number(FW_VERSION_MINOR);
     hal_tx_byte('.');
     send_digit_number(FW_VERSION_PATCH);
+    hal_tx_byte('+');
+    send_text(revision_text);
     hal_tx_byte('\r');
 }
 
