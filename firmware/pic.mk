@@ -23,14 +23,14 @@ DEV_DIR  := $(BUILD)/dev
 PIC_HEX  := $(PIC_OUT)/armfw.hex
 
 PIC_CFLAGS := -mpic16 -p18f452 --no-warn-non-free -Wa,-w2 \
-              -I$(DEV_DIR) -Ipic -Isrc/core -DBAUD=$(BAUD)
+              -I$(DEV_DIR) -Ipic -Isrc/core -DBAUD=$(BAUD) $(REV_DEFS)
 PIC_LDFLAGS := --no-crt -Wl,-m -L$(DEV_DIR)
 
 CORE_SRCS := $(sort $(wildcard src/core/*.c))
-PIC_CSRCS := pic/crt0.c pic/main.c pic/pwm.c pic/uart.c
+PIC_CSRCS := pic/crt0.c pic/main.c pic/pwm.c pic/uart.c pic/eeprom.c
 PIC_OBJS  := $(patsubst pic/%.c,$(PIC_OUT)/%.o,$(PIC_CSRCS)) $(PIC_OUT)/pwm_isr.o \
              $(patsubst src/core/%.c,$(PIC_OUT)/core_%.o,$(CORE_SRCS))
-PIC_HDRS  := $(wildcard pic/*.h src/core/*.h) $(DEV_DIR)/pic18f452.h
+PIC_HDRS  := $(wildcard pic/*.h src/core/*.h) $(DEV_DIR)/pic18f452.h $(REV_STAMP)
 
 .PHONY: all toolchain size sim pic-clean
 all: $(PIC_HEX)

@@ -110,10 +110,39 @@ class Result:
         return rows
 
 
+def read_eeprom_hex(path, size=256):
+    """The data EEPROM image in an Intel HEX file written by gpsim's `dump e` (address 0 = first cell)."""
+    data = bytearray(b"\xff" * size)
+    for line in open(path):
+        line = line.strip()
+        if not line.startswith(":"):
+            continue
+        n, addr, typ = int(line[1:3], 16), int(line[3:7], 16), int(line[7:9], 16)
+        if typ == 0:
+            data[addr:addr + n] = bytes.fromhex(line[9:9 + 2 * n])
+    return bytes(data[:size])
+
+
+def write_eeprom_hex(path, data):
+    """An Intel HEX file gpsim's `load e` reads: the image in 32-byte records."""
+    lines = []
+    for at in range(0, len(data), 32):
+        chunk = bytes(data[at:at + 32])
+        rec = bytes([len(chunk), at >> 8, at & 0xFF, 0]) + chunk
+        lines.append(":%s%02X" % (rec.hex().upper(), (-sum(rec)) & 0xFF))
+    lines.append(":00000001FF")
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 class Scenario:
     def __init__(self, name, cod, workdir, baud=115200, gpsim="gpsim", watch=()):
         self.name, self.cod, self.workdir, self.baud, self.gpsim = name, cod, workdir, baud, gpsim
         self.watch = list(watch)    # extra RAM symbols whose writes are logged
+        # The data EEPROM: loaded from this HEX file before reset (a "power cycle" carries the image
+        # over), dumped to that one at the end. gpsim's own EEPROM starts as 0x00 bytes, not 0xFF.
+        self.eeprom_in = None
+        self.eeprom_out = None
         self.now = 0            # cycles
         self.busy_until = 0     # when the last queued byte has been received
         self.cmds = []
@@ -165,6 +194,10 @@ class Scenario:
             "processor pic18f452",
             "load %s" % os.path.abspath(self.cod),
             "frequency 40000000",
+        ]
+        if self.eeprom_in:
+            lines.append('load e p18f452 "%s"' % os.path.abspath(self.eeprom_in))
+        lines += [
             "module library libgpsim_modules",
             "module load usart U1",
             "node nrx", "node ntx",
@@ -182,7 +215,10 @@ class Scenario:
             if w in addrs:
                 watch["%03X" % addrs[w]] = w
                 lines.append("log w 0x%x" % addrs[w])
-        lines += self.cmds + ["quit"]
+        lines += self.cmds
+        if self.eeprom_out:
+            lines.append('dump e p18f452 "%s"' % os.path.abspath(self.eeprom_out))
+        lines.append("quit")
         with open(stc, "w") as f:
             f.write("\n".join(lines) + "\n")
         if os.path.exists(log):

@@ -18,12 +18,14 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from gpsimlib import (Scenario, frame, u16, parse_frames, CYCLES_PER_MS,  # noqa: E402
-                      CYCLES_PER_US, FRAME_CYCLES)
+                      CYCLES_PER_US, FRAME_CYCLES, crc16_ccitt_false, read_eeprom_hex, write_eeprom_hex)
 
 MSG_SET, MSG_STOP, MSG_LIMP, MSG_STATUS_REQ, MSG_HB, MSG_WD, MSG_SLEW = 1, 2, 3, 4, 5, 6, 7
-MSG_ACK, MSG_NAK, MSG_STATUS = 0x80, 0x81, 0x82
-NAK_STALE = 6
-STATUS_REPLY = 6 + 42           # bytes of a STATUS frame on the wire
+MSG_LIMITS_REQ, MSG_LIMITS_SET = 8, 9
+MSG_ACK, MSG_NAK, MSG_STATUS, MSG_LIMITS = 0x80, 0x81, 0x82, 0x83
+NAK_STALE, NAK_LIMITS = 6, 7
+STATUS_REPLY = 6 + 46           # bytes of a STATUS frame on the wire
+LIMITS_REPLY = 6 + 26
 MS = CYCLES_PER_MS
 
 
@@ -424,12 +426,111 @@ def sc_seq_slew(ctx, C):
             str(rows[-1][1] if rows else None))
     fr, _ = parse_frames(r.tx_between(t_st))
     st = [f for f in fr if f[1] == MSG_STATUS and f[3]]
-    ref = st[0][2][40] | st[0][2][41] << 8 if st and len(st[0][2]) == 42 else None
+    ref = st[0][2][40] | st[0][2][41] << 8 if st and len(st[0][2]) >= 42 else None
     C.check("STATUS reports the sequence reference (the newest applied SET_TARGETS)", ref == 14,
             "seq_ref %s" % ref)
 
 
-SCENARIOS = [sc_boot, sc_pulses, sc_ramp, sc_qp, sc_clamp, sc_garbage, sc_watchdog, sc_burst, sc_seq_slew]
+COMPILED = ([500] * 6, [2500] * 6)
+NARROW = ([900, 800, 700, 1000, 600, 1100], [2100, 2200, 2300, 2000, 2400, 1900])
+
+
+def limits_payload(mins, maxs):
+    return u16(*[v for pair in zip(mins, maxs) for v in pair])
+
+
+def limits_reply(r, c0, c1, seq):
+    """(origin, mins, maxs) of the LIMITS reply to seq in [c0, c1), or None."""
+    fr, _ = parse_frames(r.tx_between(c0, c1))
+    for fseq, typ, payload, ok in fr:
+        if fseq == seq and typ == MSG_LIMITS and ok and len(payload) == 26:
+            v = [payload[2 + 2 * i] | payload[3 + 2 * i] << 8 for i in range(12)]
+            return payload[1], v[0::2], v[1::2]
+    return None
+
+
+def boot_and_clamp(s):
+    """Ask for the limits in force, then command 500 and 2500 us: the pins show the window."""
+    s.wait_ms(5)
+    t0 = s.now
+    s.send(frame(1, MSG_LIMITS_REQ, b"\x00"))
+    s.after(10, LIMITS_REPLY)
+    t1 = s.now
+    s.send(frame(2, MSG_SET, u16(*[500] * 6, 0)))
+    s.after(30, 6)
+    t2 = s.now
+    s.wait_ms(45)
+    t3 = s.now
+    s.send(frame(3, MSG_SET, u16(*[2500] * 6, 0)))
+    s.after(30, 6)
+    t4 = s.now
+    s.wait_ms(45)
+    return t0, t1, t2, t3, t4
+
+
+def sc_eeprom(ctx, C):
+    """Limits written to the data EEPROM survive a power cycle; a corrupt or blank image falls back."""
+    image = os.path.join(ctx.args.build, "sim", "eeprom-written.hex")
+    s = ctx.scenario("eeprom_write")
+    s.eeprom_out = image
+    s.wait_ms(5)
+    t0 = s.now
+    s.send(frame(1, MSG_LIMITS_REQ, b"\x00"))
+    s.after(10, LIMITS_REPLY)
+    t1 = s.now
+    _, t_sent = s.send(frame(2, MSG_LIMITS_SET, limits_payload(*NARROW)))
+    s.after(300, 6)                     # 28 EEPROM bytes to write
+    t2 = s.now
+    s.send(frame(3, MSG_LIMITS_REQ, b"\x00"))
+    s.after(10, LIMITS_REPLY)
+    t3 = s.now
+    wide = (list(NARROW[0]), list(NARROW[1]))
+    wide[1][4] = 2501
+    s.send(frame(4, MSG_LIMITS_SET, limits_payload(*wide)))
+    s.after(20, 7)
+    r = s.run()
+    C.check("gpsim's blank EEPROM (0x00) gives the compiled table", limits_reply(r, t0, t1, 1) == (0,) + COMPILED,
+            str(limits_reply(r, t0, t1, 1)))
+    fr, _ = parse_frames(r.tx_between(t1, t2))
+    acks = [c for c, b in r.tx if t_sent <= c < t2]
+    C.check("LIMITS_SET is ACKed once the EEPROM is written", [(f[0], f[1]) for f in fr] == [(2, MSG_ACK)],
+            "%s, ACK %.1f ms after the frame" % (fr, (acks[0] - t_sent) / MS if acks else -1))
+    C.check("LIMITS reads back the new limits, from the EEPROM", limits_reply(r, t2, t3, 3) == (1,) + NARROW,
+            str(limits_reply(r, t2, t3, 3)))
+    fr, _ = parse_frames(r.tx_between(t3))
+    C.check("a limit wider than the compiled bounds: NAK LIMITS", [(f[0], f[1], f[2]) for f in fr] ==
+            [(4, MSG_NAK, bytes([NAK_LIMITS]))], str(fr))
+    data = read_eeprom_hex(image) if os.path.exists(image) else b""
+    C.check("the EEPROM holds layout 1, 6 channels, the limits and their CRC",
+            data[:2] == b"\x01\x06" and data[2:26] == limits_payload(*NARROW) and
+            data[26] | data[27] << 8 == crc16_ccitt_false(data[:26]), data[:28].hex())
+
+    s = ctx.scenario("eeprom_reboot")      # a power cycle: a new run with the image carried over
+    s.eeprom_in = image
+    t0, t1, t2, t3, t4 = boot_and_clamp(s)
+    r = s.run()
+    C.check("after a power cycle the limits come back from the EEPROM", limits_reply(r, t0, t1, 1) == (1,) + NARROW,
+            str(limits_reply(r, t0, t1, 1)))
+    w_lo, w_hi = last_frame_widths(r, t2, t3), last_frame_widths(r, t4, s.now)
+    C.check("... and every pulse is clamped to them", w_lo == [float(v) for v in NARROW[0]] and
+            w_hi == [float(v) for v in NARROW[1]], "%s %s" % (w_lo, w_hi))
+
+    for name, damage in (("corrupt", lambda d: d[:7] + bytes([d[7] ^ 0x10]) + d[8:]),
+                         ("blank", lambda d: b"\xff" * 256)):
+        path = os.path.join(ctx.args.build, "sim", "eeprom-%s.hex" % name)
+        write_eeprom_hex(path, damage(data or bytes(256)))
+        s = ctx.scenario("eeprom_" + name)
+        s.eeprom_in = path
+        t0, t1, t2, t3, t4 = boot_and_clamp(s)
+        r = s.run()
+        w_lo, w_hi = last_frame_widths(r, t2, t3), last_frame_widths(r, t4, s.now)
+        C.check("a %s EEPROM falls back to the compiled table (500..2500 on the pins)" % name,
+                limits_reply(r, t0, t1, 1) == (0,) + COMPILED and w_lo == [500.0] * 6 and w_hi == [2500.0] * 6,
+                "%s %s %s" % (limits_reply(r, t0, t1, 1), w_lo, w_hi))
+
+
+SCENARIOS = [sc_boot, sc_pulses, sc_ramp, sc_qp, sc_clamp, sc_garbage, sc_watchdog, sc_burst, sc_seq_slew,
+             sc_eeprom]
 
 
 class Ctx:

@@ -21,6 +21,7 @@
 #include "frame.h"
 #include "motion.h"
 #include "limits.h"
+#include "limits_store.h"
 #include "watchdog.h"
 #include "stats.h"
 #include "config.h"
@@ -102,22 +103,22 @@ static void set_slew(uint8_t *p)
 static uint8_t set_limits(uint8_t *p)
 {
     uint8_t ch;
-    uint16_t mn[CORE_NUM_CHANNELS], mx[CORE_NUM_CHANNELS], at;
+    uint16_t at;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
-        mn[ch] = get_u16(p, (uint8_t)(ch * 4u));
-        mx[ch] = get_u16(p, (uint8_t)(ch * 4u + 2u));
+        lstore_min[ch] = get_u16(p, (uint8_t)(ch * 4u));
+        lstore_max[ch] = get_u16(p, (uint8_t)(ch * 4u + 2u));
     }
-    if (!limits_valid(mn, mx))
+    if (!limits_staged_valid())
         return NAK_LIMITS;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         at = motion_output(ch);
-        if (at != 0 && (at < mn[ch] || at > mx[ch]))
+        if (at != 0 && (at < lstore_min[ch] || at > lstore_max[ch]))
             return NAK_POSITION;
         at = motion_target_out(ch);
-        if (at != 0 && (at < mn[ch] || at > mx[ch]))
+        if (at != 0 && (at < lstore_min[ch] || at > lstore_max[ch]))
             return NAK_POSITION;
     }
-    if (!limits_store(mn, mx))
+    if (!limits_store())
         return NAK_EEPROM;
     motion_clamp_resting();
     return 0;

@@ -33,26 +33,28 @@ static uint16_t max_us[CORE_NUM_CHANNELS];
 static uint16_t slew_us[CORE_NUM_CHANNELS];
 static uint8_t origin;
 
-static void use(const uint16_t *mn, const uint16_t *mx, uint8_t from)
+/* The staged limits (lstore_min/max) in force. */
+static void use_staged(void)
 {
     uint8_t ch;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
-        min_us[ch] = mn[ch];
-        max_us[ch] = mx[ch];
+        min_us[ch] = lstore_min[ch];
+        max_us[ch] = lstore_max[ch];
     }
-    origin = from;
+    origin = LIMITS_FROM_EEPROM;
 }
 
 void limits_init(void)
 {
     uint8_t ch;
-    uint16_t mn[CORE_NUM_CHANNELS], mx[CORE_NUM_CHANNELS];
-    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
+    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
         slew_us[ch] = 0;
-    if (lstore_load(mn, mx) && limits_valid(mn, mx))
-        use(mn, mx, LIMITS_FROM_EEPROM);
-    else
-        use(abs_min, abs_max, LIMITS_FROM_COMPILED);
+        min_us[ch] = abs_min[ch];
+        max_us[ch] = abs_max[ch];
+    }
+    origin = LIMITS_FROM_COMPILED;
+    if (lstore_load() && limits_staged_valid())
+        use_staged();
 }
 
 uint16_t limits_min(uint8_t ch) { return min_us[ch]; }
@@ -73,19 +75,19 @@ uint16_t limits_clamp(uint8_t ch, uint16_t p)
     return p;
 }
 
-uint8_t limits_valid(const uint16_t *mn, const uint16_t *mx)
+uint8_t limits_staged_valid(void)
 {
     uint8_t ch;
     for (ch = 0; ch < CORE_NUM_CHANNELS; ch++)
-        if (mn[ch] < abs_min[ch] || mx[ch] > abs_max[ch] || mn[ch] >= mx[ch])
+        if (lstore_min[ch] < abs_min[ch] || lstore_max[ch] > abs_max[ch] || lstore_min[ch] >= lstore_max[ch])
             return 0;
     return 1;
 }
 
-uint8_t limits_store(const uint16_t *mn, const uint16_t *mx)
+uint8_t limits_store(void)
 {
-    if (!lstore_save(mn, mx))
+    if (!lstore_save())
         return 0;
-    use(mn, mx, LIMITS_FROM_EEPROM);
+    use_staged();
     return 1;
 }

@@ -29,12 +29,13 @@ uint8_t limits_origin(void); /* LIMITS_FROM_* */
 uint16_t limits_park(uint8_t ch);
 /* p clamped into [min, max] of channel ch (p = 0 is NOT special here). */
 uint16_t limits_clamp(uint8_t ch, uint16_t p);
-/* 1 when every channel's min < max lies within its compiled bounds. */
-uint8_t limits_valid(const uint16_t *mn, const uint16_t *mx);
-/* Stores mn/mx in the EEPROM and puts them in force; 0 (nothing changed
- * in RAM) when the EEPROM did not read back what was written. The caller
- * has checked limits_valid(). */
-uint8_t limits_store(const uint16_t *mn, const uint16_t *mx);
+/* New limits are staged in lstore_min/lstore_max (limits_store.h) first.
+ * 1 when every staged channel's min < max lies within its compiled bounds. */
+uint8_t limits_staged_valid(void);
+/* Stores the staged limits in the EEPROM and puts them in force; 0 (the
+ * limits in force unchanged) when the EEPROM did not read back what was
+ * written. The caller has checked limits_staged_valid(). */
+uint8_t limits_store(void);
 /* Largest change of ch's pulse in one 20 ms frame, us; 0 = no limit. */
 uint16_t limits_slew(uint8_t ch);
 void limits_set_slew(uint8_t ch, uint16_t us_per_frame);

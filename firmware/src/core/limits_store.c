@@ -13,61 +13,61 @@
 #include "crc16.h"
 #include "core.h"
 
-/* Byte i (0..LSTORE_SIZE-1) of the record for mn/mx. */
-static uint8_t record_byte(const uint16_t *mn, const uint16_t *mx, uint8_t i, uint16_t crc)
+uint16_t lstore_min[CORE_NUM_CHANNELS];
+uint16_t lstore_max[CORE_NUM_CHANNELS];
+
+/* Byte i (0..LSTORE_BODY-1) of the record for lstore_min/max. */
+static uint8_t body_byte(uint8_t i)
 {
-    uint8_t ch, k;
+    uint8_t k;
     uint16_t v;
     if (i == 0u)
         return LSTORE_LAYOUT;
     if (i == 1u)
         return CORE_NUM_CHANNELS;
-    if (i >= LSTORE_BODY)
-        return (uint8_t)(i == LSTORE_BODY ? crc : crc >> 8);
     k = (uint8_t)(i - 2u);
-    ch = (uint8_t)(k >> 2);
-    v = (k & 2u) ? mx[ch] : mn[ch];
+    v = (k & 2u) ? lstore_max[k >> 2] : lstore_min[k >> 2];
     return (uint8_t)((k & 1u) ? v >> 8 : v);
 }
 
-static uint16_t record_crc(const uint16_t *mn, const uint16_t *mx)
+static uint16_t read_u16(uint8_t addr)
+{
+    return (uint16_t)(hal_eeprom_read(addr) | ((uint16_t)hal_eeprom_read((uint8_t)(addr + 1u)) << 8));
+}
+
+uint8_t lstore_load(void)
 {
     uint8_t i;
     uint16_t crc = CRC16_INIT;
     for (i = 0; i < LSTORE_BODY; i++)
-        crc = crc16_update(crc, record_byte(mn, mx, i, 0));
-    return crc;
-}
-
-uint8_t lstore_load(uint16_t *mn, uint16_t *mx)
-{
-    uint8_t i, b, ch;
-    uint16_t crc = CRC16_INIT;
-    for (i = 0; i < LSTORE_BODY; i++)
         crc = crc16_update(crc, hal_eeprom_read((uint8_t)(LSTORE_ADDR + i)));
-    if (hal_eeprom_read(LSTORE_ADDR) != LSTORE_LAYOUT || hal_eeprom_read(LSTORE_ADDR + 1u) != CORE_NUM_CHANNELS)
-        return 0;
-    for (ch = 0; ch < CORE_NUM_CHANNELS; ch++) {
-        b = (uint8_t)(LSTORE_ADDR + 2u + 4u * ch);
-        mn[ch] = (uint16_t)(hal_eeprom_read(b) | ((uint16_t)hal_eeprom_read((uint8_t)(b + 1u)) << 8));
-        mx[ch] = (uint16_t)(hal_eeprom_read((uint8_t)(b + 2u)) |
-                            ((uint16_t)hal_eeprom_read((uint8_t)(b + 3u)) << 8));
+    for (i = 0; i < CORE_NUM_CHANNELS; i++) {
+        lstore_min[i] = read_u16((uint8_t)(LSTORE_ADDR + 2u + 4u * i));
+        lstore_max[i] = read_u16((uint8_t)(LSTORE_ADDR + 4u + 4u * i));
     }
-    return (uint8_t)(hal_eeprom_read(LSTORE_ADDR + LSTORE_BODY) == (uint8_t)crc &&
-                     hal_eeprom_read(LSTORE_ADDR + LSTORE_BODY + 1u) == (uint8_t)(crc >> 8));
+    return (uint8_t)(hal_eeprom_read(LSTORE_ADDR) == LSTORE_LAYOUT &&
+                     hal_eeprom_read(LSTORE_ADDR + 1u) == CORE_NUM_CHANNELS &&
+                     read_u16(LSTORE_ADDR + LSTORE_BODY) == crc);
 }
 
-uint8_t lstore_save(const uint16_t *mn, const uint16_t *mx)
+/* Write b at addr unless it is there already; 1 when it reads back. */
+static uint8_t put(uint8_t addr, uint8_t b)
 {
-    uint8_t i, want;
-    uint16_t crc = record_crc(mn, mx);
-    for (i = 0; i < LSTORE_SIZE; i++) {
-        want = record_byte(mn, mx, i, crc);
-        if (hal_eeprom_read((uint8_t)(LSTORE_ADDR + i)) != want)
-            hal_eeprom_write((uint8_t)(LSTORE_ADDR + i), want);
+    if (hal_eeprom_read(addr) != b)
+        hal_eeprom_write(addr, b);
+    return (uint8_t)(hal_eeprom_read(addr) == b);
+}
+
+uint8_t lstore_save(void)
+{
+    uint8_t i, b, ok = 1;
+    uint16_t crc = CRC16_INIT;
+    for (i = 0; i < LSTORE_BODY; i++) {
+        b = body_byte(i);
+        crc = crc16_update(crc, b);
+        ok &= put((uint8_t)(LSTORE_ADDR + i), b);
     }
-    for (i = 0; i < LSTORE_SIZE; i++)
-        if (hal_eeprom_read((uint8_t)(LSTORE_ADDR + i)) != record_byte(mn, mx, i, crc))
-            return 0;
-    return 1;
+    ok &= put(LSTORE_ADDR + LSTORE_BODY, (uint8_t)crc);
+    ok &= put(LSTORE_ADDR + LSTORE_BODY + 1u, (uint8_t)(crc >> 8));
+    return ok;
 }

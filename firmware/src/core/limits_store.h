@@ -18,12 +18,16 @@
 #define LSTORE_BODY 26u /* bytes covered by the CRC */
 #define LSTORE_SIZE 28u
 
-/* Reads the record into mn/mx (6 each); 1 when its layout, count and CRC
- * are right (the values are not judged here), 0 otherwise (mn/mx then hold
- * whatever was read). */
-uint8_t lstore_load(uint16_t *mn, uint16_t *mx);
-/* Writes the record (only the bytes that differ) and reads it back; 1 when
- * what reads back is exactly this record. */
-uint8_t lstore_save(const uint16_t *mn, const uint16_t *mx);
+/* The record's limits, as loaded or about to be saved. Plain arrays rather
+ * than pointer parameters: SDCC's generic pointers cost flash on every use. */
+extern uint16_t lstore_min[];
+extern uint16_t lstore_max[];
+
+/* Reads the record into lstore_min/max; 1 when its layout, count and CRC are
+ * right (the values are not judged here), 0 otherwise. */
+uint8_t lstore_load(void);
+/* Writes lstore_min/max as the record (only the bytes that differ) and
+ * reads it back; 1 when what reads back is exactly this record. */
+uint8_t lstore_save(void);
 
 #endif
