@@ -627,7 +627,8 @@ def test_sim_prints_a_pty_a_serial_client_can_drive_and_stops_on_sigint(home, ar
         helpers = children_of(proc.pid)
         with serial.Serial(path, 115200, timeout=2) as port:
             port.write(b"VER\r")
-            assert re.fullmatch(rb"ARMFW \d+\.\d+\.\d+\r", port.read_until(b"\r")), "VER answers its version"
+            assert re.fullmatch(rb"ARMFW \d+\.\d+\.\d+\+([0-9a-f]{8}|unknown)\r", port.read_until(b"\r")), \
+                "VER answers its version and git revision"
             port.write(b"#0P1230 #1P3000 #2P100\r")  # no T: applied at once, and bytes are handled in order
             port.write(b"QP0 QP1 QP2 Q\r")
             assert list(port.read(4)) == [123, 250, 50, ord(".")], "exact pulse, clamped to 500-2500, idle"

@@ -10,6 +10,7 @@ console/link/protocol.py, so the two implementations check each other.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import struct
@@ -26,7 +27,9 @@ SYNC = 0xA5
 SET_TARGETS, STOP, LIMP, STATUS_REQ, HEARTBEAT, WATCHDOG_CFG, SLEW_CFG = 1, 2, 3, 4, 5, 6, 7
 ACK, NAK, STATUS = 0x80, 0x81, 0x82
 NAK_STALE = 6
-STATUS_FORMAT = "<6H6HBHHHHHHBBBH"  # 42 bytes, see firmware/PROTOCOL.md
+STATUS_FORMAT = "<6H6HBHHHHHHBBBHI"  # 46 bytes (firmware 1.2), see firmware/PROTOCOL.md
+# VER: the version and the git revision armsim was built from (8 hex digits; "unknown" outside git)
+VER_LINE = rb"ARMFW 1\.2\.0\+([0-9a-f]{8}|unknown)\r"
 
 
 def frame(seq: int, kind: int, payload: bytes = b"") -> bytes:
@@ -49,7 +52,7 @@ def read_frame(port) -> tuple[int, int, bytes]:
 def status(port, seq: int = 200) -> dict:
     port.write(frame(seq, STATUS_REQ))
     rseq, kind, payload = read_frame(port)
-    assert (rseq, kind, len(payload)) == (seq, STATUS, 42)
+    assert (rseq, kind, len(payload)) == (seq, STATUS, 46)
     v = struct.unpack(STATUS_FORMAT, payload)
     return {
         "pulses": list(v[0:6]),
@@ -63,6 +66,7 @@ def status(port, seq: int = 200) -> dict:
         "frame_count": v[18],
         "version": v[19:22],
         "seq_ref": None if v[22] == 0xFFFF else v[22],
+        "revision": v[23],
     }
 
 
@@ -98,7 +102,7 @@ def test_boot_state_is_park_with_outputs_off(port):
     s = status(port)
     assert s["pulses"] == [0] * 6 and s["targets"] == [0] * 6
     assert s["flags"] == 0x10  # limp only: not started, no watchdog
-    assert s["version"] == (1, 1, 0)
+    assert s["version"] == (1, 2, 0)
     port.write(b"#0P1500\r")  # no T: jumps, starting from park
     assert status(port, 201)["pulses"] == [1500, 0, 0, 0, 0, 0]
 
@@ -196,7 +200,7 @@ def test_speed_limit_makes_the_group_slower(port):
 
 def test_q_qp_ver_and_invalid_lines(port):
     port.write(b"ver\r")
-    assert port.read_until(b"\r") == b"ARMFW 1.1.0\r"
+    assert re.fullmatch(VER_LINE, port.read_until(b"\r"))
     port.write(b"#0p1230\r qp0\r")
     assert list(port.read(1)) == [123]
     port.write(b"#0P2000 #9P1000\r#0P900#1P\x1b#0P800 QP0\r")  # bad line, ESC-cancelled line
@@ -303,9 +307,9 @@ def test_fd_mode_on_a_socketpair_and_sigint(armsim_binary):
             ours.settimeout(2)
             ours.sendall(b"#4P1700\rVER\rQP4\r")
             got = b""
-            while len(got) < 13:
+            while not (b"\r" in got and len(got) > got.index(b"\r") + 1):
                 got += ours.recv(64)
-            assert got == b"ARMFW 1.1.0\r" + bytes([170])
+            assert re.fullmatch(VER_LINE + bytes([170]), got)
             proc.send_signal(signal.SIGINT)
             assert proc.wait(5) == 0
         finally:

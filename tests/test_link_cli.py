@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import signal
 import subprocess
@@ -49,7 +50,7 @@ def test_sim_prints_a_pty_that_speaks_the_firmware_and_stops_on_ctrl_c(armsim_bi
         assert path == str(link) and os.path.realpath(path).startswith("/dev/pts/")
         with serial.Serial(path, 115200, timeout=1) as port:
             port.write(b"VER\r")
-            assert port.read_until(b"\r") == b"ARMFW 1.1.0\r"
+            assert re.fullmatch(rb"ARMFW 1\.2\.0\+([0-9a-f]{8}|unknown)\r", port.read_until(b"\r"))
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
         wait_until(lambda: not link.is_symlink(), 5, "the simulator removed its link on exit")

@@ -93,13 +93,29 @@ def test_slew_config_layout_and_round_trip():
 def test_status_carries_the_sequence_reference_and_reads_firmware_1_0():
     status = p.Status((1500,) * 6, (1500,) * 6, 0x02, 500, 1, 2, 3, 4, 5, (1, 1, 0), seq_ref=200)
     payload = status.payload()
-    assert len(payload) == p.STATUS_PAYLOAD_SIZE == 42
-    assert payload[40:] == (200).to_bytes(2, "little")
+    assert len(payload) == p.STATUS_PAYLOAD_SIZE == 46  # firmware 1.2: 42 bytes of 1.1, then the revision
+    assert payload[40:42] == (200).to_bytes(2, "little")
     assert p.Status.from_payload(payload) == status and status.to_json()["seq_ref"] == 200
-    none = p.Status.from_payload(payload[:40] + p.NO_SEQ_REF.to_bytes(2, "little"))
-    assert none.seq_ref is None and none.payload() == payload[:40] + b"\xff\xff"
-    # firmware 1.0.0 sent 40 bytes: same fields, no reference
+    none = p.Status.from_payload(payload[:40] + p.NO_SEQ_REF.to_bytes(2, "little") + payload[42:])
+    assert none.seq_ref is None and none.payload() == payload[:40] + b"\xff\xff" + payload[42:]
+    # firmware 1.1.0 sent 42 bytes (no revision), 1.0.0 40 bytes: same fields, no reference
+    assert p.Status.from_payload(payload[:42]) == status
     assert p.Status.from_payload(payload[:40]).seq_ref is None
+
+
+def test_status_carries_the_git_revision():
+    status = p.Status((1500,) * 6, (0,) * 6, 0, 0, 0, 0, 0, 0, 7, (1, 2, 0), seq_ref=None, revision="1a2b3c4d")
+    payload = status.payload()
+    assert payload[42:] == bytes.fromhex("4d3c2b1a")  # u32 little-endian: the firmware sends two u16, low first
+    back = p.Status.from_payload(payload)
+    assert back.revision == "1a2b3c4d" and back.firmware_text == "1.2.0+1a2b3c4d"
+    assert back.to_json()["revision"] == "1a2b3c4d"
+    unknown = p.Status.from_payload(payload[:42] + bytes(4))
+    assert unknown.revision is None and unknown.firmware_text == "1.2.0+unknown"
+    assert p.Status.from_payload(payload + b"\x01\x02").revision == "1a2b3c4d"  # a later firmware's extra bytes
+    assert p.Status.from_payload(payload[:42]).firmware_text == "1.2.0+unknown"
+    with pytest.raises(ValueError):
+        p.Status((1500,) * 6, (0,) * 6, 0, 0, 0, 0, 0, 0, 7, (1, 2, 0), revision="XYZ")
 
 
 def test_stale_is_a_nak_reason():

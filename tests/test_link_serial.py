@@ -42,7 +42,7 @@ async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
         assert link.wire_pulses == A and link.current_targets == A
         # The watchdog was configured at connect, as [link] watchdog_ms says.
         assert status.watchdog_enabled and status.watchdog_ms == 500
-        assert status.version_text == "1.1.0" == link.version
+        assert status.version_text == "1.2.0" == link.version
         assert status.crc_errors == 0 and status.other_errors == 0
         stats = link.stats
         assert stats.acks >= 2 and stats.timeouts == 0 and stats.retries == 0

@@ -7,6 +7,7 @@ for a stock Lynxmotion SSC-32 here: the console sends only ASCII lines and reads
 from __future__ import annotations
 
 import asyncio
+import re
 
 import pytest
 
@@ -35,7 +36,7 @@ async def test_moves_are_confirmed_by_polling(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     events: list[LinkEvent] = []
     async with running(arm.path, events) as link:
-        assert link.version == "ARMFW 1.1.0"
+        assert re.fullmatch(r"ARMFW 1\.2\.0\+([0-9a-f]{8}|unknown)", link.version)
         link.send_targets(A, 300)
         assert await confirmed(events, 1) == A
         link.send_targets(B, 0)

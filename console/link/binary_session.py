@@ -43,6 +43,7 @@ from collections import deque
 import serial
 
 from console.link import protocol
+from console.link.board_limits import RETRIED_NAKS, BoardLimits, LimitsRequests, wants_board_time
 from console.link.in_flight import Answer, Outstanding, SequenceNumbers
 from console.link.send_queue import STOP, QueuedTargets
 from console.link.session import LinkOwner, Session
@@ -60,7 +61,7 @@ PROTOCOL_ERRORS_DEGRADE = 3  # answers to SEQs never sent before the link is cal
 WRITTEN, ANSWERED, SUPERSEDED, OVERTAKEN = "written", "answered", "superseded", "overtaken"
 
 
-class BinarySession(Session):
+class BinarySession(BoardLimits, Session):
     """The project's board: framed, acknowledged, CRC-checked (see the module docstring for the rules)."""
 
     def __init__(self, link: LinkOwner, port: serial.SerialBase, seqs: SequenceNumbers) -> None:
@@ -72,7 +73,8 @@ class BinarySession(Session):
         self._order = 0
         self._newest_motion = -1  # order of the newest motion frame written
         self._sent_seqs: dict[int, int] = {}  # SEQ -> order of the frame last written with it
-        self._control: deque[protocol.Message] = deque()  # watchdog and slew config, queued at connect
+        self._control: deque[protocol.Message] = deque()  # watchdog and slew config at connect; limits frames
+        self._limits = LimitsRequests()  # limits frames waiting for the board's answer (``read_limits``)
         #: Why nothing but stop and limp is written now (the board fell silent); None while it answers.
         self.stalled: str | None = None
         self._stalled_since = 0.0
@@ -94,6 +96,7 @@ class BinarySession(Session):
 
     async def shutdown(self) -> None:
         self._keeper_stop.set()
+        self._limits.fail_all(self.lost or "the link closed")
         await super().shutdown()
 
     async def on_connect(self) -> None:
@@ -129,7 +132,7 @@ class BinarySession(Session):
             if pending is not None:
                 self._decide_nak(pending, message)
             return Answer(frame, pending, "nak")
-        if not isinstance(message, (protocol.Ack, protocol.Status)):
+        if not isinstance(message, (protocol.Ack, protocol.Status, protocol.Limits)):
             self.stats.decode_errors += 1  # a host->board type coming back: a loop-back or a confused board
             return Answer(frame, None, "other")
         if isinstance(message, protocol.Ack):
@@ -164,7 +167,7 @@ class BinarySession(Session):
 
     def _decide_nak(self, pending: Outstanding, nak: protocol.Nak) -> None:
         """What a NAK means for the frame it names (reader thread, holding ``lock``)."""
-        if nak.reason in (protocol.NakReason.CRC, protocol.NakReason.TIMEOUT, protocol.NakReason.LENGTH):
+        if nak.reason in RETRIED_NAKS:
             pending.deadline = 0.0  # treat as timed out now: retried under the usual rules
             return
         # STALE: an older motion frame reached the board after a newer one (a late retry) and the board kept
@@ -196,6 +199,8 @@ class BinarySession(Session):
                 link.report_fault("decode", f"unexpected {type(message).__name__} frame from the board")
                 continue
             link.board_answered()
+            if self._limits_answer(answer):
+                continue  # a limits frame's answer: its caller reports it, it is not a link fault
             if isinstance(message, protocol.Nak):
                 self._report_nak(answer.frame.seq, message, answer.pending)
             elif isinstance(message, protocol.Status):
@@ -419,14 +424,17 @@ class BinarySession(Session):
     def _reply_size(self, message: protocol.Message) -> int:
         if isinstance(message, protocol.StatusRequest):
             return protocol.OVERHEAD + protocol.STATUS_PAYLOAD_SIZE
+        if isinstance(message, protocol.LimitsRequest):
+            return protocol.OVERHEAD + protocol.LIMITS_PAYLOAD_SIZE
         return protocol.OVERHEAD
 
     def _deadline(self, now: float, message: protocol.Message) -> float:
         with self.lock:
             ahead = sum(len(p.wire) for p in self.outstanding.values())
             replies = sum(self._reply_size(p.message) for p in self.outstanding.values())
+            busy = sum(wants_board_time(p.message) for p in self.outstanding.values())  # an EEPROM write ahead
         wire = self.wire_time(ahead + protocol.frame_size(message) + replies + self._reply_size(message))
-        return now + self.link.ack_timeout_s + wire
+        return now + self.link.ack_timeout_s + wire + busy + wants_board_time(message)
 
     def _register(self, message: protocol.Message, now: float, setpoint: QueuedTargets | None) -> Outstanding:
         """Give a frame its SEQ and ACK deadline and count it as the newest written (caller holds both locks)."""
@@ -630,7 +638,8 @@ class BinarySession(Session):
 
     def _requeue(self, message: protocol.Message, setpoint: QueuedTargets | None) -> None:
         """Put a message that never got through back in line, as a fresh frame."""
-        if isinstance(message, (protocol.WatchdogConfig, protocol.SlewConfig)):
+        if isinstance(message, (protocol.WatchdogConfig, protocol.SlewConfig, protocol.LimitsRequest,
+                                protocol.LimitsSet)):
             self._control.append(message)
         else:
             self.queue.requeue(message, setpoint)

@@ -12,76 +12,38 @@ length byte cannot swallow the good frames that follow.
 
 from __future__ import annotations
 
-import binascii
 import math
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import ClassVar, Union
 
-SYNC = 0xA5
-MAX_PAYLOAD = 48
-HEADER_SIZE = 4  # SYNC LEN SEQ TYPE
-CRC_SIZE = 2
-OVERHEAD = HEADER_SIZE + CRC_SIZE
-CHANNELS = 6
-
-
-class MsgType(IntEnum):
-    """Frame TYPE byte. Host -> board types are below 0x80, board -> host replies at or above it."""
-
-    SET_TARGETS = 0x01
-    STOP = 0x02
-    LIMP = 0x03
-    STATUS_REQ = 0x04
-    HEARTBEAT = 0x05
-    WATCHDOG_CFG = 0x06
-    SLEW_CFG = 0x07
-    ACK = 0x80
-    NAK = 0x81
-    STATUS = 0x82
-
-
-class NakReason(IntEnum):
-    """Why the board refused a frame (the one payload byte of a NAK)."""
-
-    CRC = 1
-    LENGTH = 2
-    TYPE = 3
-    PAYLOAD = 4
-    TIMEOUT = 5
-    STALE = 6  # a SET_TARGETS older than the newest one applied: not applied (the sequence rule)
-
-
-class StatusFlag(IntEnum):
-    """Bits of the STATUS flags byte."""
-
-    MOVING = 0x01
-    STARTED = 0x02
-    WATCHDOG_ENABLED = 0x04
-    WATCHDOG_TRIPPED = 0x08
-    LIMP = 0x10
-
-
-def crc16_ccitt(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE. ``binascii.crc_hqx`` is exactly this CRC (polynomial 0x1021, MSB first, no final
-    XOR) once seeded with 0xFFFF, in C: no reason to keep a Python loop over bits on every frame."""
-    return binascii.crc_hqx(data, crc)
-
-
-def _u16(value: int, what: str) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 0xFFFF:
-        raise ValueError(f"{what} must be an integer 0..65535, got {value!r}")
-    return value
-
-
-def _pulses(values: tuple[int, ...] | list[int], what: str) -> tuple[int, ...]:
-    values = tuple(values)
-    if len(values) != CHANNELS:
-        raise ValueError(f"{what} needs {CHANNELS} values (one per channel), got {len(values)}")
-    return tuple(_u16(v, f"{what}[{i}]") for i, v in enumerate(values))
-
+# The vocabulary and the limits messages live in their own modules; everything is re-exported here, so
+# ``protocol.X`` stays the one name the rest of the console uses.
+from console.link.limits_messages import (  # noqa: F401
+    LIMITS_PAYLOAD_SIZE,
+    Limits,
+    LimitsOrigin,
+    LimitsRequest,
+    LimitsSet,
+    LimitsTable,
+)
+from console.link.protocol_base import (  # noqa: F401
+    CHANNELS,
+    CRC_SIZE,
+    HEADER_SIZE,
+    MAX_PAYLOAD,
+    OVERHEAD,
+    REFUSAL_REASONS,
+    SYNC,
+    MsgType,
+    NakReason,
+    StatusFlag,
+    crc16_ccitt,
+)
+from console.link.protocol_base import pulses_field as _pulses
+from console.link.protocol_base import u16_field as _u16
+from console.link.protocol_base import unpack_exact as _unpack
 
 # --- messages ---------------------------------------------------------------------------------------
 # Each message knows its TYPE, how to pack its payload and how to unpack one; ``from_payload`` raises
@@ -256,8 +218,9 @@ class Nak:
         return cls(reason)
 
 
-_STATUS_FORMAT = "<6H6HBH5H3BH"
-_STATUS_FORMAT_1_0 = "<6H6HBH5H3B"  # firmware 1.0 had no seq_ref: decoded with seq_ref None
+_STATUS_FORMAT = "<6H6HBH5H3BHI"
+_STATUS_FORMAT_1_1 = "<6H6HBH5H3BH"  # firmware 1.1 had no revision: decoded with revision None
+_STATUS_FORMAT_1_0 = "<6H6HBH5H3B"  # firmware 1.0 had no seq_ref either: decoded with seq_ref None
 NO_SEQ_REF = 0xFFFF  # seq_ref on the wire when the board has no sequence reference
 STATUS_PAYLOAD_SIZE = struct.calcsize(_STATUS_FORMAT)
 
@@ -279,6 +242,8 @@ class Status:
     # The board's sequence reference (the SEQ of the newest motion frame it applied, see PROTOCOL.md), or
     # None when it has none (after boot, WATCHDOG_CFG or a watchdog trip) or is firmware 1.0.
     seq_ref: int | None = None
+    # The git revision the firmware was built from (8 hex digits), None when unknown or before firmware 1.2.
+    revision: str | None = None
     TYPE: ClassVar[MsgType] = MsgType.STATUS
 
     def __post_init__(self) -> None:
@@ -294,6 +259,10 @@ class Status:
         object.__setattr__(self, "version", version)
         if self.seq_ref is not None and not (isinstance(self.seq_ref, int) and 0 <= self.seq_ref <= 0xFF):
             raise ValueError(f"seq_ref must be a SEQ 0..255 or None, got {self.seq_ref!r}")
+        if self.revision is not None and not (isinstance(self.revision, str) and len(self.revision) == 8
+                                              and all(c in "0123456789abcdef" for c in self.revision)
+                                              and self.revision != "00000000"):
+            raise ValueError(f"revision must be 8 lower-case hex digits (not all 0) or None, got {self.revision!r}")
 
     @property
     def moving(self) -> bool:
@@ -319,6 +288,13 @@ class Status:
     def version_text(self) -> str:
         return ".".join(str(v) for v in self.version)
 
+    @property
+    def firmware_text(self) -> str:
+        """The version as VER says it: ``1.2.0+1a2b3c4d`` (``+unknown`` outside git; no revision before 1.2)."""
+        if self.version < (1, 2, 0):
+            return self.version_text
+        return f"{self.version_text}+{self.revision or 'unknown'}"
+
     def payload(self) -> bytes:
         return struct.pack(
             _STATUS_FORMAT,
@@ -333,14 +309,19 @@ class Status:
             self.frame_count,
             *self.version,
             NO_SEQ_REF if self.seq_ref is None else self.seq_ref,
+            0 if self.revision is None else int(self.revision, 16),
         )
 
     @classmethod
     def from_payload(cls, payload: bytes) -> Status:
+        """Reads firmware 1.0 (40 bytes), 1.1 (42) and 1.2 (46); bytes after the known fields are ignored,
+        so a later firmware may append fields (PROTOCOL.md: a host ignores what it does not know)."""
         if len(payload) == struct.calcsize(_STATUS_FORMAT_1_0):
-            v = _unpack(_STATUS_FORMAT_1_0, payload) + (NO_SEQ_REF,)
+            v = _unpack(_STATUS_FORMAT_1_0, payload) + (NO_SEQ_REF, 0)
+        elif len(payload) == struct.calcsize(_STATUS_FORMAT_1_1):
+            v = _unpack(_STATUS_FORMAT_1_1, payload) + (0,)
         else:
-            v = _unpack(_STATUS_FORMAT, payload)
+            v = _unpack(_STATUS_FORMAT, payload[:STATUS_PAYLOAD_SIZE])
         return cls(
             pulses=tuple(v[0:6]),
             targets=tuple(v[6:12]),
@@ -353,6 +334,7 @@ class Status:
             frame_count=v[18],
             version=(v[19], v[20], v[21]),
             seq_ref=None if v[22] == NO_SEQ_REF else v[22],
+            revision=f"{v[23]:08x}" if v[23] else None,
         )
 
     def to_json(self) -> dict:
@@ -372,25 +354,21 @@ class Status:
             "frame_count": self.frame_count,
             "version": self.version_text,
             "seq_ref": self.seq_ref,
+            "revision": self.revision,
         }
 
 
-Message = Union[SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, Ack, Nak, Status]
+Message = Union[SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, LimitsRequest,
+                LimitsSet, Ack, Nak, Status, Limits]
 
 MESSAGE_CLASSES: dict[int, type] = {
     cls.TYPE: cls
-    for cls in (SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, Ack, Nak, Status)
+    for cls in (SetTargets, Stop, Limp, StatusRequest, Heartbeat, WatchdogConfig, SlewConfig, LimitsRequest,
+                LimitsSet, Ack, Nak, Status, Limits)
 }
 
 # Messages that change what the servos do. The transport orders and retries these specially.
 MOTION_TYPES = frozenset({MsgType.SET_TARGETS, MsgType.STOP, MsgType.LIMP})
-
-
-def _unpack(fmt: str, payload: bytes) -> tuple:
-    size = struct.calcsize(fmt)
-    if len(payload) != size:
-        raise ValueError(f"payload must be {size} bytes, got {len(payload)}")
-    return struct.unpack(fmt, payload)
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ import serial
 from console.errors import UserError
 from console.link import protocol
 from console.link.binary_session import BinarySession, SequenceNumbers
+from console.link.board_limits import NoBoardLimits
 from console.link.link_types import LinkEvent, LinkState, LinkStats, Ssc32Status, port_error
 from console.link.send_queue import QueuedTargets, SendQueue
 from console.link.session import Session, WriterHook
@@ -289,6 +290,21 @@ class ArmLink:
         finally:
             if waiter in self._status_waiters:
                 self._status_waiters.remove(waiter)
+
+    async def read_limits(self, table: int = protocol.LimitsTable.IN_FORCE, timeout: float = 2.0) -> protocol.Limits:
+        """The board's pulse limits in force (or its compiled bounds): ``BinarySession.read_limits``."""
+        return await self._limits_session().read_limits(table, timeout)
+
+    async def write_limits(self, windows: Sequence[Sequence[int]], timeout: float = 3.0) -> protocol.Limits:
+        """Store new pulse limits in the board's EEPROM once it ACKs: ``BinarySession.write_limits``."""
+        return await self._limits_session().write_limits(windows, timeout)
+
+    def _limits_session(self) -> BinarySession:
+        session = self._session
+        if not isinstance(session, BinarySession):
+            raise NoBoardLimits("an SSC-32 board has no stored limits" if self.board == "ssc32"
+                                else "the board is not connected")
+        return session
 
     # --- lifetime -------------------------------------------------------------------------------------
 
