@@ -4,6 +4,8 @@
 #   make all         build/armfw.hex + .cod, size report, fails above 75% flash/RAM
 #   make size        the size report only
 #   make sim         gpsim scenarios (firmware/sim), "N passed, N failed"
+#   make release     build/release/armfw-<baud>.hex for every RELEASE_BAUDS + SHA256SUMS
+#                    (+ FLASHING.md); reuses the cached toolchain and build/pic-<baud>/
 # Options: BAUD=9600|38400|115200 (default 115200; other rates build into
 # build/pic-<BAUD>/), ARM_TOOLCHAIN_DIR=<sdcc install dir>.
 
@@ -32,7 +34,7 @@ PIC_OBJS  := $(patsubst pic/%.c,$(PIC_OUT)/%.o,$(PIC_CSRCS)) $(PIC_OUT)/pwm_isr.
              $(patsubst src/core/%.c,$(PIC_OUT)/core_%.o,$(CORE_SRCS))
 PIC_HDRS  := $(wildcard pic/*.h src/core/*.h) $(DEV_DIR)/pic18f452.h $(REV_STAMP)
 
-.PHONY: all toolchain size sim pic-clean
+.PHONY: all toolchain size sim release pic-clean
 all: $(PIC_HEX)
 ifeq ($(BAUD),115200)
 all: $(BUILD)/armfw.hex
@@ -80,6 +82,23 @@ size: $(PIC_HEX)
 
 sim: $(PIC_HEX)
 	nice $(PYTHON) sim/run.py --build $(CURDIR)/$(PIC_OUT) --gpsim $(GPSIM) --baud $(BAUD)
+
+# One build per baud rate (each in its own build/pic-<BAUD>/, so they are incremental), all with the same
+# FW_REVISION, then the files under release names and their checksums (sha256sum -c SHA256SUMS verifies).
+RELEASE_BAUDS ?= 115200 38400 9600
+RELEASE_DIR   := $(BUILD)/release
+
+release: | $(SDCC)
+	@for b in $(RELEASE_BAUDS); do \
+		$(MAKE) --no-print-directory BAUD=$$b FW_REVISION=$(FW_REVISION) $(BUILD)/pic-$$b/armfw.hex || exit 1; \
+	done
+	@rm -rf $(RELEASE_DIR) && mkdir -p $(RELEASE_DIR)
+	@for b in $(RELEASE_BAUDS); do cp $(BUILD)/pic-$$b/armfw.hex $(RELEASE_DIR)/armfw-$$b.hex; done
+	@cp FLASHING.md $(RELEASE_DIR)/
+	@cd $(RELEASE_DIR) && sha256sum armfw-*.hex > SHA256SUMS
+	@if [ -n "$$(git status --porcelain -- . 2>/dev/null)" ]; then \
+		echo "release: WARNING: uncommitted changes under firmware/: the files say $(FW_REVISION) but are not that commit" >&2; fi
+	@echo "release: firmware $(FW_REVISION) in $(RELEASE_DIR):" && cat $(RELEASE_DIR)/SHA256SUMS
 
 pic-clean:
 	rm -rf $(BUILD)/pic-* $(DEV_DIR) $(BUILD)/armfw.*
