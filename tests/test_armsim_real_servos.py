@@ -115,3 +115,18 @@ async def test_the_console_drives_an_ssc32_only_board(sim_arm_factory):
         link.send_targets([1000, 1100, 1200, 1300, 1400, 1500], 0)
         status = await status_when(link, lambda s: list(s.pulses) == [1000, 1100, 1200, 1300, 1400, 1500])
         assert not status.moving
+
+
+def test_the_console_starts_armsim_with_these_options(armsim_binary, tmp_path, monkeypatch):
+    from console.link.virtual import ENV_VAR, start_sim
+
+    monkeypatch.setenv(ENV_VAR, str(armsim_binary))
+    sim = start_sim(extra_args=("--miscalibrate", "3", "--eeprom", str(tmp_path / "ee.bin")))
+    try:
+        with serial.Serial(sim.path, 115200, timeout=2) as port:
+            port.write(p.encode(p.LimitsRequest(), seq=1))
+            head = port.read(4)
+            assert head[:4] == bytes([0xA5, 26, 1, 0x83])  # a LIMITS reply: the EEPROM option is in use
+    finally:
+        sim.stop()
+    assert (tmp_path / "ee.bin").stat().st_size == 256

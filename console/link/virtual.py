@@ -19,6 +19,7 @@ import subprocess
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
 
 from console.errors import UserError
@@ -116,13 +117,16 @@ def start_sim(
     baud: int | None = None,
     debug: bool = False,
     capture_debug: bool = True,
+    extra_args: Sequence[str] = (),
 ) -> SimArm:
     """Start ``armsim`` and wait for its pty path. Raises UserError when it is not built or fails to start.
 
     ``link_path`` makes a stable symlink to the pty (restart with the same path and clients reconnect);
     ``baud`` paces the simulated wire at baud/10 bytes/s (armsim's default is 115200; 0 = unpaced).
     ``debug`` makes armsim print its pulse lines; they are collected in ``SimArm.debug_lines`` unless
-    ``capture_debug`` is False, in which case they go to our own stderr.
+    ``capture_debug`` is False, in which case they go to our own stderr. ``extra_args`` are passed to armsim
+    as they are: ``--eeprom FILE``, ``--miscalibrate SEED``, ``--servos FILE``, ``--angles PATH``,
+    ``--ssc32-only`` (firmware/README.md, "The simulated arm").
     """
     binary = armsim_path()
     if not binary.exists():
@@ -137,6 +141,7 @@ def start_sim(
         argv += ["--baud", str(int(baud))]
     if debug:
         argv.append("--debug")
+    argv += [str(arg) for arg in extra_args]
     process = subprocess.Popen(
         argv,
         stdin=subprocess.PIPE,
