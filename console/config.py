@@ -153,6 +153,17 @@ class TuiSection:
     keys: dict[str, str] = setting({}, "key remaps: binding id = \"key\" (see docs/console.md)")
 
 
+@dataclass
+class SessionSection:
+    record: bool = setting(True, "record every run's events to $XDG_STATE_HOME/armconsole/sessions (armconsole "
+                                 "sessions lists them, armconsole replay plays one back)")
+    keep: int = setting(20, "sessions kept: the oldest are deleted when a new one starts", min=1, max=100000)
+    max_mb: float = setting(200.0, "most space the kept sessions may take together (MB); one session that "
+                                   "grows past it stops recording", min=1, max=1000000)
+    record_audio: bool = setting(False, "also keep each utterance's audio as a WAV beside the log: a recording "
+                                        "of the people near the microphone")
+
+
 def _joint_defaults() -> dict[str, JointSection]:
     return {
         spec.name: JointSection(spec.channel, spec.min_deg, spec.max_deg, spec.home_deg, spec.park_deg)
@@ -180,6 +191,7 @@ class Config:
     actions: ActionsSection = field(default_factory=ActionsSection)
     speech: SpeechSection = field(default_factory=SpeechSection)
     tui: TuiSection = field(default_factory=TuiSection)
+    session: SessionSection = field(default_factory=SessionSection)
     #: where it was read from (None: defaults only)
     source: Path | None = field(default=None, compare=False)
 

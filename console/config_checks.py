@@ -179,6 +179,14 @@ def watchdog(config: Config) -> list[str]:
             f"it to at least {minimum}, or 0 to turn the watchdog off"]
 
 
+def session_audio(config: Config) -> list[str]:
+    session = config.session
+    if session.record_audio and not session.record:
+        return ["[session] record_audio = true needs record = true (the WAVs belong to a session log); set "
+                "record = true, or record_audio = false"]
+    return []
+
+
 def key_bindings(config: Config) -> list[str]:
     return keys.keymap_problems(config.tui.keys)
 
@@ -218,6 +226,7 @@ CHECKS: tuple[Check, ...] = (
     Check("gripper: open and closed angles inside the gripper joint's limits", gripper_angles),
     Check(f"watchdog: off, or at least {WATCHDOG_HEARTBEATS} heartbeats long", watchdog),
     Check("key bindings: known ids, one binding per key, ctrl+c and f12 always e-stop", key_bindings),
+    Check("session recording: audio only with a session log", session_audio),
     Check("pose file: reads cleanly", pose_file, "check"),
 )
 

@@ -19,12 +19,32 @@ from console.events import Event
 from console.state import ArmState
 
 
+class ReplayControls(Protocol):
+    """The player of a recorded session (``console.session.replay``): what the replay keys call."""
+
+    @property
+    def paused(self) -> bool: ...
+    @property
+    def speed(self) -> float: ...
+    @property
+    def position_s(self) -> float: ...
+    @property
+    def duration_s(self) -> float: ...
+    def describe(self) -> str: ...  # the status line: position, length, speed, paused, skipped lines
+    def toggle_pause(self) -> None: ...
+    def step(self) -> None: ...  # pause, and apply the next recorded event
+    def seek(self, delta_s: float) -> None: ...
+    def change_speed(self, factor: float) -> None: ...
+
+
 class EngineAPI(Protocol):
     """The public face of ``console.engine.Engine`` (see its docstrings for each method)."""
 
     config: Config
     model: Any  # console.arm.model.ArmModel, once prepared
     poses: Any  # console.arm.poses.PoseStore, once prepared
+    #: None for a live engine; a replayed session's player (read-only: ``motion_refusal()`` says why)
+    replay: ReplayControls | None
 
     @property
     def state(self) -> ArmState: ...

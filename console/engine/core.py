@@ -52,6 +52,7 @@ from console.engine.reporting import StatePublisher
 from console.errors import UserError
 from console.events import Event, EventBus
 from console.link import protocol
+from console.session.recorder import start_recorder
 from console.state import JOINTS, ArmState
 from console.voice.grammar import load_grammar
 from console.voice.interpreter import Interpreter
@@ -117,7 +118,10 @@ class Engine:
                                     on_motion_end=self._on_motion_end)
         self.dispatcher = Dispatcher(self)
         self.voice: Any = None  # console.engine.voice.VoicePipeline, once voice was asked for
+        self.session: Any = None  # console.session.recorder.SessionRecorder while this run is recorded
+        self.replay: Any = None  # a live engine is no replay (EngineAPI.replay)
         self._tasks: list[asyncio.Task[Any]] = []
+        self._unrecord: Callable[[], None] | None = None
 
     # ------------------------------------------------------------------ listeners and state
 
@@ -190,6 +194,9 @@ class Engine:
             return
         self.loop = self.publisher.loop = asyncio.get_running_loop()
         self._stopping = self.motion.closing = False
+        if self.session is None:  # first of all, so that the log holds everything this run reports
+            self.session = await start_recorder(self.config, port=self.port, sim=self.sim, report=self.fail)
+            self._unrecord = self.subscribe(self.session) if self.session is not None else None
         self.prepare()
         self._started = True
         self._tasks.append(self.dispatcher.start())
@@ -227,6 +234,11 @@ class Engine:
         if speaker is not None:
             with contextlib.suppress(Exception):
                 speaker.close()
+        if self.session is not None:
+            if self._unrecord is not None:
+                self._unrecord()
+            await asyncio.to_thread(self.session.close)
+            self.session = None
         self._started = False
 
     def prepare(self) -> None:

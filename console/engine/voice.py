@@ -167,6 +167,7 @@ class VoicePipeline:
             while True:
                 self._level(block.level_dbfs)
                 if not (self._playing or self._muted or not self._wants_audio()):
+                    self._tap(block.samples)
                     self._put_live(block.samples)
                 block = await blocks.__anext__()
         except StopAsyncIteration:
@@ -194,6 +195,7 @@ class VoicePipeline:
         try:
             async for block in source:
                 self._level(block.level_dbfs)
+                self._tap(block.samples)
                 await self._put_waiting(block.samples)
             flush = _Flush(self._loop)
             await self._put_waiting(flush)
@@ -204,6 +206,13 @@ class VoicePipeline:
         finally:
             self._playing -= 1
         return not self.dead
+
+    def _tap(self, samples: Any) -> None:
+        """The audio the recognizer is about to hear, for the session log's utterance WAVs ([session]
+        record_audio; the recorder keeps nothing when that is off)."""
+        session = self.engine.session
+        if session is not None:
+            session.audio(samples.tobytes())
 
     def _put_live(self, item: Any) -> None:
         while True:
