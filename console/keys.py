@@ -105,6 +105,17 @@ MAIN_KEYS: tuple[KeySpec, ...] = (
     KeySpec("pose_editor", "p", "poses", "Poses", "Screens", show=True, help="the pose editor"),
     KeySpec("port_chooser", "P", "ports", "Port", "Link", help="choose a serial port or the simulated arm"),
     KeySpec("link_toggle", "k", "toggle_link", "Link", "Link", show=True, help="disconnect / connect the link"),
+    # Only while replaying a recorded session (armconsole replay FILE); hidden otherwise.
+    KeySpec("replay_pause", "space", "replay_pause", "Pause", "Replay", show=True,
+            help="replay: pause / play"),
+    KeySpec("replay_step", "full_stop", "replay_step", "Step", "Replay", show=True,
+            help="replay: pause and show the next recorded event"),
+    KeySpec("replay_back", "less_than_sign", "replay_seek(-10)", "-10 s", "Replay", show=True,
+            help="replay: back 10 seconds"),
+    KeySpec("replay_forward", "greater_than_sign", "replay_seek(10)", "+10 s", "Replay", show=True,
+            help="replay: forward 10 seconds"),
+    KeySpec("replay_slower", "x", "replay_speed(0.5)", "slower", "Replay", help="replay: half the speed"),
+    KeySpec("replay_faster", "X", "replay_speed(2)", "faster", "Replay", help="replay: double the speed"),
 )
 
 ALL_KEYS: tuple[KeySpec, ...] = APP_KEYS + MAIN_KEYS

@@ -30,6 +30,8 @@ SUBCOMMAND_MODULES = (
     "ports",
     "sim",
     "config_cmd",
+    "sessions",
+    "replay",
 )
 
 DEFAULT_SUBCOMMAND = "run"

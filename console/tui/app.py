@@ -206,7 +206,8 @@ class ArmConsoleApp(App):
         try:
             for event in news:
                 main.log_event(event)
-            main.show(state, self.steps.describe())
+            replay = self.engine.replay
+            main.show(state, self.steps.describe(), replay.describe() if replay is not None else None)
         except NoMatches:
             return  # the panels are being torn down (the app is exiting)
         for event in news:
@@ -265,8 +266,15 @@ class ArmConsoleApp(App):
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "resume":
-            return True if self.engine.state.estopped else None
+            return True if self.engine.state.estopped and self.engine.replay is None else None
         return True
+
+    def replay_control(self, name: str, *args: Any) -> None:
+        """A replay key: the player (EngineAPI.replay) does it; the panels repaint at the next tick."""
+        replay = self.engine.replay
+        if replay is not None:
+            getattr(replay, name)(*args)
+            self._dirty = True
 
     # ----------------------------------------------------------------- what keys and commands do
 

@@ -29,6 +29,10 @@ if TYPE_CHECKING:
     from console.tui.app import ArmConsoleApp
 
 MOTION_ACTIONS = frozenset({"jog", "jog_cartesian", "gripper", "home"})
+#: What a replayed session refuses besides motion (each would change the arm, the link or the files).
+REPLAY_REFUSED = frozenset({"undo", "speed", "toggle_listening", "push_to_talk", "demo", "train_voice",
+                            "focus_command", "poses", "ports", "toggle_link"})
+REPLAY_ACTIONS = frozenset({"replay_pause", "replay_step", "replay_seek", "replay_speed"})
 
 
 class MainScreen(Screen):
@@ -55,9 +59,9 @@ class MainScreen(Screen):
         yield CommandLine()
         yield Footer()
 
-    def show(self, state: Any, step_text: str) -> None:
+    def show(self, state: Any, step_text: str, replay_text: str | None = None) -> None:
         """Render the state into every panel (called by the app's refresh tick, never per event)."""
-        self.query_one(StatusBar).show(state, step_text)
+        self.query_one(StatusBar).show(state, step_text, replay_text)
         for panel in (JointsPanel, ArmView, VoicePanel, IntentPanel, LinkPanel):
             self.query_one(panel).show(state)
 
@@ -75,11 +79,18 @@ class MainScreen(Screen):
         reason = engine.motion_refusal()
         if reason is None:
             return None
+        if engine.replay is not None:
+            return reason
         hint = "ctrl+r resumes" if engine.state.estopped else "k connects, P chooses a port"
         return f"{reason} ({hint})"
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         state = self.app.engine.state if self.app.engine_started else None
+        replaying = self.app.engine.replay is not None
+        if action in REPLAY_ACTIONS:
+            return True if replaying else False  # hidden outside a replay
+        if replaying and action in REPLAY_REFUSED:
+            return None
         if action in MOTION_ACTIONS:
             return None if self.motion_disabled_reason() else True
         if action == "push_to_talk":
@@ -97,7 +108,7 @@ class MainScreen(Screen):
             return
         action = active.binding.action.split("(")[0]
         reason = None
-        if action in MOTION_ACTIONS:
+        if action in MOTION_ACTIONS or (action in REPLAY_REFUSED and self.app.engine.replay is not None):
             reason = self.motion_disabled_reason()
         elif action == "push_to_talk":
             reason = "push-to-talk needs listening mode push-to-talk: press l to switch modes"
@@ -155,6 +166,20 @@ class MainScreen(Screen):
 
     def action_toggle_link(self) -> None:
         self.app.toggle_link()
+
+    # ----------------------------------------------------------------- replay keys (a recorded session)
+
+    def action_replay_pause(self) -> None:
+        self.app.replay_control("toggle_pause")
+
+    def action_replay_step(self) -> None:
+        self.app.replay_control("step")
+
+    def action_replay_seek(self, seconds: float) -> None:
+        self.app.replay_control("seek", seconds)
+
+    def action_replay_speed(self, factor: float) -> None:
+        self.app.replay_control("change_speed", factor)
 
     async def on_input_submitted(self, event: Input.Submitted) -> None:
         text = event.value.strip()

@@ -14,7 +14,13 @@ class StatusBar(MarkupLine):
     StatusBar { height: 1; width: 1fr; }
     """
 
-    def show(self, state: Any, step_text: str) -> None:
+    def show(self, state: Any, step_text: str, replay_text: str | None = None) -> None:
+        if replay_text is not None:  # a recorded session: what it is and where in it, never "ready"
+            self.set_class(False, "estopped")
+            estop = "  [b]E-STOP latched[/b]" if state.estopped else ""
+            moving = "  ▶ moving" if state.moving else ""
+            self.set_markup(f"[b]⏵ REPLAY[/b] read-only  {escape(replay_text)}{moving}{estop}")
+            return
         self.set_class(bool(state.estopped), "estopped")
         if state.estopped:
             head = "[b] ■ E-STOP ■ [/b] motion locked: ctrl+r resumes  "
