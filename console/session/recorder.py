@@ -215,15 +215,15 @@ class SessionRecorder:
     def _write_safely(self, data: bytes) -> None:
         if not data or self._file is None:
             return
+        if self._written + len(data) > self._limit:
+            self._stop_on_error(f"session recording stopped: {self.path.name} reached [session] max_mb "
+                                f"({self.settings.max_mb:g} MB) (the arm is not affected)")
+            return
         try:
             self._write(data)
         except OSError as err:
             self._stop_on_error(f"session recording stopped: writing {self.path.name} failed: "
                                 f"{err.strerror or err} (the arm is not affected)")
-            return
-        if self._written > self._limit:
-            self._stop_on_error(f"session recording stopped: {self.path.name} reached [session] max_mb "
-                                f"({self.settings.max_mb:g} MB) (the arm is not affected)")
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
