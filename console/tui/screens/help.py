@@ -33,7 +33,8 @@ LOCAL_KEYS = (
 
 def pretty_keys(keys: str) -> str:
     names = {"left_square_bracket": "[", "right_square_bracket": "]", "question_mark": "?",
-             "colon": ":", "slash": "/", "minus": "-", "plus": "+", "equals_sign": "="}
+             "colon": ":", "slash": "/", "minus": "-", "plus": "+", "equals_sign": "=", "full_stop": ".",
+             "less_than_sign": "<", "greater_than_sign": ">"}
     return " / ".join(names.get(k.strip(), k.strip()) for k in keys.split(","))
 
 
@@ -42,9 +43,16 @@ def _literal(text: str) -> str:
     return text.replace("\\", "\\\\").replace("[", "\\[")
 
 
-def help_markup(keymap: dict[str, str], phrases: dict[str, list[str]] | None = None) -> str:
+#: The group of keys that act only in a replayed session (armconsole replay): listed only there.
+REPLAY_GROUP = "Replay"
+
+
+def help_markup(keymap: dict[str, str], phrases: dict[str, list[str]] | None = None, live: bool = False) -> str:
+    """The help text: every key (``live``: without the replay keys, which do nothing in the live console)."""
     groups: dict[str, list[tuple[str, str, str]]] = defaultdict(list)
     for spec in ALL_KEYS:
+        if live and spec.group == REPLAY_GROUP:
+            continue
         groups[spec.group].append((pretty_keys(keymap.get(spec.id, spec.keys)), spec.explanation, spec.id))
     note = escape('(remap by id in the config: [tui.keys] id = "key")')
     lines = [f"[b]Keys[/b]  [$arm-muted]{note}[/]", ""]
@@ -71,5 +79,6 @@ class HelpScreen(Screen):
     def compose(self) -> ComposeResult:
         keymap = getattr(self.app, "keymap", {})
         with VerticalScroll(id="help"):
-            yield Static(Content.from_markup(help_markup(keymap, self.phrases)), id="help-text")
+            live = getattr(getattr(self.app, "engine", None), "replay", None) is None
+            yield Static(Content.from_markup(help_markup(keymap, self.phrases, live)), id="help-text")
         yield Footer()
