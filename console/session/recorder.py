@@ -2,8 +2,8 @@
 
 Why a thread: the engine's loop streams setpoints to the arm; a disk that stalls (a full disk, a slow SD
 card, NFS) must never stall it. The listener runs on the loop and only decides what to keep, which is cheap:
-high-rate events are thinned (``THROTTLE_S``: 10 frames a second of the 50 written, 5 levels and progress
-updates a second; the last one before anything else happens is always kept) and handed to a bounded queue.
+high-rate events are thinned (``THROTTLE_S``: 5 frames a second of the 50 written, as many levels and progress
+updates; the last one before anything else happens is always kept) and handed to a bounded queue.
 A writer thread encodes them (``console.session.format``: deltas), writes them in batches and writes the
 utterance WAVs. When the queue is full the event is dropped and counted (the log's ``end`` line says how many).
 
@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["QUEUE_ITEMS", "THROTTLE_S", "SessionRecorder", "ignore_file_size_signal"]
 
-THROTTLE_S = {"frame": 0.1, "progress": 0.2, "level": 0.2}
+THROTTLE_S = {"frame": 0.2, "progress": 0.2, "level": 0.2}
 QUEUE_ITEMS = 4096  # about a minute of a busy session: more means the disk has stopped
 BATCH_ITEMS = 256
 AUDIO_RATE = 16000
@@ -92,6 +92,11 @@ class SessionRecorder:
         self.failed: str | None = None
         self.dropped = 0
         self.events = 0
+
+    @property
+    def backlog(self) -> int:
+        """Items waiting for the writer thread (a benchmark paces itself on it)."""
+        return self._queue.qsize()
 
     # ------------------------------------------------------------------ life cycle
 
