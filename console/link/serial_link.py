@@ -49,6 +49,7 @@ from console.errors import UserError
 from console.link import protocol
 from console.link.binary_session import BinarySession, SequenceNumbers
 from console.link.link_types import LinkEvent, LinkState, LinkStats, Ssc32Status, port_error
+from console.link.port_lock import PortLock
 from console.link.send_queue import QueuedTargets, SendQueue
 from console.link.session import Session, WriterHook
 from console.link.ssc32_session import Ssc32Session
@@ -296,7 +297,8 @@ class ArmLink:
         """Open the port and keep it open until ``close()``.
 
         If the very first open fails, a ``UserError`` names the port and the fix (unless ``wait_for_port``):
-        a typo should stop the console at once. Once the port has worked, losing it only means
+        a typo should stop the console at once. Another console owning the port raises ``PortInUse`` (a
+        UserError naming its pid and start time) whatever ``wait_for_port`` says. Once the port has worked, losing it only means
         DISCONNECTED and reopening with a backoff up to ``reconnect_max_s``.
         """
         self._loop = asyncio.get_running_loop()
@@ -304,6 +306,11 @@ class ArmLink:
         self.wake = asyncio.Event()
         self._close_event = asyncio.Event()
         self._run_task = asyncio.current_task()
+        # One owner per arm (console/link/port_lock.py): held from here to the end of run(), across
+        # reconnects; a live owner elsewhere makes this raise PortInUse, naming it, before the port is touched.
+        # Taken on the loop on purpose: a local file and a non-blocking flock, and no await between taking it
+        # and the try that releases it (a cancellation there would leak it for the life of the process).
+        port_lock = PortLock.acquire(self.url)
         backoff = RECONNECT_MIN_S
         opened_once = False
         try:
@@ -326,6 +333,8 @@ class ArmLink:
                 if not self._closed:
                     await self._sleep(RECONNECT_MIN_S)
         finally:
+            if port_lock is not None:
+                port_lock.release()
             self._set_state(LinkState.DISCONNECTED, "closed")
 
     async def close(self) -> None:
