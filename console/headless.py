@@ -117,6 +117,7 @@ async def run_headless(
     *,
     port: str | None = None,
     sim: bool | None = None,
+    sim_port: str | None = None,
     wav_files: tuple[Path, ...] = (),
     script: Path | None = None,
     listen: str = "off",
@@ -132,7 +133,8 @@ async def run_headless(
     for wav in wav_files:
         check_wav(wav)  # a bad file is one line before anything starts (WavError, a UserError)
     engine = Engine(
-        config, port=port, sim=sim, wav_files=wav_files, script=script, listen=listen, interactive=False,
+        config, port=port, sim=sim, sim_port=sim_port, wav_files=wav_files, script=script, listen=listen,
+        interactive=False,
         **(engine_options or {}),
     )
     engine.subscribe(JsonPrinter(out, skip_types))

@@ -29,6 +29,7 @@ SUBCOMMAND_MODULES = (
     "train",
     "ports",
     "sim",
+    "serve",
     "config_cmd",
 )
 

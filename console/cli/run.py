@@ -23,6 +23,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--sim", action="store_true", help="use the simulated arm even if a port is configured")
     where.add_argument("--port", metavar="PORT", help="serial port or pyserial URL of a real board")
+    where.add_argument("--sim-port", metavar="PTY",
+                       help="a simulated arm another process runs (armconsole sim, armconsole serve --sim): "
+                            "use it as the simulated arm instead of starting one")
     parser.add_argument("--wav", nargs="+", default=[], metavar="FILE", type=Path,
                         help="WAV files to play through the recognizer, in order (headless)")
     parser.add_argument("--script", metavar="FILE", type=Path,
@@ -38,6 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="headless: go on after a refused line or file (the exit status still says so)")
     parser.add_argument("--no-frames", action="store_true",
                         help="headless: do not print the 50 Hz frame events")
+    parser.add_argument("--no-demo", action="store_true",
+                        help="TUI: never play the bundled sample commands by themselves (they play on the "
+                             "simulated arm when no microphone listens)")
     parser.set_defaults(handler=handle)
 
 
@@ -52,11 +58,13 @@ def handle(args: argparse.Namespace) -> int:
     if config.voice.profile and config.voice.backend == "vosk":
         raise UserError(f"voice profile {config.voice.profile!r} cannot be used with vosk: profiles adapt "
                         "pocketsphinx's acoustic model only; drop --profile (or [voice] profile)")
-    sim = True if args.sim else (False if args.port else None)
+    sim = True if args.sim else (False if args.port or args.sim_port else None)
+    sim_port = args.sim_port or None
     if not args.headless:
         if args.script or args.wav:
             raise UserError("--script and --wav need --headless (the TUI plays demo recordings itself)")
-        return _run_tui(config, port=args.port, sim=sim, listen=args.listen)
+        return _run_tui(config, port=args.port, sim=sim, listen=args.listen, sim_port=sim_port,
+                        demo=False if args.no_demo else "auto")
     import asyncio
 
     from console.headless import run_headless
@@ -67,6 +75,7 @@ def handle(args: argparse.Namespace) -> int:
             config,
             port=args.port,
             sim=sim,
+            sim_port=sim_port,
             wav_files=tuple(args.wav),
             script=args.script,
             listen=args.listen or "off",
@@ -77,15 +86,17 @@ def handle(args: argparse.Namespace) -> int:
     )
 
 
-def _run_tui(config: object, *, port: str | None, sim: bool | None, listen: str | None) -> int:
-    """The TUI owns the loop (Textual's); the app starts the engine on mount and stops it on exit/SIGHUP."""
+def _run_tui(config: object, *, port: str | None, sim: bool | None, listen: str | None,
+             sim_port: str | None = None, demo: bool | str = "auto") -> int:
+    """The TUI owns the loop (Textual's); the app starts the engine on mount and stops it on exit/SIGHUP
+    (or, in a browser through ``armconsole serve``, when the tab closes: textual-serve asks it to quit)."""
     try:
         from console.tui.app import ArmConsoleApp
     except ImportError as err:
         raise UserError(f"the TUI is not available ({err}); use `armconsole run --headless`") from None
     from console.engine import Engine
 
-    engine = Engine(config, port=port, sim=sim, listen=listen)
-    app = ArmConsoleApp(engine, config=config)
+    engine = Engine(config, port=port, sim=sim, listen=listen, sim_port=sim_port)
+    app = ArmConsoleApp(engine, config=config, demo=demo)
     app.run()
     return int(app.return_code or 0)

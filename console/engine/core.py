@@ -69,8 +69,11 @@ class Engine:
 
     ``port``: a serial port or pyserial URL for a real board (overrides the config). ``sim``: start the
     simulated arm (firmware/build/armsim) and connect to it; ``None`` means "simulate when no port is
-    configured", the default no-hardware mode. ``wav_files``/``script`` are remembered for the headless
-    runner (``console.headless``), which drives them through ``play_wav`` and ``execute``.
+    configured", the default no-hardware mode. ``sim_port``: a simulated arm someone else runs (``armconsole
+    sim``, ``armconsole serve --sim``, which shares one arm between its browser consoles): connect to that
+    pty and treat it as the simulated arm (its stall deadline, the panel says so), without starting one.
+    ``wav_files``/``script`` are remembered for the headless runner (``console.headless``), which drives
+    them through ``play_wav`` and ``execute``.
     """
 
     def __init__(
@@ -84,10 +87,11 @@ class Engine:
         listen: str | None = None,
         interactive: bool = True,
         sim_options: dict[str, Any] | None = None,
+        sim_port: str | None = None,
     ) -> None:
         self.config = config if config is not None else Config()
-        self.port = port or self.config.link.port or None
-        self.sim = (self.port is None) if sim is None else bool(sim)
+        self.port = sim_port or port or self.config.link.port or None
+        self.sim = False if sim_port else (self.port is None) if sim is None else bool(sim)
         if self.sim and port is None:
             self.port = None
         self.wav_files = tuple(Path(p) for p in wav_files)
@@ -112,7 +116,8 @@ class Engine:
         self.publisher = StatePublisher(self._state, EventBus())
         self._links = LinkSupervisor(self.config, self._state, emit=self.emit, fail=self.fail,
                                      on_lost=self._on_link_lost, on_motion_fault=self._on_motion_fault,
-                                     on_resumed=self._on_link_resumed, sim_options=sim_options)
+                                     on_resumed=self._on_link_resumed, sim_options=sim_options,
+                                     shared_sim=sim_port)
         self.motion = MotionControl(self.publisher, self._links, 1.0 / self.config.link.stream_hz,
                                     on_motion_end=self._on_motion_end)
         self.dispatcher = Dispatcher(self)

@@ -39,6 +39,7 @@ Emit = Callable[..., Any]
 class LinkSupervisor:
     """Owns the ArmLink, its task and the simulated arm; keeps ``state.link`` current.
 
+    ``shared_sim`` is the pty of a simulated arm another process runs: opening it counts as simulated.
     ``emit(type, **data)`` publishes events, ``fail(message)`` reports errors, ``on_lost()`` is called when
     a link that was up goes down, ``on_motion_fault(reason)`` when the board cannot be carrying out the
     motion (it stalled, or refused a motion frame), ``on_resumed()`` when a stalled board answers again.
@@ -46,7 +47,8 @@ class LinkSupervisor:
 
     def __init__(self, config: Config, state: ArmState, *, emit: Emit, fail: Callable[[str], None],
                  on_lost: Callable[[], None], on_motion_fault: Callable[[str], None] = lambda reason: None,
-                 on_resumed: Callable[[], None] = lambda: None, sim_options: dict[str, Any] | None = None) -> None:
+                 on_resumed: Callable[[], None] = lambda: None, sim_options: dict[str, Any] | None = None,
+                 shared_sim: str | None = None) -> None:
         self._config = config
         self._state = state
         self._emit = emit
@@ -55,6 +57,7 @@ class LinkSupervisor:
         self._on_motion_fault = on_motion_fault
         self._on_resumed = on_resumed
         self._sim_options = dict(sim_options or {})
+        self._shared_sim = shared_sim  # the pty of a simulated arm another process runs (Engine's sim_port)
         self._loop: asyncio.AbstractEventLoop | None = None
         self.link: ArmLink | None = None
         self.sim_arm: SimArm | None = None
@@ -85,7 +88,7 @@ class LinkSupervisor:
         self._loop = asyncio.get_running_loop()
         if self.link is not None:
             await self.close(limp=False)
-        simulated = url is None
+        simulated = url is None or (self._shared_sim is not None and url == self._shared_sim)
         if url is None:
             url = await self._start_sim(simulate)
             if url is None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import os
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
@@ -166,7 +167,9 @@ class ArmConsoleApp(App):
 
     def _install_hangup_handler(self) -> None:
         """SIGHUP/SIGTERM or a terminal that stops answering: stop the arm first, then end the app."""
-        self._hangup = HangupGuard(self._stop_engine, self.exit)
+        # Served to a browser (textual-serve's web driver): the server is the parent to watch (hangup.py).
+        served = "web_driver" in os.environ.get("TEXTUAL_DRIVER", "")
+        self._hangup = HangupGuard(self._stop_engine, self.exit, parent_pid=os.getppid() if served else None)
         self._hangup.install()
 
     async def _stop_engine(self) -> None:

@@ -6,6 +6,12 @@ swallows the hangup), and the only sign is that the terminal itself stops workin
 stopped FIRST, before Textual tries to restore a screen that no longer exists (that teardown can block on a
 dead terminal, and the engine's stop would then never run). A last-resort timer ends the process if the UI
 still does not exit.
+
+In a browser (``armconsole serve``) there is no terminal: textual-serve asks the console to quit when the tab
+closes, and the normal exit path stops the arm. What is left is the server dying without asking (killed, or
+crashed): then nothing would ever tell the console, which would go on owning the arm with nobody watching.
+So a console started by the server also watches its parent (``parent_pid``): once it is gone (the console
+was re-parented), that is a hangup too.
 """
 
 from __future__ import annotations
@@ -28,10 +34,11 @@ class HangupGuard:
     """Calls ``safe_stop`` once when the terminal goes away, then ``exit_ui``; ends the process if stuck."""
 
     def __init__(self, safe_stop: Callable[[], Awaitable[None]], exit_ui: Callable[[], None],
-                 tty_fd: int | None = None) -> None:
+                 tty_fd: int | None = None, parent_pid: int | None = None) -> None:
         self._safe_stop = safe_stop
         self._exit_ui = exit_ui
         self._tty_fd = tty_fd if tty_fd is not None else _terminal_fd()
+        self._parent_pid = parent_pid  # watched when given: its death is a hangup (a browser's server)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._fired = False
         self._closed = threading.Event()
@@ -44,6 +51,8 @@ class HangupGuard:
                 self._loop.add_signal_handler(sig, self.trigger, signal.Signals(sig).name)
         if self._tty_fd is not None:
             threading.Thread(target=self._watch_terminal, name="tty-watch", daemon=True).start()
+        if self._parent_pid is not None:
+            threading.Thread(target=self._watch_parent, name="parent-watch", daemon=True).start()
 
     def close(self) -> None:
         """The app is exiting normally: stop watching."""
@@ -74,6 +83,14 @@ class HangupGuard:
             except (termios.error, OSError):
                 if self._loop is not None and not self._loop.is_closed():
                     self._loop.call_soon_threadsafe(self.trigger, "terminal gone")
+                return
+
+
+    def _watch_parent(self) -> None:
+        while not self._closed.wait(POLL_S):
+            if os.getppid() != self._parent_pid:
+                if self._loop is not None and not self._loop.is_closed():
+                    self._loop.call_soon_threadsafe(self.trigger, "server gone")
                 return
 
 
