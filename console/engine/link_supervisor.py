@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from console.config import Config
+from console.link.port_lock import PortInUse
 from console.link.serial_link import ArmLink, LinkEvent
 from console.link.virtual import SimArm, start_sim
 from console.state import ArmState
@@ -130,7 +131,10 @@ class LinkSupervisor:
         while time.monotonic() < deadline and not self.up and not self._task.done():
             await asyncio.sleep(0.02)
         if self._task.done() and not self._task.cancelled() and self._task.exception() is not None:
-            self._fail(f"link to {self._state.link.port} failed: {self._task.exception()}")
+            err = self._task.exception()
+            # Another console owns the arm: its sentence names the port and the owner, and is what a second
+            # browser tab must be able to read whole in a narrow log.
+            self._fail(str(err) if isinstance(err, PortInUse) else f"link to {self._state.link.port} failed: {err}")
 
     async def close(self, *, limp: bool) -> None:
         """Hold (and limp if asked), give those frames time to go out, close the port and the sim."""
