@@ -91,3 +91,21 @@ def test_console_behind_a_leader_that_swallows_sighup_still_stops_the_arm(tmp_pa
             if pid is not None:
                 with __import__("contextlib").suppress(ProcessLookupError):
                     os.kill(pid, 9)
+
+
+async def test_a_served_console_whose_server_is_gone_stops_the_engine():
+    """In a browser there is no terminal: a console of `armconsole serve` watches its parent instead."""
+    calls: list[str] = []
+
+    async def safe_stop() -> None:
+        calls.append("stop")
+
+    # A parent pid that is not ours stands for "the server died and we were re-parented".
+    guard = HangupGuard(safe_stop, lambda: calls.append("exit"), tty_fd=None, parent_pid=os.getppid() + 1_000_000)
+    guard._tty_fd = None  # no terminal in a served console
+    guard.install()
+    try:
+        await wait_until_async(lambda: "exit" in calls, 5, "the guard stopped the engine and exited the UI")
+        assert calls == ["stop", "exit"] and guard.reason == "server gone"
+    finally:
+        guard.close()

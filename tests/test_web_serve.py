@@ -9,7 +9,9 @@ The server's one simulated arm outlives the tabs, so the test reads exactly the 
 from __future__ import annotations
 
 import asyncio
+import os
 import re
+import signal
 import urllib.error
 import urllib.request
 
@@ -139,6 +141,14 @@ def test_a_second_tab_is_refused_while_the_first_owns_the_arm(server, browser):
     assert first in server.consoles()
 
 
+def _alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def _status(url: str) -> int:
     try:
         with urllib.request.urlopen(url, timeout=10) as response:
@@ -178,3 +188,11 @@ def test_token_file_errors_are_one_clear_line(tmp_path):
                                  "--token-file", str(path)], capture_output=True, text=True, cwd=REPO, timeout=60)
         assert result.returncode != 0 and words in result.stderr and "Traceback" not in result.stderr, result.stderr
 
+
+
+def test_a_killed_server_does_not_leave_its_console_owning_the_arm(server, browser):
+    open_console(server, browser)
+    console = server.consoles()[0]
+    os.kill(server.process.pid, signal.SIGKILL)  # no quit for the tab's console: only its parent's death
+    server.process.wait(10)
+    wait_until(lambda: not _alive(console), 30, "the orphaned console stopped the arm and exited")
