@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from console.config import Config
+from console.link.port_lock import PortInUse
 from console.link.serial_link import ArmLink, LinkEvent
 from console.link.virtual import SimArm, start_sim
 from console.state import ArmState
@@ -39,6 +40,7 @@ Emit = Callable[..., Any]
 class LinkSupervisor:
     """Owns the ArmLink, its task and the simulated arm; keeps ``state.link`` current.
 
+    ``shared_sim`` is the pty of a simulated arm another process runs: opening it counts as simulated.
     ``emit(type, **data)`` publishes events, ``fail(message)`` reports errors, ``on_lost()`` is called when
     a link that was up goes down, ``on_motion_fault(reason)`` when the board cannot be carrying out the
     motion (it stalled, or refused a motion frame), ``on_resumed()`` when a stalled board answers again.
@@ -46,7 +48,8 @@ class LinkSupervisor:
 
     def __init__(self, config: Config, state: ArmState, *, emit: Emit, fail: Callable[[str], None],
                  on_lost: Callable[[], None], on_motion_fault: Callable[[str], None] = lambda reason: None,
-                 on_resumed: Callable[[], None] = lambda: None, sim_options: dict[str, Any] | None = None) -> None:
+                 on_resumed: Callable[[], None] = lambda: None, sim_options: dict[str, Any] | None = None,
+                 shared_sim: str | None = None) -> None:
         self._config = config
         self._state = state
         self._emit = emit
@@ -55,6 +58,7 @@ class LinkSupervisor:
         self._on_motion_fault = on_motion_fault
         self._on_resumed = on_resumed
         self._sim_options = dict(sim_options or {})
+        self._shared_sim = shared_sim  # the pty of a simulated arm another process runs (Engine's sim_port)
         self._loop: asyncio.AbstractEventLoop | None = None
         self.link: ArmLink | None = None
         self.sim_arm: SimArm | None = None
@@ -85,7 +89,7 @@ class LinkSupervisor:
         self._loop = asyncio.get_running_loop()
         if self.link is not None:
             await self.close(limp=False)
-        simulated = url is None
+        simulated = url is None or (self._shared_sim is not None and url == self._shared_sim)
         if url is None:
             url = await self._start_sim(simulate)
             if url is None:
@@ -127,7 +131,10 @@ class LinkSupervisor:
         while time.monotonic() < deadline and not self.up and not self._task.done():
             await asyncio.sleep(0.02)
         if self._task.done() and not self._task.cancelled() and self._task.exception() is not None:
-            self._fail(f"link to {self._state.link.port} failed: {self._task.exception()}")
+            err = self._task.exception()
+            # Another console owns the arm: its sentence names the port and the owner, and is what a second
+            # browser tab must be able to read whole in a narrow log.
+            self._fail(str(err) if isinstance(err, PortInUse) else f"link to {self._state.link.port} failed: {err}")
 
     async def close(self, *, limp: bool) -> None:
         """Hold (and limp if asked), give those frames time to go out, close the port and the sim."""
