@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import os
 import re
+import shutil
 import signal
 import urllib.error
 import urllib.request
@@ -24,6 +25,8 @@ from tests.helpers import REPO, wait_until
 from tests.link_helpers import frames_pass, running_link
 from tests.web_helpers import Browser, ServeProcess
 
+#: The committed screenshot; a test run rewrites it only when asked (ARMCONSOLE_UPDATE_SCREENSHOTS=1), so the
+#: suite leaves the work tree as it found it.
 SCREENSHOT = REPO / "docs" / "screenshots" / "web-console.png"
 BASE = ArmModel.lynx6().joints[0]
 PANELS = ("Joints", "Arm", "Voice", "Intent", "Link", "Log")
@@ -81,13 +84,17 @@ def close_and_wait_released(server: ServeProcess, browser: Browser) -> None:
                lambda: f"the tab's console exited; the server said:\n{server.output()}", 0.05)
 
 
-def test_the_console_in_a_browser_jogs_estops_and_lets_go_when_closed(server, browser):
+def test_the_console_in_a_browser_jogs_estops_and_lets_go_when_closed(server, browser, tmp_path):
     text = open_console(server, browser)
     for panel in PANELS:
         assert panel in text, f"the {panel} panel is on the page"
     browser.wait_text(r"base\s+\+0\.0\s+\+0\.0", 30, "the base at home")
     browser.wait_text(r"■ up", 30, "the link up (again, on a loaded machine) for the screenshot")
-    browser.screenshot(SCREENSHOT)
+    shot = tmp_path / SCREENSHOT.name
+    browser.screenshot(shot)
+    assert shot.read_bytes().startswith(b"\x89PNG"), "the page was saved as a PNG"
+    if os.environ.get("ARMCONSOLE_UPDATE_SCREENSHOTS"):
+        shutil.copyfile(shot, SCREENSHOT)
 
     browser.keys("q")  # base + one step (5 degrees by default): a tap on the jog key
     wait_until(lambda: base_row(browser.text()) == (5.0, 5.0), 30,
