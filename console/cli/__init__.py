@@ -30,6 +30,7 @@ SUBCOMMAND_MODULES = (
     "ports",
     "sim",
     "config_cmd",
+    "doctor",
 )
 
 DEFAULT_SUBCOMMAND = "run"
