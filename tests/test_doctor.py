@@ -5,6 +5,7 @@ and broken files. Each test checks the finding a user would read and the fix it 
 
 from __future__ import annotations
 
+import grp
 import json
 import os
 import subprocess
@@ -16,7 +17,8 @@ import pytest
 from console.arm.poses import PoseStore
 from console.doctor import DoctorOptions, Finding, all_ok, run_doctor
 from console.doctor import board as board_checks
-from tests.helpers import REPO, wait_until
+from console.doctor import port as port_checks
+from tests.helpers import REPO
 
 LINK_CHECKS = ("board answers VER", "protocol", "firmware version")
 
@@ -136,6 +138,20 @@ def test_a_port_another_process_holds_is_busy_and_names_it(tmp_path, sim_arm_fac
     assert all(found[name].status == "skip" for name in LINK_CHECKS), "nothing is sent to a port another uses"
 
 
+def test_a_port_of_the_dialout_group_names_the_group_to_join():
+    try:
+        dialout = grp.getgrnam("dialout")
+    except KeyError:
+        pytest.skip("no dialout group on this machine")
+    session, listed = port_checks.in_group("dialout")
+    if session:
+        pytest.skip("this user is in dialout")
+    detail, fix = port_checks.permission_fix("/dev/ttyUSB0", dialout.gr_gid)
+    assert "'dialout' group" in detail
+    assert fix == ("log out and in again (a new group applies from the next login), or run `newgrp dialout`"
+                   if listed else "sudo usermod -aG dialout $USER, then log out and in again")
+
+
 def test_a_missing_port_says_how_to_find_it(tmp_path):
     found = doctor(write_config(tmp_path, link={"port": str(tmp_path / "ttyUSB9")}))
     assert not found["serial port"].ok and "does not exist" in found["serial port"].detail
@@ -152,6 +168,23 @@ def test_a_missing_microphone_fails_with_the_config_key_to_set(tmp_path):
     assert "[voice] device" in mic.fix
     assert found["microphone level"].status == "skip"
     assert found["recognizer"].ok
+
+
+def test_a_microphone_that_delivers_only_silence_fails_the_level_check(tmp_path):
+    """A real capture device that delivers digital zeros (ALSA's file plugin reading a file of zeros, the
+    way a muted input sounds): it opens, but its level never moves."""
+    (tmp_path / "zeros.raw").write_bytes(bytes(2 * 16000 * 10))
+    (tmp_path / "alsa").mkdir()
+    (tmp_path / "alsa" / "asoundrc").write_text(
+        f'pcm.!default {{ type file; slave.pcm "null"; file "/dev/null"; infile "{tmp_path / "zeros.raw"}"; '
+        'format "raw" }\n')
+    config = write_config(tmp_path)
+    result = doctor_cli("--config", str(config), "doctor", "--json", env={"XDG_CONFIG_HOME": str(tmp_path)})
+    by = {f["check"]: f for f in json.loads(result.stdout)}
+    assert by["microphone"]["ok"], by["microphone"]
+    level = by["microphone level"]
+    assert not level["ok"] and "silence" in level["detail"] and "unmute" in level["fix"]
+    assert result.returncode == 1
 
 
 def test_a_missing_portaudio_names_the_debian_package(tmp_path):
@@ -193,6 +226,7 @@ def test_a_corrupt_config_fails_and_the_rest_still_runs(tmp_path):
     assert not found["config"].ok and "[link] baud" in found["config"].detail
     assert "armconsole config --check" in found["config"].fix
     assert found["recognizer"].ok, "the other checks ran on the built-in defaults"
+    assert found["serial port"].status == "skip", "its port is unknown: no claim about the simulated arm"
     config.write_text("[link\nport = \n")
     assert not doctor(config)["config"].ok
 

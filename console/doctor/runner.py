@@ -40,7 +40,8 @@ def run_doctor(options: DoctorOptions, on_finding: Callable[[Finding], None] | N
                 on_finding(finding)
 
     config, config_finding = files.load(options.config)
-    add(*link_findings(config, options.port))
+    unreadable = not config_finding.ok and config.source is None  # the defaults stand in for the file
+    add(*link_findings(config, options.port, config_unreadable=unreadable))
     portaudio = bounded("PortAudio", MIC_TIMEOUT_S, voice.check_portaudio,
                         on_timeout="PortAudio hangs at start-up: check the sound server (PulseAudio, PipeWire)")
     add(portaudio)
@@ -56,11 +57,11 @@ def run_doctor(options: DoctorOptions, on_finding: Callable[[Finding], None] | N
     return findings
 
 
-def link_findings(config: Config, port: str | None) -> list[Finding]:
+def link_findings(config: Config, port: str | None, *, config_unreadable: bool = False) -> list[Finding]:
     """Port, board, protocol, firmware; one info line when no port is configured (the simulated arm)."""
     url = port or config.link.port
     if not url:
-        return [sim_finding()]
+        return [sim_finding(config_unreadable)]
     checked = bounded("serial port", PORT_TIMEOUT_S, lambda: port_checks.check_port(url, config.link.baud),
                       on_timeout="the port does not open: unplug and replug the adapter")
     names = ("board answers VER", "protocol", "firmware version")
@@ -78,10 +79,12 @@ def link_findings(config: Config, port: str | None) -> list[Finding]:
             board_checks.firmware_finding(board)]
 
 
-def sim_finding() -> Finding:
+def sim_finding(config_unreadable: bool = False) -> Finding:
     from console.link.virtual import armsim_path
 
     check = "serial port"
+    if config_unreadable:
+        return skipped(check, "the config cannot be read, so its [link] port is unknown (or pass --port)")
     path = armsim_path()
     if not path.exists():
         return failed(check, f"no port configured, so the console would run the simulated arm, but {path} "
