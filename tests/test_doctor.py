@@ -59,7 +59,7 @@ def test_no_port_is_an_info_line_about_the_simulated_arm(tmp_path, armsim_binary
 
 
 def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_factory, pulse_microphone):
-    arm = sim_arm_factory()
+    arm = sim_arm_factory(debug=True)
     config = write_config(tmp_path, link={"port": arm.path})
     PoseStore(tmp_path / "poses.toml").save("tray", [0, 45, -90, 0, 0, 30])
     result = doctor_cli("--config", str(config), "doctor", "--json")
@@ -73,6 +73,7 @@ def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_fa
     assert "ARMFW 1.2.0+" in by["board answers VER"]["detail"] and "115200" in by["board answers VER"]["detail"]
     assert by["protocol"]["detail"] == "this project's firmware: binary frames answered (STATUS)"
     assert "dBFS" in by["microphone level"]["detail"]
+    assert arm.process.poll() is None and arm.debug_lines() == [], "no output ever changed: nothing moved"
 
 
 def test_a_board_at_9600_is_found_and_named(tmp_path, sim_arm_factory):

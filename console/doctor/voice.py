@@ -65,6 +65,7 @@ def microphone_findings(device: str | None, portaudio_ok: bool, seconds: float =
     heard = listen(device, seconds)
     if isinstance(heard, audio.AudioUnavailable):
         reason = str(heard).split("; ")[0]  # its own advice is the generic one: ours names the config key
+        reason = reason.replace("no input device None", "no default input device")
         return [failed(opens, reason, DEVICE_FIX), skipped(level, "the microphone did not open")]
     name, levels = heard
     took = time.monotonic() - started
