@@ -33,6 +33,7 @@ SUBCOMMAND_MODULES = (
     "config_cmd",
     "sessions",
     "replay",
+    "doctor",
 )
 
 DEFAULT_SUBCOMMAND = "run"
