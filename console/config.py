@@ -108,6 +108,8 @@ class VoiceSection:
     grammar_files: list[str] = setting([], "extra command grammar files (TOML) that extend the built-in one")
     min_confidence: float = setting(0.0, "finals below this confidence are rejected", min=0, max=1)
     profile: str = setting("", "voice profile to adapt pocketsphinx to (armconsole train NAME); empty: none")
+    confirm_amount_twins: bool = setting(
+        True, "read back a spoken amount that has a twin (fifteen / fifty two) before the arm moves")
 
 
 def _per_joint(values: tuple[float, ...]) -> dict[str, float]:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pytest
 
+from console.engine.link_supervisor import SIM_STALL_MS
 from tests.helpers import REPO, in_ci, require_tool, wait_until
 
 JOINTS = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
@@ -530,30 +531,27 @@ def test_listen_recognizes_most_clean_spoken_commands(listened, clips):
     assert "open" not in {m[0] for m in misses} and "open_22k" not in {m[0] for m in misses}, misses
 
 
-#: Clips known to be misheard the same way by both decoders, so agreement cannot catch them. Each is checked by
-#: its own xfail below so the rest stay exact; the xfail is strict (pyproject's xfail_strict): the day one is
-#: fixed, its test fails as XPASS, and then it leaves this set and loses its mark.
-KNOWN_MISHEARD = {"shoulder": "espeak's 'fifteen' is heard as 'fifty two' by the grammar AND the n-gram decoder"}
-
-
 def wrong_commands(listened, clips, clip: str) -> list[tuple]:
-    _, name, slots = SPOKEN[clip.removesuffix("_22k")]
-    return [(SPOKEN[clip.removesuffix("_22k")][0], line["text"], line["name"], line["slots"])
+    """Intents that would move the arm otherwise than said. One that carries a read-back question offering
+    what was said ("did you say fifty two, not fifteen?") moves nothing unless the operator says yes."""
+    said, name, slots = SPOKEN[clip.removesuffix("_22k")]
+    return [(said, line["text"], line["name"], line["slots"])
             for line in lines_of(listened, clips, clip)
-            if line["type"] == "intent" and (line["name"], line["slots"]) != (name, slots)]
+            if line["type"] == "intent" and (line["name"], line["slots"]) != (name, slots)
+            and not any(f"not {word}" in line.get("check", "") for word in said.split())]
 
 
 def test_listen_never_turns_clean_speech_into_a_wrong_command(listened, clips):
     """A rejection is a miss; a different command is what moves the arm wrongly (goal: <= 1% wrong)."""
-    wrong = [w for clip in [*SPOKEN, "open_22k"] if clip not in KNOWN_MISHEARD
-             for w in wrong_commands(listened, clips, clip)]
+    wrong = [w for clip in [*SPOKEN, "open_22k"] for w in wrong_commands(listened, clips, clip)]
     assert not wrong, f"said -> heard, intent: {wrong}"
 
 
-@pytest.mark.xfail(reason=KNOWN_MISHEARD["shoulder"] + " (open: amounts in steps of five would "
-                                        "take 'fifty two' out of the grammar)")
-def test_listen_does_not_hear_fifteen_degrees_as_fifty_two(listened, clips):
-    assert not wrong_commands(listened, clips, "shoulder")
+def test_listen_reads_back_fifteen_degrees_heard_as_fifty_two(listened, clips):
+    """F1: espeak's "fifteen" is heard as "fifty two" by both decoders; the intent asks before it moves."""
+    jogs = [line for line in lines_of(listened, clips, "shoulder") if line["type"] == "intent"]
+    assert jogs and all("not fifteen" in line.get("check", "") or line["slots"]["degrees"] == 15 for line in jogs), jogs
+    assert all(line.get("check") for line in jogs), "a spoken amount with a twin is read back"
 
 
 def test_listen_acts_on_emergency_stop_before_the_utterance_ends(listened, clips):
@@ -650,12 +648,13 @@ def test_sim_prints_a_pty_a_serial_client_can_drive_and_stops_on_sigint(home, ar
 # issue 7: run --headless --script / --wav
 
 
-def headless(home: Path, tmp_path: Path, *args: str, script: list[str] | None = None, timeout: float = 120):
+def headless(home: Path, tmp_path: Path, *args: str, script: list[str] | None = None, timeout: float = 120,
+             **env: str):
     if script is not None:
         path = tmp_path / "script.txt"
         path.write_text("\n".join(script) + "\n")
         args = (*args, "--script", str(path))
-    proc = cli(home, "run", "--headless", *args, timeout=timeout)
+    proc = cli(home, "run", "--headless", *args, timeout=timeout, **env)
     return proc, json_lines(proc.stdout)
 
 
@@ -747,7 +746,11 @@ def test_headless_frames_are_exactly_what_the_arm_received(home, tmp_path, armsi
         ready, _, _ = select.select([sim.stdout], [], [], 15)
         assert ready, "`armconsole sim` printed no pty path"
         path = sim.stdout.readline().strip()
-        proc, events = headless(home, tmp_path, "--port", path, script=SCRIPT[:2])
+        # A port, so the console takes it for a real board; it is the simulated arm sharing this CPU, so
+        # it gets the stall deadline the console gives its own simulated arm (SIM_STALL_MS).
+        config = tmp_path / "config.toml"
+        config.write_text(f"[link]\nstall_ms = {SIM_STALL_MS}\n")
+        proc, events = headless(home, tmp_path, "--port", path, script=SCRIPT[:2], ARMCONSOLE_CONFIG=str(config))
         assert proc.returncode == 0, proc.stderr
         assert_event_contract(events)
         last = of_type(events, "frame")[-1]["pulses_us"]

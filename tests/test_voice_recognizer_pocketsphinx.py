@@ -12,7 +12,7 @@ import pytest
 
 from console.errors import UserError
 from console.voice import grammar as grammar_module
-from console.voice import intents, recognizers
+from console.voice import amount_twins, intents, recognizers
 from console.voice.audio import read_wav
 from console.voice.listening import decode_samples
 from console.voice.recognizers.pocketsphinx_backend import word_error_rate
@@ -288,11 +288,7 @@ def test_an_amount_the_second_opinion_heard_differently_is_rejected_naming_both_
 
 
 AMOUNT_CLIPS = [  # espeak-ng en-us at 140 words/min: the acceptance check's voice (F1)
-    pytest.param("raise the shoulder fifteen degrees", ("jog", {"joint": "shoulder", "direction": "up", "degrees": 15}),
-                 marks=pytest.mark.xfail(strict=True, reason=(
-                     "open (F1, as test_listen_does_not_hear_fifteen_degrees_as_fifty_two): espeak's 'fifteen' is "
-                     "heard as 'fifty two' by both decoders; only the n-gram's sample of amounts had kept it out, "
-                     "and a grammar with more commands drew another sample"))),
+    ("raise the shoulder fifteen degrees", ("jog", {"joint": "shoulder", "direction": "up", "degrees": 15})),
     ("lower the elbow twenty degrees", ("jog", {"joint": "elbow", "direction": "down", "degrees": 20})),
     ("move left three centimeters", ("move", {"direction": "left", "mm": 30})),
     ("turn the base right forty five degrees", ("jog", {"joint": "base", "direction": "right", "degrees": 45})),
@@ -302,11 +298,25 @@ AMOUNT_CLIPS = [  # espeak-ng en-us at 140 words/min: the acceptance check's voi
 @pytest.mark.parametrize("sentence,expected", AMOUNT_CLIPS)
 def test_the_arm_is_never_told_an_amount_that_was_not_said(clips, recognizer, grammar, sentence, expected):
     """Acceptance F1: "fifteen" came out as "fifty two" with confidence 0.92 and the shoulder moved 52 degrees.
-    Rejection is allowed (the user repeats); another motion is not. Stop words from partials are the safe
-    error and are not motions."""
+    Rejection is allowed (the user repeats); another motion is not. An intent that carries a read-back
+    question offering what was said ("did you say fifty two, not fifteen?") moves nothing until the operator
+    says yes: espeak's "-teen" is heard as "-ty (two)" by both decoders, so asking is the only safe answer.
+    Stop words from partials are the safe error and are not motions."""
     events = decode(recognizer, grammar, clips.clean(sentence, "espeak:en-us", 140 / 165))
-    motions = [i for i in intents_of(events) if i[0] not in ("stop", "emergency_stop")]
+    said = [w for w in sentence.split() if w in amount_twins.TEENS + amount_twins.TENS]
+    motions = [(e.name, e.slots) for e in events if e.type == "intent" and e.name not in ("stop", "emergency_stop")
+               and not (e.check and said and f"not {said[0]}" in e.check)]
     assert all(m == expected for m in motions), (motions, [e.to_json() for e in events if e.type != "partial"])
+
+
+def test_fifteen_heard_as_fifty_two_is_read_back_before_it_moves(clips, recognizer, grammar):
+    """The F1 clip itself: whatever the recognizer makes of it, a jog by another amount asks first."""
+    events = decode(recognizer, grammar, clips.clean("raise the shoulder fifteen degrees", "espeak:en-us", 140 / 165))
+    jogs = [e for e in events if e.type == "intent" and e.name == "jog"]
+    assert jogs, [e.to_json() for e in events if e.type != "partial"]
+    for jog in jogs:
+        assert jog.slots["degrees"] == 15 or "not fifteen" in (jog.check or ""), jog.to_json()
+        assert jog.check, "a spoken amount with a twin is always read back"
 
 
 def _finals_with_scores(recognizer, path):

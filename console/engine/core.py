@@ -266,7 +266,8 @@ class Engine:
         except Exception as err:  # noqa: BLE001 - a bad grammar file: keys still work, commands are refused
             self.grammar = None
             self.fail(f"the command grammar is unavailable: {err}")
-        self.interpreter = Interpreter(self.grammar, self.config.voice.min_confidence)
+        self.interpreter = Interpreter(self.grammar, self.config.voice.min_confidence,
+                                       confirm_amount_twins=self.config.voice.confirm_amount_twins)
         self.poses = PoseStore(default_path(self.config.poses.file or None), self.model)
         try:
             self.poses.load()

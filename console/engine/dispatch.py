@@ -56,6 +56,7 @@ class Command:
     source: str
     intent: Any
     done: asyncio.Future[bool]
+    check: str | None = None  # a read-back question before it moves the arm (Heard.check)
 
 
 @dataclass
@@ -147,7 +148,7 @@ class Dispatcher:
         if source == "keyboard" and intent.name == "record":
             done.set_result(self._record_intent(intent, text, source) is not None)  # moves nothing: no preempt
             return done
-        command = Command(text, source, intent, done)
+        command = Command(text, source, intent, done, heard.check)
         if source == "keyboard":
             self.engine.spawn(self._preempt_then(command))
             return done
@@ -333,16 +334,19 @@ class Dispatcher:
             if cmd.intent.name == "undo":
                 self.motion.history.forget_last()  # already where it was
             return True  # a plan with nothing to move (a pose saved by voice, a recording step) is done once planned
-        if plan.needs_confirmation:
-            confirmed, why_not = await self._ask(plan.needs_confirmation)
-            if not confirmed:
-                self.publisher.reject(cmd.text, why_not, cmd.source)  # no, cancel, a key, or no answer in time
-                return False
-            refusal = self.motion.refusal()
-            if refusal:
-                self.publisher.reject(cmd.text, refusal, cmd.source)
+        for question in (cmd.check, plan.needs_confirmation):  # was it heard right, then is it wise
+            if question and not await self._confirmed(question, cmd):
                 return False
         return await self._execute(plan, cmd)
+
+    async def _confirmed(self, question: str, cmd: Command) -> bool:
+        """Ask; False (with the refusal said) on no, cancel, a key, no answer in time, or motion refused since."""
+        confirmed, why_not = await self._ask(question)
+        refusal = why_not if not confirmed else self.motion.refusal()
+        if refusal:
+            self.publisher.reject(cmd.text, refusal, cmd.source)
+            return False
+        return True
 
     async def _execute(self, plan: Plan, cmd: Command) -> bool:
         try:

@@ -16,6 +16,9 @@ The rules, in the order they act:
   why. The final is parsed even when a stop word already acted ("stop listening" still turns listening
   off); only an intent that *is* the stop already acted on is marked ``repeat``, not to be acted on twice.
   (``final``)
+* **A spoken amount that has a twin** ("fifteen" / "fifty two"), in a final that became an intent, carries
+  a read-back question (``Heard.check``): the engine asks it before the arm moves, because the recognizer
+  cannot always hear them apart (console/voice/amount_twins.py). Typed lines are exact and never asked.
 * **A typed or scripted line** is a whole utterance at once: an emergency stop word acts alone; a plain stop
   word acts unless the line means stop itself (then the intent does it); the rest is parsed. (``typed``)
 
@@ -31,6 +34,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal, Protocol
 
 from console.voice import intents
+from console.voice.amount_twins import twin_question
 
 if TYPE_CHECKING:  # pragma: no cover
     from console.voice.grammar import Grammar
@@ -68,7 +72,8 @@ class Heard:
     ``intent`` (an ``intents.Intent``) or ``rejection`` (an ``intents.Rejection``, shown to the operator):
     the verdict on a final or a line; both None for a partial, for no utterance, and for a line that
     only e-stops. ``repeat``: ``intent`` is the stop already acted on in this utterance; show it, do not
-    act on it again.
+    act on it again. ``check``: a question to read back before the intent moves the arm (a spoken amount
+    with a twin the recognizer may have heard instead: console/voice/amount_twins.py), or None.
     """
 
     kind: Kind
@@ -78,6 +83,7 @@ class Heard:
     intent: intents.Intent | None = None
     rejection: intents.Rejection | None = None
     repeat: bool = False
+    check: str | None = None
 
     @property
     def is_utterance(self) -> bool:
@@ -92,9 +98,11 @@ class Interpreter:
     built-in stop words still stop the arm, every command is refused. ``listen`` passes a loaded grammar.
     """
 
-    def __init__(self, grammar: Grammar | None = None, min_confidence: float = 0.0) -> None:
+    def __init__(self, grammar: Grammar | None = None, min_confidence: float = 0.0, *,
+                 confirm_amount_twins: bool = True) -> None:
         self.grammar = grammar
         self.min_confidence = float(min_confidence)
+        self.confirm_amount_twins = confirm_amount_twins
         self._acted: str | None = None  # the stop acted on in the utterance being heard
 
     # ------------------------------------------------------------------ one stream of results
@@ -135,7 +143,8 @@ class Interpreter:
         parsed = self._parse(text, confidence)
         if isinstance(parsed, intents.Rejection):
             return Heard("final", text, confidence, rejection=parsed)
-        return Heard("final", text, confidence, intent=parsed, repeat=_covered(parsed.name, acted_stop))
+        check = twin_question(text, parsed.slots) if self.confirm_amount_twins else None
+        return Heard("final", text, confidence, intent=parsed, repeat=_covered(parsed.name, acted_stop), check=check)
 
     def typed(self, text: str, confidence: float = 1.0) -> Heard:
         """The verdict on a typed or scripted line (stripped); an empty line is no utterance."""

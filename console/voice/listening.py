@@ -40,12 +40,15 @@ class VoiceEvent:
     from_partial: bool = False
     speech_end: float | None = None
     intent: Any = None  # the intents.Intent, for the engine
+    check: str | None = None  # the read-back question before it moves the arm (Heard.check)
 
     def to_json(self) -> dict[str, Any]:
         data: dict[str, Any] = {"type": self.type, "text": self.text,
                                 "confidence": round(self.confidence, 3), "audio_time": round(self.audio_time, 3)}
         if self.type == "intent":
             data.update(name=self.name, slots=self.slots, from_partial=self.from_partial)
+            if self.check is not None:
+                data["check"] = self.check
         if self.type == "rejected":
             data["reason"] = self.reason
         if self.speech_end is not None:
@@ -76,7 +79,8 @@ def _events(result: SpeechResult, heard: Heard) -> list[VoiceEvent]:
     elif heard.intent is not None and not heard.repeat:
         intent = heard.intent
         events.append(VoiceEvent("intent", result.text, result.audio_time, float(intent.confidence),
-                                 name=intent.name, slots=dict(intent.slots), speech_end=end, intent=intent))
+                                 name=intent.name, slots=dict(intent.slots), speech_end=end, intent=intent,
+                                 check=heard.check))
     return events
 
 

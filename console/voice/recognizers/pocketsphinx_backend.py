@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from console.voice.amount_twins import AMOUNT_SLOTS
 from console.voice.recognizers import ModelUnavailable, SpeechResult
 from console.voice.recognizers.stop_guard import StopGuard
 from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, SpeechFrame, SpeechStart,
@@ -83,12 +84,12 @@ and the clean-only mean (C0 49.7 against 58.7 at 20 dB) cost 10 points at 20 dB 
 whole-utterance (batch) mean would adapt to each speaker and room but means decoding every utterance twice
 (0.9 s for three decoders here), too slow for the latency goal."""
 
-AMOUNT_SLOTS = frozenset({"degrees", "mm", "percent", "x", "y", "z"})
-"""Slots that say how far or how fast the arm moves. A command carrying one is accepted only when the n-gram
-decoder heard the same amount, not just a similar sentence: misheard numbers ("fifteen" as "fifty two") were
-most of the wrong intents, and the word-error-rate agreement let them through (one word in five differs).
-On the full benchmark dump: clean wrong intents 2.7 % -> 1.5 %, accuracy 88.3 % -> 85.7 %. Pose names are not
-included: the same rule on them cost 1.7 points at 20 dB SNR and removed no wrong intent on that corpus."""
+# AMOUNT_SLOTS (console/voice/amount_twins.py): a command carrying one is accepted only when the n-gram decoder
+# heard the same amount, not just a similar sentence: misheard numbers ("fifteen" as "fifty two") were most of
+# the wrong intents, and the word-error-rate agreement let them through (one word in five differs). On the
+# full benchmark dump: clean wrong intents 2.7 % -> 1.5 %, accuracy 88.3 % -> 85.7 %. Pose names are not
+# included: the same rule on them cost 1.7 points at 20 dB SNR and removed no wrong intent on that corpus.
+# What both decoders mishear alike (the -teen/-ty twins) is read back by the interpreter instead.
 
 AMOUNT_UNITS = ("degree", "milli", "centi", "percent", "inch")
 """Word beginnings of the units an amount is spoken in ("two centimeters" is not "two millimeters")."""
