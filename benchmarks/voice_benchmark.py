@@ -267,7 +267,8 @@ class Score:
     rejected: int = 0
     latencies: list = field(default_factory=list)
     latencies_cpu: list = field(default_factory=list)  # the same, with CPU time for compute (see decode)
-    wrong_motion: int = 0  # clips on which a motion intent other than the one said was accepted
+    wrong_motion: int = 0  # clips on which a motion intent other than the one said was accepted, unasked
+    read_back: int = 0  # ... and on which the console would have asked first (an amount with a twin)
     quiet: int = 0  # clips that say no stop word ...
     false_stops: int = 0  # ... on which the console stopped anyway (a stop word in any result, or a stop intent)
 
@@ -285,6 +286,7 @@ def says_stop(clip: Clip, grammar) -> bool:
 def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group=default_group) -> dict[str, Score]:
     """Per ``group(clip)`` (default: kind and condition): right, wrong, rejected, wrong motions, false stops."""
     from console.voice import intents
+    from console.voice.amount_twins import twin_question
     from console.voice.recognizers.pocketsphinx_backend import _same_command
 
     def parse(text):
@@ -304,7 +306,8 @@ def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group
             if policy.accepts(final, same):
                 parsed = parse(final["text"])
                 if isinstance(parsed, intents.Intent):
-                    accepted.append((key_of(parsed), final["latency"], final.get("latency_cpu")))
+                    asked = twin_question(final["text"], parsed.slots) is not None
+                    accepted.append((key_of(parsed), final["latency"], final.get("latency_cpu"), asked))
         if not says_stop(clip, grammar):
             s.quiet += 1
             s.false_stops += bool(out.get("stopped") or any(a[0][0] in STOP_INTENTS for a in accepted))
@@ -316,7 +319,9 @@ def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group
             s.latencies_cpu.append(accepted[-1][2])
         else:
             s.wrong += 1
-            s.wrong_motion += any(a[0][0] in MOTION_INTENTS and a[0] != clip.expected for a in accepted)
+            moved = [a for a in accepted if a[0][0] in MOTION_INTENTS and a[0] != clip.expected]
+            s.wrong_motion += any(not a[3] for a in moved)  # the console asks before an amount with a twin
+            s.read_back += bool(moved) and all(a[3] for a in moved)
     return table
 
 

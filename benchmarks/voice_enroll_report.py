@@ -39,7 +39,7 @@ def tables(g: Any, results: dict) -> dict[str, dict[str, vb.Score]]:
             total = vb.Score()
             for name, s in table.items():
                 if name.endswith("|" + condition):
-                    for attr in ("n", "correct", "wrong", "rejected", "wrong_motion", "quiet", "false_stops"):
+                    for attr in ("n", "correct", "wrong", "rejected", "wrong_motion", "read_back", "quiet", "false_stops"):
                         setattr(total, attr, getattr(total, attr) + getattr(s, attr))
                     total.latencies += s.latencies
                     total.latencies_cpu += s.latencies_cpu
