@@ -49,6 +49,7 @@ import numpy as np
 from console.arm import safety, servo
 from console.arm.jog import JogTracker, TipTracker
 from console.arm.model import ArmModel
+from console.arm.pulse_jog import PulseTracker
 from console.arm.plan import Plan, PlanStep
 from console.errors import UserError
 from console.link.streamer import PlannedSetpoints, SentFrame, Setpoint, SetpointSource, StreamHandle
@@ -66,7 +67,7 @@ LEAD_FRAMES = 2
 #: Consecutive steps must join to within this (degrees), or the arm would jump between them.
 JOIN_TOLERANCE_DEG = 0.01
 
-Tracker = JogTracker | TipTracker
+Tracker = JogTracker | TipTracker | PulseTracker
 
 
 class Link(Protocol):
@@ -123,6 +124,8 @@ class TrackedSetpoints:
     def take(self, index: int) -> Setpoint | None:
         if not self.tracker.step():
             return None
+        if isinstance(self.tracker, PulseTracker):  # raw pulses (calibration): no angles to show
+            return Setpoint(tuple(self.tracker.pulses), self.move_ms, ())
         q = self.tracker.q
         return Setpoint(tuple(servo.joints_to_pulses(self.model, q)), self.move_ms, tuple(float(v) for v in q))
 

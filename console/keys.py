@@ -100,6 +100,8 @@ MAIN_KEYS: tuple[KeySpec, ...] = (
     KeySpec("demo_next", "n", "demo", "Demo clip", "Voice", help="play the next bundled demo recording"),
     KeySpec("voice_training", "T", "train_voice", "Train voice", "Voice",
             help="train the recognizer on your voice: read the prompts into the microphone"),
+    KeySpec("calibration", "C", "calibrate", "Calibrate", "Screens",
+            help="guided servo calibration: reference positions, end stops, a test sweep, save"),
     KeySpec("command_line", "colon,slash", "focus_command", "Type", "Screens", show=True,
             help="type a command as it would be spoken"),
     KeySpec("pose_editor", "p", "poses", "Poses", "Screens", show=True, help="the pose editor"),

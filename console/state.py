@@ -66,6 +66,7 @@ class ArmState:
     voice_reason: str = "voice not started"
     voice_profile: str = ""  # the voice profile the recognizer uses ("" the base model)
     voice_profile_problem: str = ""  # why the configured profile is not in use (the base model is)
+    voice_paused: str = ""  # why nothing heard is executed now (a screen such as calibration), "" normally
     mic_level_dbfs: float = -120.0
     partial_text: str = ""
     last_final: dict[str, Any] | None = None  # {"text", "confidence", "outcome"}: what became of it, once known
@@ -114,6 +115,7 @@ class ArmState:
             "voice_reason": self.voice_reason,
             "voice_profile": self.voice_profile,
             "voice_profile_problem": self.voice_profile_problem,
+            "voice_paused": self.voice_paused,
             "last_intent": self.last_intent,
             "last_rejection": self.last_rejection,
             "last_plan": self.last_plan,

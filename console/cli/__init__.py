@@ -29,6 +29,7 @@ SUBCOMMAND_MODULES = (
     "train",
     "ports",
     "sim",
+    "calibrate",
     "config_cmd",
 )
 

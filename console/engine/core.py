@@ -43,6 +43,7 @@ from console.arm.model import FRAME_US, ArmModel
 from console.arm.poses import PoseStore, default_path
 from console.config import Config
 from console.engine import conversation
+from console.engine.calibration import CalibrationControls
 from console.engine.commands import CANCEL_WORDS, CONFIRM_WORDS
 from console.engine.dispatch import ConfirmPolicy, Dispatcher, Refused
 from console.engine.link_supervisor import LinkSupervisor
@@ -64,7 +65,7 @@ LISTEN_MODES = ("on", "off", "push_to_talk")
 SERVO_FRAME_S = FRAME_US / 1e6  # the firmware's servo frame (the PWM period): what SLEW_CFG limits count in
 
 
-class Engine:
+class Engine(CalibrationControls):
     """The orchestrator. Create it, ``subscribe`` listeners, ``await start()``, act, ``await shutdown()``.
 
     ``port``: a serial port or pyserial URL for a real board (overrides the config). ``sim``: start the

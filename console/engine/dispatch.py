@@ -128,6 +128,8 @@ class Dispatcher:
             self.engine.emergency_stop(source)
         elif heard.stop == "stop" and (self.state.moving or not self.idle):
             self.engine.halt(source)  # a stop word anywhere halts, whatever the rest means ("stop listening")
+        if source == "voice" and self.state.voice_paused:  # nothing heard is executed (stops above still act)
+            return self._refuse(done, heard.text, f"voice is paused: {self.state.voice_paused}", source)
         if heard.intent is None:
             if heard.rejection is None:  # a line that only e-stopped: done
                 done.set_result(heard.stop is not None)

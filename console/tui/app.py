@@ -33,6 +33,7 @@ from console.tui.commands import ConsoleCommands
 from console.tui.hangup import HangupGuard
 from console.tui.jog import Deadman, JogSteps
 from console.tui.keymap import app_bindings, keymap_from_config
+from console.tui.screens.calibration import CalibrationScreen
 from console.tui.screens.confirm import ConfirmScreen
 from console.tui.screens.help import HelpScreen
 from console.tui.screens.main import MainScreen
@@ -348,6 +349,16 @@ class ArmConsoleApp(App):
         voice = getattr(self.config, "voice", None)
         self.workers.cancel_group(self, "demo")  # no demo clip plays into a training session
         self.push_screen(TrainingScreen(name or default_name(getattr(voice, "profile", "") or ""), **options))
+
+    def open_calibration(self, joints: list[str] | None = None) -> None:
+        """The guided calibration screen (``joints``: only these, default all); once the engine is up."""
+        if isinstance(self.screen, CalibrationScreen):
+            return
+        if not self.engine_started:
+            self.notify("calibration: wait until the engine has started", severity="warning", timeout=3)
+            return
+        self.workers.cancel_group(self, "demo")  # no demo clip plays into a calibration
+        self.push_screen(CalibrationScreen(joints))
 
     def open_port_chooser(self) -> None:
         def chosen(port: str | None | bool) -> None:

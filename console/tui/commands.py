@@ -36,6 +36,8 @@ def console_commands(app: ArmConsoleApp) -> Iterator[Command]:
     yield "Connect: choose a port…", "pick a serial port or the simulated arm", app.open_port_chooser
     for mode in ("on", "off", "push_to_talk"):
         yield f"Listening: {mode}", "microphone mode", partial(app.set_listening, mode)
+    yield "Calibrate the servos", "joint by joint: reference positions, end stops, test sweep, save", \
+        app.open_calibration
     yield "Train my voice", "read the enrollment prompts into the microphone: a voice profile", app.open_training
     for clip in app.demo_clips:
         yield f"Demo: play {clip.stem}", "a bundled sample command through the real recognizer", partial(

@@ -150,6 +150,9 @@ class MainScreen(Screen):
     def action_train_voice(self) -> None:
         self.app.open_training()
 
+    def action_calibrate(self) -> None:
+        self.app.open_calibration()
+
     def action_ports(self) -> None:
         self.app.open_port_chooser()
 

@@ -24,6 +24,9 @@ class VoicePanel(StatePanel):
             mode = f"[$arm-muted]voice off: {escape(state.voice_reason)}[/]"
         else:
             mode += profile_markup(state)
+        paused = getattr(state, "voice_paused", "")
+        if paused:
+            mode = f"[$arm-limit]voice paused: {escape(paused)}: nothing heard is executed[/]"
         level = f"{state.mic_level_dbfs:4.0f} dB" if state.mic_level_dbfs > -120 else "  — dB"
         meter_width = max(4, width - 9)
         partial = escape(state.partial_text) if state.partial_text else "[$arm-muted]…[/]"
