@@ -16,8 +16,8 @@ from collections.abc import Sequence
 
 from console.arm.calibration import PULSE_MAX_US, PULSE_MIN_US, clamp_pulse
 
-#: Default raw speed (us/s): about 15 deg/s at 10 us/deg.
-RAW_SPEED_US_S = 150.0
+#: Default raw speed (us/s): about 20 deg/s at 10 us/deg (an HS-422 can do about 280 deg/s).
+RAW_SPEED_US_S = 200.0
 RAW_ACCEL_US_S2 = 600.0
 
 

@@ -39,9 +39,13 @@ class CalibrationControls:
         if refusal:
             dispatcher._refuse(done, label, refusal, "keyboard")
             return
-        start = [0] * len(JOINTS)
-        for spec in self.model.joints:
-            start[spec.channel] = int(self.state.pulses_us.get(spec.name, 0))
+        # Where the board really is (its STATUS): channels that are off stay off, a halted move starts where
+        # the servo stopped. Without an answer, the pulses last sent.
+        start = await self._links.board_pulses(timeout=1.0)
+        if not start or len(start) != len(JOINTS):
+            start = [0] * len(JOINTS)
+            for spec in self.model.joints:
+                start[spec.channel] = int(self.state.pulses_us.get(spec.name, 0))
         tracker = PulseTracker(start, channel, pulse, motion.frame_s, speed_us_s=speed, window=window)
         await motion.follow(tracker, "pulse", None, label, done)
 

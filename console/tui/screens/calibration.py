@@ -6,7 +6,7 @@ and the board's EEPROM limits are written by the engine too. This screen only co
 and shows what they did. Why it is built as it is:
 
 - **Raw pulses**, because the angle is what is not known yet. Fine steps (1 us) and coarse steps (20 us; 10
-  us while marking end stops, 2 us within 60 us of a previous limit), hold to repeat. The target never runs
+  us while marking end stops, 5 us within 60 us of a previous limit), hold to repeat. The target never runs
   more than ``LEAD_US`` ahead of the servo, so letting go (the deadman halts when the repeats stop) stops
   within a few microseconds of where the operator saw the arm.
 - **What is confirmed is what the board outputs** (its STATUS), asked when the operator presses enter.
@@ -40,8 +40,8 @@ if TYPE_CHECKING:
 FINE_US = 1
 COARSE_US = 20
 END_STOP_COARSE_US = 10
-NEAR_LIMIT_US = 2
-LEAD_US = 30
+NEAR_LIMIT_US = 5
+LEAD_US = 40
 SLOW_SPEED_US_S = 50.0
 SWEEP_SPEED_US_S = 200.0
 PAUSE_REASON = "the calibration screen is open"
@@ -97,6 +97,9 @@ class CalibrationScreen(Screen):
         self.error = ""
         self.result = ""  # "saved" | "cancelled" once the screen ends (tests read it)
         self._deadman: Deadman | None = None
+        self._shown: dict[str, str] = {}
+        self.keys_handled = 0  # step keys handled (tests wait for their key to arrive)
+        self.reads = 0  # board reads after a move came to rest (tests wait for the next one)
 
     # ----------------------------------------------------------------- set-up
 
@@ -160,6 +163,11 @@ class CalibrationScreen(Screen):
             limits += list(self.previous_windows[self.draft.previous.channel])
         return limits
 
+    @property
+    def coarse_us(self) -> int:
+        """The coarse step now (what up / down move): smaller near a previous limit and at end stops."""
+        return self._coarse()
+
     def _coarse(self) -> int:
         if self.target is not None and slow_near(self.target, self._previous_limits()):
             return NEAR_LIMIT_US
@@ -182,11 +190,13 @@ class CalibrationScreen(Screen):
         pulse = await self.app.engine.board_pulse(self.joint)
         if self.pending == 0 and pulse:
             self.board_us = pulse
+            self.reads += 1
             if self.sweeping and not self.app.engine.state.moving:
                 self._sweep_next()
         self._paint()
 
     def action_nudge(self, fine: int, coarse: int) -> None:
+        self.keys_handled += 1
         if self._stop_sweep() or self.step >= 4:
             return
         current = self.app.engine.state.pulses_us.get(self.joint) or self.target
@@ -217,6 +227,7 @@ class CalibrationScreen(Screen):
         pulse = await self.app.engine.board_pulse(self.joint)
         if pulse:
             self.board_us = self.target = pulse
+            self.reads += 1
         self._paint()
 
     # ----------------------------------------------------------------- steps
@@ -377,17 +388,23 @@ class CalibrationScreen(Screen):
         elif self.step < 4:
             side = "one" if self.step == 2 else "the other"
             lines.append(f"move gently toward {side} mechanical end and stop at the last safe pulse; then enter")
-        self.query_one("#calibration-step", Static).update("\n".join(lines))
-        self.query_one("#calibration-drawing", Static).update(escape("\n".join(drawing)))
+        self._show("#calibration-step", "\n".join(lines))
+        self._show("#calibration-drawing", escape("\n".join(drawing)))
         sent = self.app.engine.state.pulses_us.get(self.joint, 0)
         near = self.target is not None and slow_near(self.target, self._previous_limits())
         pulse = (f"target {self.target if self.target is not None else '-'} us, sent {sent or '-'} us, "
                  f"board {self.board_us or '-'} us; steps {FINE_US} / {self._coarse()} us"
                  + (" [$arm-limit](slow: near the previous limit)[/]" if near else ""))
-        self.query_one("#calibration-pulse", Static).update(pulse)
-        self.query_one("#calibration-values", Static).update(self._values_markup(draft))
+        self._show("#calibration-pulse", pulse)
+        self._show("#calibration-values", self._values_markup(draft))
         message = escape(self.message) + (f"\n[$arm-rejected]{escape(self.error)}[/]" if self.error else "")
-        self.query_one("#calibration-message", Static).update(message)
+        self._show("#calibration-message", message)
+
+    def _show(self, selector: str, markup: str) -> None:
+        """Update a line only when its text changed: a repaint (and a new layout) costs the loop time."""
+        if self._shown.get(selector) != markup:
+            self._shown[selector] = markup
+            self.query_one(selector, Static).update(markup)
 
     def _values_markup(self, draft: CalibrationDraft) -> str:
         old = draft.previous
