@@ -31,8 +31,28 @@ if TYPE_CHECKING:
 class CalibrationControls:
     """The calibration part of the engine's public interface (see console/engine/api.py)."""
 
-    async def _pulse_follow(self: Engine, channel: int, pulse: int, speed: float, window: tuple[int, int],
-                            done: asyncio.Future[bool], label: str) -> None:
+    _pulse_wanted: tuple[Any, ...] | None = None  # the latest raw move asked for and not started yet
+    _pulse_worker: asyncio.Task[None] | None = None
+
+    async def _pulse_moves(self: Engine) -> None:
+        """The one raw-pulse worker: runs the latest request, then the next one asked meanwhile, one at a
+        time, so a move's confirmation on the board never overlaps the next move's frames."""
+        while self._pulse_wanted is not None:
+            channel, pulse, speed, window, label, waiters = self._pulse_wanted
+            self._pulse_wanted = None
+            done: asyncio.Future[bool] = asyncio.get_running_loop().create_future()
+            try:
+                await self._pulse_move(channel, pulse, speed, window, label, done)
+            except Exception as err:  # noqa: BLE001 - a move that failed is refused; the worker goes on
+                self.fail(f"{label}: {err}")
+            ok = bool(done.result()) if done.done() else False
+            for waiter in waiters:
+                if not waiter.done():
+                    waiter.set_result(ok)
+        self._pulse_worker = None
+
+    async def _pulse_move(self: Engine, channel: int, pulse: int, speed: float, window: tuple[int, int],
+                          label: str, done: asyncio.Future[bool]) -> None:
         dispatcher, motion = self.dispatcher, self.motion
         await dispatcher.preempt()
         refusal = motion.refusal()
@@ -43,9 +63,8 @@ class CalibrationControls:
         # the servo stopped. Without an answer, the pulses last sent.
         start = await self._links.board_pulses(timeout=1.0)
         if not start or len(start) != len(JOINTS):
-            start = [0] * len(JOINTS)
-            for spec in self.model.joints:
-                start[spec.channel] = int(self.state.pulses_us.get(spec.name, 0))
+            start = [int(self.state.pulses_us.get(spec.name, 0))
+                     for spec in sorted(self.model.joints, key=lambda spec: spec.channel)]
         tracker = PulseTracker(start, channel, pulse, motion.frame_s, speed_us_s=speed, window=window)
         await motion.follow(tracker, "pulse", None, label, done)
 
@@ -53,8 +72,9 @@ class CalibrationControls:
                    window: tuple[int, int] = (PULSE_MIN_US, PULSE_MAX_US)) -> asyncio.Future[bool]:
         """Move ``joint``'s servo to ``pulse_us`` (raw, 500-2500 us, inside ``window``) slowly and hold it there.
 
-        The other channels keep the pulses last sent. A call while such a move runs for the same joint moves
-        its target (hold-to-repeat). The future resolves once the board holds the pulse, False if stopped.
+        The other channels keep the pulses the board outputs. A call while such a move runs for the same
+        joint moves its target (hold-to-repeat); one asked between two moves waits for the first to be
+        confirmed. The future resolves once the board holds the pulse, False if stopped or refused.
         """
         done: asyncio.Future[bool] = asyncio.get_running_loop().create_future()
         label = f"{joint} to {pulse_us} us"
@@ -70,12 +90,18 @@ class CalibrationControls:
             return dispatcher._refuse(done, label, refusal, "keyboard")
         channel = self.model.joint(joint).channel
         tracker = motion.tracker
-        if motion.joining("pulse") and isinstance(tracker, PulseTracker) and tracker.channel == channel:
+        if (self._pulse_wanted is None and motion.joining("pulse") and isinstance(tracker, PulseTracker)
+                and tracker.channel == channel):
             tracker.retarget(pulse)
             motion.jog_waiters.append(done)
             return done
+        waiters = [done]
+        if self._pulse_wanted is not None:
+            waiters = [*self._pulse_wanted[5], done]  # the earlier request is overtaken: it ends with this one
         speed = float(speed_us_s or RAW_SPEED_US_S)
-        self.spawn(self._pulse_follow(channel, pulse, speed, window, done, label))
+        self._pulse_wanted = (channel, pulse, speed, window, label, waiters)
+        if self._pulse_worker is None:
+            self._pulse_worker = self.spawn(self._pulse_moves())
         return done
 
     def voice_paused(self: Engine, reason: str | None) -> None:
@@ -135,10 +161,17 @@ class CalibrationControls:
         return {"path": result.path, "backup": result.backup}
 
     async def board_pulse(self: Engine, joint: str, timeout: float = 1.0) -> int | None:
-        """The pulse the board outputs now on ``joint``'s channel (its STATUS), None without an answer."""
+        """The pulse the board outputs on ``joint``'s channel once its interpolation has ended (its STATUS
+        says not moving), None without an answer. A confirmed position is one the servo stays at."""
         if self.model is None:
             return None
-        pulses = await self._links.board_pulses(timeout=timeout)
-        if not pulses:
-            return None
-        return int(pulses[self.model.joint(joint).channel])
+        channel = self.model.joint(joint).channel
+        deadline = asyncio.get_running_loop().time() + timeout
+        while True:
+            status = await self._links.board_status(timeout=timeout)
+            if status is None:
+                return None
+            pulses = list(status.pulses)
+            if not getattr(status, "moving", False) or asyncio.get_running_loop().time() > deadline:
+                return int(pulses[channel])
+            await asyncio.sleep(0.02)  # one servo frame: the board's interpolation moves on per frame
