@@ -306,3 +306,24 @@ async def test_nothing_heard_is_executed_while_the_screen_is_open(sim_arm_factor
         await pilot.press("escape")
         await wait_until(pilot, lambda: not isinstance(app.screen, CalibrationScreen), 10, "the screen to close")
         assert not engine.state.voice_paused
+
+
+async def test_the_emergency_stop_works_on_the_calibration_screen(sim_arm_factory, console_env, tmp_path):
+    arm = start_arm(sim_arm_factory, tmp_path)
+    engine = Engine(load_config(write_config(tmp_path)), port=arm.path, listen="off", interactive=False)
+    app = ArmConsoleApp(engine, demo=False)
+    async with app.run_test(size=SIZE) as pilot:
+        screen = await open_screen(pilot, app)
+        operator = Operator(pilot, app, arm)
+        await operator.go_expected("base")
+        handled = screen.keys_handled
+        for _ in range(5):
+            operator.repeat("up")  # a held key: the servo is on its way
+        await wait_until(pilot, lambda: screen.keys_handled >= handled + 5 and engine.state.moving, 10, "a move")
+        await pilot.press("f12")
+        await wait_until(pilot, lambda: engine.state.estopped and not engine.state.moving, 5, "the e-stop")
+        held = await engine.board_pulse("base")
+        await pilot.press("up")
+        await wait_until(pilot, lambda: engine.state.last_rejection is not None, 5, "the refusal")
+        assert await engine.board_pulse("base") == held  # nothing moves until resume
+        assert isinstance(app.screen, CalibrationScreen)
