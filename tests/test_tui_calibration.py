@@ -312,8 +312,12 @@ async def test_the_emergency_stop_works_on_the_calibration_screen(sim_arm_factor
     arm = start_arm(sim_arm_factory, tmp_path)
     engine = Engine(load_config(write_config(tmp_path)), port=arm.path, listen="off", interactive=False)
     app = ArmConsoleApp(engine, demo=False)
+    app.start_calibration = ["base"]  # as `armconsole calibrate --joint base` opens it
     async with app.run_test(size=SIZE) as pilot:
-        screen = await open_screen(pilot, app)
+        await wait_until(pilot, lambda: isinstance(app.screen, CalibrationScreen)
+                         and app.screen.previous_windows is not None, 20, "the calibration screen")
+        screen = app.screen
+        assert screen.joint_names == ["base"]
         operator = Operator(pilot, app, arm)
         await operator.go_expected("base")
         handled = screen.keys_handled

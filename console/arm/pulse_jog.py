@@ -5,7 +5,7 @@ It still goes through the one setpoint scheduler (the executor streams this trac
 ``JogTracker``), so stops, the deadman and the frame clock are the same as for every other motion.
 
 Why slow and one channel: an uncalibrated joint may be anywhere near its mechanical end, so the tracker
-moves one channel at ``speed_us_s`` (about 15 deg/s on an HS-422 by default), ramps with ``accel_us_s2``, and
+moves one channel at ``speed_us_s`` (about 20 deg/s on an HS-422 by default), ramps with ``accel_us_s2``, and
 never leaves 500-2500 us or the window it is given.
 """
 

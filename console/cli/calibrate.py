@@ -51,15 +51,6 @@ def run(args: argparse.Namespace) -> int:
     sim = True if args.sim else (False if args.port else None)
     engine = Engine(config, port=args.port, sim=sim, listen="off")
     app = ArmConsoleApp(engine, config=config, demo=False)
-    joints = [args.joint] if args.joint else None
-    app.call_later(lambda: _open_when_started(app, joints))
+    app.start_calibration = [args.joint] if args.joint else []
     app.run()
     return int(app.return_code or 0)
-
-
-def _open_when_started(app, joints) -> None:  # noqa: ANN001 - a Textual app
-    """Open the calibration screen once the engine is up (it needs the link)."""
-    if app.engine_started:
-        app.open_calibration(joints)
-    else:
-        app.set_timer(0.2, lambda: _open_when_started(app, joints))

@@ -103,6 +103,9 @@ class ArmConsoleApp(App):
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
         self.voice_training = False  # the training screen is open: listening stays off meanwhile
+        #: ``armconsole calibrate``: open the calibration screen once the engine is up (a list of joints, or
+        #: [] for all); None: not at start.
+        self.start_calibration: list[str] | None = None
         self._repaint_timer: Any = None
         self.repaints = 0  # counted by the benchmark
         # Loaded here, not on mount: a broken theme file is a ConfigError the CLI prints, not a crash.
@@ -144,6 +147,8 @@ class ArmConsoleApp(App):
         self.engine_started = True
         self._dirty = True
         self.refresh_bindings()
+        if self.start_calibration is not None:
+            self.open_calibration(self.start_calibration or None)
         # Everything built so far (Textual's widgets, numpy, the grammar) lives for the whole session: move it
         # out of the collector's sight, so a full collection no longer stalls the 50 Hz setpoint stream for
         # tens of milliseconds (measured: 22-63 ms pauses, the largest part of the jitter tail; docs/engine.md).

@@ -29,8 +29,7 @@ from textual.markup import escape
 from textual.screen import Screen
 from textual.widgets import Footer, Static
 
-from console.arm.calibration import (PULSE_MAX_US, PULSE_MIN_US, CalibrationDraft, CalibrationError,
-                                     board_windows, clamp_pulse, slow_near)
+from console.arm.calibration import CalibrationDraft, CalibrationError, board_windows, clamp_pulse, slow_near
 from console.arm.model import JOINTS
 from console.tui.jog import Deadman
 
@@ -152,9 +151,6 @@ class CalibrationScreen(Screen):
         self._paint()
 
     # ----------------------------------------------------------------- moving
-
-    def _window(self) -> tuple[int, int]:
-        return PULSE_MIN_US, PULSE_MAX_US
 
     def _previous_limits(self) -> list[float]:
         cal = self.draft.previous.servo
