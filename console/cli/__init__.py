@@ -30,6 +30,7 @@ SUBCOMMAND_MODULES = (
     "ports",
     "sim",
     "serve",
+    "calibrate",
     "config_cmd",
     "sessions",
     "replay",

@@ -34,6 +34,7 @@ from console.tui.commands import ConsoleCommands
 from console.tui.hangup import HangupGuard
 from console.tui.jog import Deadman, JogSteps
 from console.tui.keymap import app_bindings, keymap_from_config
+from console.tui.screens.calibration import CalibrationScreen
 from console.tui.screens.confirm import ConfirmScreen
 from console.tui.screens.help import HelpScreen
 from console.tui.screens.main import MainScreen
@@ -103,6 +104,9 @@ class ArmConsoleApp(App):
         self._bindings_key: tuple[Any, ...] = ()
         self._confirm_open = False
         self.voice_training = False  # the training screen is open: listening stays off meanwhile
+        #: ``armconsole calibrate``: open the calibration screen once the engine is up (a list of joints, or
+        #: [] for all); None: not at start.
+        self.start_calibration: list[str] | None = None
         self._repaint_timer: Any = None
         self.repaints = 0  # counted by the benchmark
         # Loaded here, not on mount: a broken theme file is a ConfigError the CLI prints, not a crash.
@@ -144,6 +148,8 @@ class ArmConsoleApp(App):
         self.engine_started = True
         self._dirty = True
         self.refresh_bindings()
+        if self.start_calibration is not None:
+            self.open_calibration(self.start_calibration or None)
         # Everything built so far (Textual's widgets, numpy, the grammar) lives for the whole session: move it
         # out of the collector's sight, so a full collection no longer stalls the 50 Hz setpoint stream for
         # tens of milliseconds (measured: 22-63 ms pauses, the largest part of the jitter tail; docs/engine.md).
@@ -359,6 +365,16 @@ class ArmConsoleApp(App):
         voice = getattr(self.config, "voice", None)
         self.workers.cancel_group(self, "demo")  # no demo clip plays into a training session
         self.push_screen(TrainingScreen(name or default_name(getattr(voice, "profile", "") or ""), **options))
+
+    def open_calibration(self, joints: list[str] | None = None) -> None:
+        """The guided calibration screen (``joints``: only these, default all); once the engine is up."""
+        if isinstance(self.screen, CalibrationScreen):
+            return
+        if not self.engine_started:
+            self.notify("calibration: wait until the engine has started", severity="warning", timeout=3)
+            return
+        self.workers.cancel_group(self, "demo")  # no demo clip plays into a calibration
+        self.push_screen(CalibrationScreen(joints))
 
     def open_port_chooser(self) -> None:
         def chosen(port: str | None | bool) -> None:
