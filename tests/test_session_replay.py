@@ -178,10 +178,11 @@ async def test_the_tui_replays_the_session_read_only(recorded: dict, console_con
         # A motion key is refused with the reason shown, and nothing changes.
         before = dict(engine.state.pulses_us)
         assert not app.screen.active_bindings["q"].enabled, (app.screen.focused, app.screen.active_bindings["q"])
-        await pilot.press("q", "o", "home")
+        await pilot.press("q", "o", "home", "C")  # C: the calibration screen would move servos
         await wait_until_async(lambda: any(READ_ONLY in str(n.message) for n in app._notifications), 3,
                                "the refusal to say why", pause=pilot.pause)
         assert engine.state.pulses_us == before
+        assert type(app.screen).__name__ == "MainScreen", "no calibration screen over a replay"
         # Pause, seek back, step, change speed: the player follows the keys.
         await pilot.press("space")
         assert engine.paused

@@ -23,6 +23,7 @@ from typing import Any
 from console.arm import safety
 from console.arm.model import ArmModel
 from console.config import Config
+from console.errors import UserError
 from console.events import Event, EventBus
 from console.session.apply import StateReplayer
 from console.state import ArmState
@@ -196,6 +197,26 @@ class ReplayEngine:
 
     def play_sequence(self, name: str, loops: int = 1) -> asyncio.Future[bool]:
         return _refused()
+
+    # calibration: a replay has no servo to move and no board to ask
+    def hold_pulse(self, joint: str, pulse_us: int, speed_us_s: float | None = None,
+                   window: tuple[int, int] = (500, 2500)) -> asyncio.Future[bool]:
+        return _refused()
+
+    def voice_paused(self, reason: str | None) -> None:
+        return None
+
+    async def board_pulse(self, joint: str, timeout: float = 1.0) -> int | None:
+        return None
+
+    async def board_limits(self, timeout: float = 2.0) -> list[tuple[int, int]] | None:
+        return None
+
+    async def store_board_limits(self, windows: Any, timeout: float = 3.0) -> list[tuple[int, int]]:
+        raise UserError(READ_ONLY)
+
+    def save_calibration(self, specs: Any, now: Any = None) -> dict[str, Any]:
+        raise UserError(READ_ONLY)
 
     async def set_listening(self, mode: str) -> bool:
         return False

@@ -373,6 +373,9 @@ class ArmConsoleApp(App):
         if not self.engine_started:
             self.notify("calibration: wait until the engine has started", severity="warning", timeout=3)
             return
+        if self.engine.replay is not None:  # no servo to move: say why instead of a screen that cannot work
+            self.notify(f"calibration: {self.engine.motion_refusal()}", severity="warning", timeout=3)
+            return
         self.workers.cancel_group(self, "demo")  # no demo clip plays into a calibration
         self.push_screen(CalibrationScreen(joints))
 

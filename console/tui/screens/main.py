@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 MOTION_ACTIONS = frozenset({"jog", "jog_cartesian", "gripper", "home"})
 #: What a replayed session refuses besides motion (each would change the arm, the link or the files).
 REPLAY_REFUSED = frozenset({"undo", "speed", "toggle_listening", "push_to_talk", "demo", "train_voice",
-                            "focus_command", "poses", "ports", "toggle_link"})
+                            "focus_command", "poses", "ports", "toggle_link", "calibrate"})
 REPLAY_ACTIONS = frozenset({"replay_pause", "replay_step", "replay_seek", "replay_speed"})
 
 
