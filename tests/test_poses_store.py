@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from console.arm import poses
 from console.arm.model import ArmModel
-from console.arm.poses import PoseError, PoseFileError, PoseStore, SequenceRecorder, SequenceStep
+from console.arm.poses import PoseError, PoseFileError, PoseStore, SequenceStep
+from console.arm.sequence_recorder import SequenceRecorder
 from console.errors import UserError
 from tests.helpers import REPO
 

@@ -21,7 +21,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from console.arm.poses import PoseStore, SequenceRecorder, check_name
+from console.arm.poses import PoseStore, check_name
+from console.arm.sequence_recorder import SequenceRecorder
 from console.errors import UserError
 
 __all__ = ["Recording", "RecordingError", "SequenceRecording"]
