@@ -223,6 +223,17 @@ def confusion(grammar, rows: list[tuple[str, str, str]]) -> None:
         print(f"  {word:10} {sum(counts.values()):3d}  " + ", ".join(f"{s!r} x{c}" for s, c in counts.most_common()))
 
 
+def report(voice, profile, f, verbose: bool) -> list[tuple]:
+    """Print a voice's row (and with ``verbose`` each false and missed stop); its confusion rows."""
+    print_row(voice, profile, f)
+    if verbose:
+        for said, heard in f.false_stops:
+            print(f"    false stop: {said!r} -> {heard!r}")
+        for said in f.missed:
+            print(f"    missed stop: {said!r}")
+    return [(voice, said, heard) for said, heard in f.false_stops]
+
+
 def print_row(voice: str, profile: str | None, f: Figures) -> None:
     print(f"{voice:24} {'yes' if profile else 'no':8} {len(f.false_stops):4d}/{f.commands:<4d}"
           f"{pct(len(f.false_stops), f.commands):>7} {f.heard:4d}/{f.stops:<4d}{pct(f.heard, f.stops):>7}"
@@ -259,13 +270,7 @@ def rescore(args, grammar) -> int:
             again.append(r)
         f = score(clips, again)
         latencies += f.latencies
-        print_row(voice, profile, f)
-        rows += [(voice, said, heard) for said, heard in f.false_stops]
-        if args.verbose:
-            for said, heard in f.false_stops:
-                print(f"    false stop: {said!r} -> {heard!r}")
-            for said in f.missed:
-                print(f"    missed stop: {said!r}")
+        rows += report(voice, profile, f, args.verbose)
     print(f"all: stop latency p50 {1000 * percentile(latencies, .5):.0f} ms, p95 {1000 * percentile(latencies, .95):.0f} ms "
           f"over {len(latencies)} stops heard from partials")
     confusion(grammar, rows)
@@ -319,13 +324,7 @@ def main() -> int:
             dump.append((voice, profile, clips[voice], decoded))
             f = score(clips[voice], decoded)
             all_latencies += f.latencies
-            print_row(voice, profile, f)
-            rows += [(voice, said, heard) for said, heard in f.false_stops]
-            if args.verbose:
-                for said, heard in f.false_stops:
-                    print(f"    false stop: {said!r} -> {heard!r}")
-                for said in f.missed:
-                    print(f"    missed stop: {said!r}")
+            rows += report(voice, profile, f, args.verbose)
             if args.dump:  # after every run, so an interrupted benchmark still leaves its figures
                 import pickle
 

@@ -89,3 +89,15 @@ async def wait_until_async(predicate: Callable[[], T | Awaitable[T]], timeout: f
         if time.monotonic() > deadline:
             _timed_out(timeout, message)
         await pause(interval)
+
+
+#: Python source that hides sounddevice as on a machine without libportaudio2 (importing it raises OSError,
+#: as sounddevice does when the PortAudio library is missing); a test runs it first in a child process.
+WITHOUT_PORTAUDIO = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name == "sounddevice":
+            raise OSError("PortAudio library not found")
+sys.meta_path.insert(0, Block())
+"""

@@ -18,7 +18,7 @@ from console.arm.poses import PoseStore
 from console.doctor import DoctorOptions, Finding, all_ok, run_doctor
 from console.doctor import board as board_checks
 from console.doctor import port as port_checks
-from tests.helpers import REPO
+from tests.helpers import REPO, WITHOUT_PORTAUDIO
 
 LINK_CHECKS = ("board answers VER", "protocol", "firmware version")
 
@@ -216,13 +216,7 @@ def test_a_microphone_that_delivers_only_silence_fails_the_level_check(tmp_path)
 
 def test_a_missing_portaudio_names_the_debian_package(tmp_path):
     config = write_config(tmp_path)
-    code = f"""
-import sys
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        if name == "sounddevice":
-            raise OSError("PortAudio library not found")
-sys.meta_path.insert(0, Block())
+    code = WITHOUT_PORTAUDIO + f"""
 from console.cli import main
 sys.exit(main(["--config", {str(config)!r}, "doctor", "--json"]))
 """

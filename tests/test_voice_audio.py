@@ -16,7 +16,7 @@ import pytest
 from console.errors import UserError
 from console.voice import audio
 from tests.fixtures.audio import write_clip
-from tests.helpers import require_tool
+from tests.helpers import WITHOUT_PORTAUDIO, require_tool
 
 
 def tone(freq: float, seconds: float, rate: int, amplitude: float = 0.5) -> np.ndarray:
@@ -129,13 +129,8 @@ async def test_stdin_source_reads_raw_pcm_and_resamples():
 def test_file_input_works_without_portaudio(tmp_path):
     """Hide sounddevice (as on a machine without libportaudio2): files still decode, the mic says why not."""
     path = write_clip(tmp_path / "t.wav", tone(440, 0.3, 16000))
-    code = f"""
-import sys, asyncio
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        if name == "sounddevice":
-            raise OSError("PortAudio library not found")
-sys.meta_path.insert(0, Block())
+    code = WITHOUT_PORTAUDIO + f"""
+import asyncio
 from console.voice import audio
 async def main():
     n = len([b async for b in audio.WavSource({str(path)!r})])

@@ -18,6 +18,7 @@ from console.voice.listening import decode_samples
 from console.voice.recognizers.pocketsphinx_backend import word_error_rate
 from tests.fixtures.audio import add_noise, finals_of_file, pink_noise, read_clip
 from tests.helpers import require_tool
+from tests.voice_decoding import decode, grammar, recognizer  # noqa: F401 - fixtures
 
 CLEAR = [  # (sentence, intent name, slots) on the clearest voice: exact matches expected
     ("move the elbow up ten degrees", "jog", {"joint": "elbow", "direction": "up", "degrees": 10}),
@@ -31,21 +32,6 @@ OUT_OF_GRAMMAR = [
     "what is the weather like today", "please call my mother", "the quick brown fox jumps over the lazy dog",
     "remind me tomorrow morning", "how much does it cost", "turn on the kitchen lights",
 ]
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return grammar_module.load_grammar()
-
-
-@pytest.fixture(scope="module")
-def recognizer(grammar):
-    return recognizers.create("pocketsphinx", grammar)
-
-
-def decode(recognizer, grammar, path):
-    recognizer.reset()
-    return decode_samples(recognizer, read_wav(path), grammar=grammar)
 
 
 def intents_of(events):

@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import pytest
 
-from console.voice import grammar as grammar_module
 from console.voice import intents, recognizers
-from console.voice.audio import read_wav
 from console.voice.interpreter import STOP_INTENTS
-from console.voice.listening import decode_samples
 from console.voice.recognizers.pocketsphinx_backend import STOP_HOLD_S
 from console.voice.recognizers.stop_guard import StopGuard
 from tests.fixtures.audio import read_clip
 from tests.helpers import require_tool
+from tests.voice_decoding import decode, grammar, recognizer  # noqa: F401 - fixtures
 
 ACCENTS = ("espeak:en-gb-scotland", "espeak:en-029", "espeak:en-us")
 """espeak-ng voices the stop figures were not tuned on (the two accents) plus the one the model fits worst."""
@@ -32,21 +30,6 @@ Not here, still stops on one voice each (docs/voice.md): "faster" (espeak en-029
 (espeak en-us, "please stop it")."""
 
 STOP_LATENCY_S = 0.25  # after the word's end, from the partial: the goal of issue 12
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return grammar_module.load_grammar()
-
-
-@pytest.fixture(scope="module")
-def recognizer(grammar):
-    return recognizers.create("pocketsphinx", grammar)
-
-
-def decode(recognizer, grammar, path):
-    recognizer.reset()
-    return decode_samples(recognizer, read_wav(path), grammar=grammar)
 
 
 def stops_of(events):
