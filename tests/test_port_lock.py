@@ -73,9 +73,10 @@ def test_a_lock_left_by_a_killed_console_is_taken_over(sim_arm_factory, lock_dir
     arm = sim_arm_factory()
     holder = subprocess.Popen(
         [sys.executable, "-c",
-         "import sys, time; from console.link.port_lock import PortLock; "
-         "lock = PortLock.acquire(sys.argv[1]); print('held', flush=True); time.sleep(600)", arm.path],
-        stdout=subprocess.PIPE, text=True, cwd=REPO, env={**os.environ, LOCK_DIR_ENV: str(lock_dir)},
+         "import sys; from console.link.port_lock import PortLock; "
+         "lock = PortLock.acquire(sys.argv[1]); print('held', flush=True); sys.stdin.read()", arm.path],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO,
+        env={**os.environ, LOCK_DIR_ENV: str(lock_dir)},
     )
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"

@@ -80,7 +80,6 @@ async def test_a_session_that_outgrows_max_mb_stops_recording_with_one_error(sta
     assert recorder is not None
     for n in range(300):
         recorder(Event("reply", float(n), {"text": "y" * 10_000, "topic": "test"}))
-        await asyncio.sleep(0)
     await wait_until_async(lambda: reports, 10, "the recorder to stop")
     recorder.close()
     assert len(reports) == 1 and "reached [session] max_mb (1 MB)" in reports[0]
