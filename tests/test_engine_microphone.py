@@ -6,6 +6,7 @@ mocked: PortAudio calls back from its own thread exactly as with a real micropho
 from __future__ import annotations
 
 import asyncio
+import time
 
 import pytest
 
@@ -71,3 +72,23 @@ async def test_listening_off_closes_the_microphone(pulse_microphone, make_engine
     await wait_player(pulse_microphone.play(clips.clip("open the gripper")))
     await asyncio.sleep(1.0)  # a stretch in which nothing may arrive: no event marks a microphone that is off
     assert rec.of("level") == [] and rec.of("transcript") == []
+
+
+async def test_audio_lost_while_speaking_is_refused_not_acted_on(pulse_microphone, make_engine, clips) -> None:
+    """The loop frozen mid-sentence, longer than the microphone's queue holds (a computer too busy to keep
+    up): the oldest blocks are dropped, the recognizer is told of the hole (audio_gaps), and the sentence
+    is refused with the reason. The freeze is the stimulus; what is asserted is waited for."""
+    from console.voice.audio import MicrophoneSource
+    from console.voice.recognizers.audio_gaps import GAP_REASON
+
+    clip = clips.clip("move the elbow up ten degrees")
+    engine, rec = await make_engine(listen="on")
+    assert engine.state.listening == "on", engine.state.voice_reason
+    joints = list(engine.state.joints)
+    player = pulse_microphone.play(clip)
+    await rec.wait_for(lambda e: e.type == "transcript" and e.data["kind"] == "partial", timeout=20)
+    time.sleep(MicrophoneSource.QUEUE_BLOCKS * MicrophoneSource(None).block_ms / 1000 + 0.6)
+    heard = await rec.wait_for(lambda e: e.type in ("intent", "rejected"), timeout=20)
+    await wait_player(player)
+    assert heard.type == "rejected" and GAP_REASON in heard.data["reason"], heard.data
+    assert rec.of("intent") == [] and list(engine.state.joints) == joints

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from console.voice.recognizers.audio_gaps import GAP_REASON
 from tests.helpers import REPO, missing, require_tool, wait_until
 
 pytestmark = pytest.mark.slow
@@ -118,11 +119,17 @@ def wait_until_capturing(env, timeout: float = 15.0) -> None:
 
 def test_a_spoken_command_into_the_virtual_microphone_comes_out_as_its_intent(pulse, clips):
     listener = start_listening(pulse)
+    lines: list[dict] = []
     try:
         wait_until_capturing(pulse)
-        subprocess.run(["paplay", str(clips.clip("move the elbow up ten degrees", "flite:slt"))], env=pulse,
-                       check=True, timeout=20)
-        lines = read_until(listener, lambda x: x["type"] in ("intent", "rejected"))
+        # Like a user, say it again when the console says it lost audio (a capture that fell behind on a
+        # loaded machine: tests/test_voice_audio_gaps.py); any other refusal or intent ends the test.
+        for _attempt in range(3):
+            subprocess.run(["paplay", str(clips.clip("move the elbow up ten degrees", "flite:slt"))], env=pulse,
+                           check=True, timeout=20)
+            lines += read_until(listener, lambda x: x["type"] in ("intent", "rejected"))
+            if not (lines and lines[-1]["type"] == "rejected" and GAP_REASON in lines[-1]["reason"]):
+                break
     finally:
         err = stop(listener)
     intents = [x for x in lines if x["type"] == "intent"]

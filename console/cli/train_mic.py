@@ -66,7 +66,7 @@ async def _run(args: argparse.Namespace, session: Any, out: Any) -> int:
             for attempt in range(1, MAX_TRIES + 1):
                 out.print(f"{prompt.id}  {session.position(prompt)} of {total}  say: [b]{prompt.text}[/b]")
                 samples = await _take(recorder, args, out)
-                take = await asyncio.to_thread(session.check, prompt, samples)
+                take = await asyncio.to_thread(session.check, prompt, samples, recorder.lost_audio)
                 if take.reason is None:
                     session.keep(prompt, samples)
                     out.print("  [green]ok[/]")

@@ -9,7 +9,8 @@ the reader asks it for the stop word, the engine for the final's verdict.
 
 Hand-over rules (DESIGN.md section 1):
 * audio goes to the writer thread through a *bounded* ``queue.Queue``; a live microphone drops its oldest
-  block when the recognizer falls behind (fresh audio is worth more), a file waits for room (nothing lost);
+  block when the recognizer falls behind (fresh audio is worth more) and the recognizer is told of the
+  hole (console/voice/recognizers/audio_gaps.py: that utterance is refused), a file waits for room;
 * results come back with ``loop.call_soon_threadsafe``; partial results are coalesced so that at most one
   partial hand-over is pending at any time;
 * the stop word (the grammar's, the user's files included) is checked *in the reader thread*, on every result,
@@ -58,6 +59,7 @@ class _Flush:
 
 
 _CLOSE = object()
+_GAP = object()  # marker in the audio queue: audio went missing before the next block
 
 
 class VoicePipeline:
@@ -80,6 +82,7 @@ class VoicePipeline:
         self._interpreter: Any = None  # interpreter.Interpreter: the stop words, per utterance (reader thread)
         self._last_level_t = 0.0
         self.dropped_blocks = 0
+        self._hole = False  # a block was dropped: the writer sends a gap before the next one (_put_live)
         self.backend = ""
         self.dead = False  # the recognizer process ended: this pipeline is finished, a new one must start
 
@@ -168,6 +171,8 @@ class VoicePipeline:
                 self._level(block.level_dbfs)
                 if not (self._playing or self._muted or not self._wants_audio()):
                     self._tap(block.samples)
+                    if block.gap:
+                        self._put_live(_GAP)
                     self._put_live(block.samples)
                 block = await blocks.__anext__()
         except StopAsyncIteration:
@@ -215,11 +220,15 @@ class VoicePipeline:
             session.audio(samples.tobytes())
 
     def _put_live(self, item: Any) -> None:
+        """Drop the oldest block for a live one when the recognizer falls behind. The hole is where the
+        writer thread is: it sends a gap before the next block it takes (``_hole``, set before the drop so
+        that the gap is never late)."""
         while True:
             try:
                 self._audio.put_nowait(item)
                 return
             except queue.Full:
+                self._hole = True
                 with contextlib.suppress(queue.Empty):
                     self._audio.get_nowait()
                     self.dropped_blocks += 1
@@ -252,9 +261,14 @@ class VoicePipeline:
             if item is _CLOSE:
                 return
             try:
+                if self._hole:
+                    self._hole = False
+                    process.send_gap()
                 if isinstance(item, _Flush):
                     self._flushes[item.token] = item
                     process.send_flush(item.token)
+                elif item is _GAP:
+                    process.send_gap()
                 else:
                     process.send_audio(item)
             except (OSError, ValueError):  # the recognizer process died

@@ -18,6 +18,7 @@ import logging
 import math
 import sys
 import threading
+import time
 import wave
 import weakref
 from collections.abc import AsyncIterator
@@ -47,11 +48,17 @@ class AudioUnavailable(UserError):
 
 @dataclass(frozen=True)
 class AudioBlock:
-    """One block of 16 kHz mono int16 samples; ``audio_time`` is the stream time (s) at the END of the block."""
+    """One block of 16 kHz mono int16 samples; ``audio_time`` is the stream time (s) at the END of the block.
+
+    ``gap``: audio is missing right before this block (a live device fell behind: PortAudio's input overflow,
+    or a block dropped because the consumer was too slow). Whoever feeds a recognizer tells it
+    (console.voice.recognizers.audio_gaps): an utterance with a hole in it is not acted on.
+    """
 
     samples: np.ndarray
     audio_time: float
     level_dbfs: float
+    gap: bool = False
 
 
 def level_dbfs(samples: np.ndarray) -> float:
@@ -258,13 +265,19 @@ class MicrophoneSource(AudioSource):
 
     The stream opens at 16 kHz when the device accepts it, else at the device's default rate and we resample.
     ``dropped`` counts blocks thrown away because the consumer was too slow; ``status_flags`` counts PortAudio
-    overflow reports. A device that stops delivering (unplugged) ends the iteration with ``AudioUnavailable``.
+    overflow reports; the block after either carries ``gap``. A device that stops delivering (unplugged) ends
+    the iteration with ``AudioUnavailable``.
+
+    The stream asks PortAudio for its high input latency (``LATENCY``): a bigger device buffer, not a later
+    block (a block is delivered as soon as it is full), so that a capture thread the kernel runs late on a
+    busy machine finds its audio still there instead of overflowing.
     """
 
     QUEUE_BLOCKS = 64  # about 2 s of 30 ms blocks
     STALL_S = 2.0  # no callback for this long: the device is gone
     CLOSE_WAIT_S = 0.5  # longest the caller waits for PortAudio to close a stream (a vanished device may hang it)
     FIRST_BLOCK_S = 6.0  # opening can be slow (PulseAudio, Bluetooth): more patience for the first block
+    LATENCY = "high"  # PortAudio's suggested input latency (class docstring)
 
     def __init__(self, device: int | str | None = None, block_ms: int = DEFAULT_BLOCK_MS,
                  rate: int | None = None) -> None:
@@ -280,6 +293,8 @@ class MicrophoneSource(AudioSource):
         self._queue: asyncio.Queue | None = None
         self._closed = False
         self._failure: str | None = None
+        self._gap = False  # audio went missing since the last block handed out
+        self._last_callback = 0.0  # monotonic time of PortAudio's latest callback (its own thread)
 
     @staticmethod
     def _sounddevice():
@@ -310,18 +325,20 @@ class MicrophoneSource(AudioSource):
         self._queue = asyncio.Queue(maxsize=self.QUEUE_BLOCKS)
         self._produced = 0
 
-        def deliver(block: np.ndarray) -> None:  # runs on the loop
+        def deliver(block: np.ndarray, overflowed: bool) -> None:  # runs on the loop
             assert self._queue is not None
             if self._queue.full():
                 self._queue.get_nowait()
                 self.dropped += 1
-            self._queue.put_nowait(block)
+                self._gap = True  # before the block now at the head of the queue, the next one handed out
+            self._queue.put_nowait((block, overflowed))  # an overflow lost audio right before this block
 
         def callback(indata, frames, time_info, status) -> None:  # PortAudio thread: copy, hand over, return
+            self._last_callback = time.monotonic()
             if status:
                 self.status_flags += 1
             try:
-                loop.call_soon_threadsafe(deliver, indata[:, 0].copy())
+                loop.call_soon_threadsafe(deliver, indata[:, 0].copy(), bool(status.input_overflow))
             except RuntimeError:  # loop closed while the stream was still running
                 pass
 
@@ -335,7 +352,8 @@ class MicrophoneSource(AudioSource):
         try:
             self._stream = sd.InputStream(
                 device=device, channels=1, dtype="int16", samplerate=rate,
-                blocksize=rate * self.block_ms // 1000, callback=callback, finished_callback=finished)
+                blocksize=rate * self.block_ms // 1000, latency=self.LATENCY, callback=callback,
+                finished_callback=finished)
             _LIVE_SOURCES.add(self)
             self._stream.start()
         except sd.PortAudioError as err:
@@ -379,6 +397,8 @@ class MicrophoneSource(AudioSource):
                     async with asyncio.timeout(patience):
                         raw = await self._queue.get()
                 except TimeoutError:
+                    if self._delivering(patience):
+                        continue  # the device delivers: this loop was late (frozen), the blocks are queued
                     raw = None
                     self._failure = self._failure or f"no audio from the input device for {patience:.0f} s"
                 patience = self.STALL_S
@@ -386,13 +406,21 @@ class MicrophoneSource(AudioSource):
                     if self._closed:
                         return
                     raise AudioUnavailable(f"{self._failure}; voice input is off, the keyboard still works")
+                raw, overflowed = raw
+                self._gap = self._gap or overflowed
                 samples = self._resampler.process(raw)
                 if samples.size == 0:
                     continue
                 self._produced += samples.size
-                yield AudioBlock(samples, self._produced / RATE, level_dbfs(samples))
+                gap, self._gap = self._gap, False
+                yield AudioBlock(samples, self._produced / RATE, level_dbfs(samples), gap)
         finally:
             self.close()
+
+    def _delivering(self, within: float) -> bool:
+        """PortAudio called back within the last ``within`` seconds, or blocks wait in the queue."""
+        queued = self._queue is not None and not self._queue.empty()
+        return queued or time.monotonic() - self._last_callback < within
 
     def close(self) -> None:
         if self._closed:

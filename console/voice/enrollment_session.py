@@ -132,8 +132,13 @@ class TrainingSession:
 
     # ----------------------------------------------------------------- takes (blocking: run them in a thread)
 
-    def check(self, prompt: Prompt, samples: np.ndarray) -> enrollment.Take:
-        """enrollment.py's checks: no speech, too quiet, clipped, not the prompted sentence."""
+    def check(self, prompt: Prompt, samples: np.ndarray, lost_audio: bool = False) -> enrollment.Take:
+        """enrollment.py's checks: no speech, too quiet, clipped, not the prompted sentence; and a take the
+        microphone lost audio in (``TakeRecorder.lost_audio``) is never used: adaptation would learn the hole."""
+        if lost_audio:
+            from console.voice.recognizers.audio_gaps import GAP_REASON
+
+            return enrollment.Take(prompt.id, prompt.text, reason=GAP_REASON)
         return enrollment.check_take(prompt, samples, self.prepare())
 
     def prepare(self) -> enrollment.PromptChecker:
@@ -179,6 +184,7 @@ class TakeRecorder:
     def __init__(self, source: AudioSource) -> None:
         self.source = source
         self._blocks: AsyncIterator[AudioBlock] = source.blocks().__aiter__()
+        self.lost_audio = False  # the last take lost audio (AudioBlock.gap): its check rejects it
 
     async def open(self) -> None:
         await self._blocks.__anext__()
@@ -192,12 +198,14 @@ class TakeRecorder:
         if discard is not None:
             discard()  # what was heard while the last take was being checked is not this take
         detector = UtteranceDetector()
+        self.lost_audio = False
         kept: list[np.ndarray] = []
         seen = kept_samples = 0
         heard = speaking = False
         ended_at: int | None = None
         while True:
             block = await self._blocks.__anext__()
+            self.lost_audio = self.lost_audio or block.gap
             kept.append(block.samples)
             seen += block.samples.size
             kept_samples += block.samples.size

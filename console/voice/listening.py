@@ -24,6 +24,7 @@ from console.voice import grammar as grammar_module
 from console.voice.audio import AudioSource
 from console.voice.interpreter import Heard, Interpreter
 from console.voice.recognizers import Recognizer, SpeechResult
+from console.voice.recognizers.audio_gaps import GapGuard
 
 EventType = Literal["partial", "final", "intent", "rejected"]
 
@@ -90,12 +91,15 @@ async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = Non
     import asyncio
 
     listener = Listener(grammar, min_confidence)
+    guarded = GapGuard(recognizer)  # an utterance that lost audio is refused (audio_gaps)
     try:
         async for block in source:
-            results = await asyncio.to_thread(recognizer.accept, block.samples)
+            if block.gap:
+                guarded.mark_gap()
+            results = await asyncio.to_thread(guarded.accept, block.samples)
             for event in listener.events(results):
                 yield event
-        results = await asyncio.to_thread(recognizer.flush)
+        results = await asyncio.to_thread(guarded.flush)
         for event in listener.events(results):
             yield event
     finally:

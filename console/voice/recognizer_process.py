@@ -10,7 +10,7 @@ during a motion. In its own process the recognizer has its own GIL.
 The child is ``python -m console.voice.recognizer_process CONFIG_JSON`` (a plain subprocess: multiprocessing's
 "spawn" would re-run the parent's ``__main__``, and "fork" is unsafe in a process that runs threads).
 Messages are length-prefixed pickles on its stdin and stdout:
-  parent -> child: ("audio", bytes of int16 samples) | ("flush", token) | ("close",)
+  parent -> child: ("audio", bytes of int16 samples) | ("gap",) | ("flush", token) | ("close",)
   child -> parent: ("ready", backend, profile_problem or None) | ("error", message) | ("results", [(kind, text, confidence,
                    rejected, audio_time), ...]) | ("flushed", token)
 The child rebuilds the grammar from the same files (a Grammar object is not sent across). Its stderr
@@ -111,6 +111,10 @@ class RecognizerProcess:
     def send_audio(self, samples: np.ndarray) -> None:
         self._send(("audio", np.asarray(samples, dtype=np.int16).tobytes()))
 
+    def send_gap(self) -> None:
+        """Audio went missing before the next samples (console.voice.recognizers.audio_gaps)."""
+        self._send(("gap",))
+
     def send_flush(self, token: int) -> None:
         self._send(("flush", token))
 
@@ -149,6 +153,7 @@ def serve(settings: dict[str, Any], inbox: IO[bytes], outbox: IO[bytes]) -> None
     try:
         from console.voice import recognizers
         from console.voice.grammar import load_grammar
+        from console.voice.recognizers.audio_gaps import GapGuard
 
         grammar = load_grammar([Path(p) for p in settings["grammar_files"]])
         recognizer = recognizers.create(settings["backend"], grammar, settings["model_path"],
@@ -157,6 +162,7 @@ def serve(settings: dict[str, Any], inbox: IO[bytes], outbox: IO[bytes]) -> None
         write_message(outbox, ("error", str(err)))
         return
     write_message(outbox, ("ready", settings["backend"], getattr(recognizer, "profile_problem", None)))
+    guarded = GapGuard(recognizer)  # audio lost before the next samples: its utterance is refused
     while True:
         try:
             message = read_message(inbox)
@@ -165,8 +171,11 @@ def serve(settings: dict[str, Any], inbox: IO[bytes], outbox: IO[bytes]) -> None
         kind = message[0]
         if kind == "close":
             return
+        if kind == "gap":
+            guarded.mark_gap()
+            continue
         try:
-            found = recognizer.accept(np.frombuffer(message[1], dtype=np.int16)) if kind == "audio" else recognizer.flush()
+            found = guarded.accept(np.frombuffer(message[1], dtype=np.int16)) if kind == "audio" else guarded.flush()
         except Exception as err:  # noqa: BLE001 - a decoder failure must reach the operator
             write_message(outbox, ("error", f"recognizer failed: {err}"))
             found = []

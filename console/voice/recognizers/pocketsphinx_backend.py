@@ -296,6 +296,11 @@ class PocketsphinxRecognizer:
 
     # -- the Recognizer protocol -------------------------------------------------------------------------
 
+    @property
+    def in_speech(self) -> bool:
+        """An utterance is open (the endpointer heard its start and not yet its end): audio_gaps needs it."""
+        return self.detector.in_speech
+
     def accept(self, samples: np.ndarray) -> list[SpeechResult]:
         results: list[SpeechResult] = []
         for event in self.detector.accept(samples):

@@ -158,6 +158,12 @@ class VoskRecognizer:
     def audio_time(self) -> float:
         return self._seen / RATE
 
+    @property
+    def in_speech(self) -> bool | None:
+        """An utterance is open, when our endpointer runs; None without it (vosk's own endpointing does not
+        say: audio_gaps then goes by the partials)."""
+        return self._detector.in_speech if self._detector is not None else None
+
     def set_phrases(self, phrases: list[str]) -> None:
         """Swap the grammar (a user file changed); the open utterance is dropped."""
         self.whole_phrases = not any(p in UNKNOWN_TOKENS for p in phrases)
