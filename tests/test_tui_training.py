@@ -64,6 +64,8 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
         assert "Train my voice" in [title for title, _, _ in app_commands(app)]  # ... and the palette
 
         since = len(engine.state.errors)
+        base_recognizer = engine.voice.recognizer_pid
+        assert engine.state.voice_profile == ""
         app.open_training("tester", count=COUNT, no_speech_s=NO_SPEECH_S)
         screen = await wait_until(pilot, lambda: app.screen if isinstance(app.screen, TrainingScreen) else None,
                                   5, "the training screen")
@@ -104,8 +106,18 @@ async def test_the_training_screen_walks_the_prompts_rejects_silence_and_resumes
         assert "built from 5 recordings" in screen.result and '[voice] profile = "tester"' in screen.result
         assert "--profile tester" in screen.result and str(profiles.voices_dir() / "tester") in screen.result
         assert not pending.exists()
+        # the running console switched to it: a new recognizer process with the profile, listening as before
+        assert "in use now" in screen.result and engine.state.voice_profile == "tester"
+        assert engine.voice.recognizer_pid not in (None, base_recognizer)
         await pilot.press("escape")
         await wait_until(pilot, lambda: engine.state.listening == "on", 30, "listening restored")
+        # the palette offers the way back (and no switch to the profile in use), and it works while listening
+        titles = [title for title, _, _ in app_commands(app)]
+        assert "Voice profile: base model" in titles and "Voice profile: tester" not in titles
+        next(cb for title, _, cb in app_commands(app) if title == "Voice profile: base model")()
+        await wait_until(pilot, lambda: engine.state.voice_profile == "", 60, "back on the base model")
+        assert "Voice profile: tester" in [title for title, _, _ in app_commands(app)]
+        await wait_until(pilot, lambda: engine.state.listening == "on", 30, "listening on the new recognizer")
 
         # nothing said during training reached the engine: no transcript, no intent, no motion
         assert engine.state.last_final is None and engine.state.last_intent is None

@@ -243,3 +243,31 @@ def test_add_extends_a_profile_with_new_takes_keeping_the_old_ones(built, takes_
     meta = json.loads((path / "profile.json").read_text())
     assert meta["created"] == old_meta["created"] and len(meta["prompts"]) == COUNT
     assert armconsole("train", "nobody", "--add", "--from", str(folder), data_home=home).returncode == 1
+
+
+async def test_a_running_engine_switches_profiles_and_keeps_its_voice_when_one_is_broken(data_home, make_engine,
+                                                                                        clips):
+    """`use_voice_profile` (the training screen calls it after a build): a new recognizer process with the
+    profile replaces the old one; a broken profile leaves the running recognizer and its profile alone."""
+    engine, rec = await make_engine()
+    assert await engine.play_wav(clips.clean("open the gripper", VOICE), realtime=False)
+    first = engine.voice.recognizer_pid
+    assert engine.state.voice_profile == ""
+
+    assert await engine.use_voice_profile("tester") is True
+    assert engine.state.voice_profile == "tester" and engine.config.voice.profile == "tester"
+    assert engine.voice.recognizer_pid not in (None, first)
+    assert rec.of("voice_profile")[-1].data == {"name": "tester"}
+    assert await engine.play_wav(clips.clean("close the gripper", VOICE), realtime=False)  # the new one hears
+
+    path = _copy_profile(data_home, "broken-live")
+    (path / "map" / "means").write_text("these are not gaussians\n")
+    working = engine.voice.recognizer_pid
+    assert await engine.use_voice_profile("broken-live") is False
+    assert engine.voice.recognizer_pid == working and engine.state.voice_profile == "tester"
+    assert engine.config.voice.profile == "tester"
+    assert any(str(path / "map" / "means") in str(e) for e in engine.state.errors)
+
+    engine.config.voice.backend = "vosk"
+    assert await engine.use_voice_profile("tester") is False  # profiles are pocketsphinx's
+    assert engine.voice.recognizer_pid == working

@@ -62,6 +62,43 @@ class VoiceControls:
             await self.wait_idle()
         return ok
 
+    async def use_voice_profile(self: Engine, name: str) -> bool:
+        """Switch the running console to voice profile ``name`` ("" for the base model), e.g. right after
+        training one. The new recognizer is started first and only replaces the old one if the profile loads:
+        a missing, corrupt or foreign profile leaves voice exactly as it was (one error says why). Listening
+        goes on in the same mode, on the new recognizer. Returns True when ``name`` is in use.
+        """
+        from console.engine.voice import VoicePipeline
+
+        voice = self.config.voice
+        if name and voice.backend != "pocketsphinx":
+            self.fail(f"voice profiles adapt pocketsphinx; the console runs {voice.backend}")
+            return False
+        kept = voice.profile, self._state.voice_profile, self._state.voice_profile_problem
+        voice.profile = name
+        fresh = VoicePipeline(self)
+        try:
+            await fresh.open()  # reports the profile's problem itself (on_voice_profile)
+            problem = self._state.voice_profile_problem if name else ""
+        except Exception as err:  # noqa: BLE001 - the recognizer would not start: keep the running one
+            problem = str(err)
+            self.fail(f"voice profile {name!r} is not in use: {problem}")
+        if problem:
+            voice.profile, self._state.voice_profile, self._state.voice_profile_problem = kept
+            await fresh.close()
+            self.publisher.publish(now=True)
+            return False
+        mode, old = self._state.listening, self.voice
+        self.voice = fresh
+        self._state.voice_available, self._state.voice_reason = True, ""
+        if old is not None:
+            await old.close()
+        if mode != "off":
+            await self.set_listening(mode)
+        self.emit("voice_profile", name=name)
+        self.publisher.publish(now=True)
+        return True
+
     async def _ensure_voice(self: Engine) -> Any:
         if self.voice is not None:
             return self.voice

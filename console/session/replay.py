@@ -227,6 +227,9 @@ class ReplayEngine:
     async def play_wav(self, path: str | Path, realtime: bool = True, wait: bool = True) -> bool:
         return False
 
+    async def use_voice_profile(self, name: str) -> bool:
+        return False
+
     # ------------------------------------------------------------------ the player (ReplayControls)
 
     @property

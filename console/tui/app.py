@@ -313,6 +313,16 @@ class ArmConsoleApp(App):
             return
         self.run_worker(self.engine.set_listening(mode), group="listening", exclusive=True)
 
+    def use_voice_profile(self, name: str) -> None:
+        """Switch the recognizer to a trained voice profile ("" the base model) without a restart."""
+        async def switch() -> None:
+            what = f"voice profile {name!r}" if name else "the base model"
+            self.notify(f"loading {what}…", timeout=2)
+            if await self.engine.use_voice_profile(name):
+                self.notify(f"recognizing with {what}", timeout=3)
+
+        self.run_worker(switch(), group="voice-profile", exclusive=True)
+
     def toggle_talking(self) -> None:
         self._talking = not self._talking
         self.engine.push_to_talk(self._talking)

@@ -39,12 +39,29 @@ def console_commands(app: ArmConsoleApp) -> Iterator[Command]:
     yield "Calibrate the servos", "joint by joint: reference positions, end stops, test sweep, save", \
         app.open_calibration
     yield "Train my voice", "read the enrollment prompts into the microphone: a voice profile", app.open_training
+    yield from _voice_profiles(app)
     for clip in app.demo_clips:
         yield f"Demo: play {clip.stem}", "a bundled sample command through the real recognizer", partial(
             app.play_demo_clip, clip)
     for theme in app.console_theme_names():
         yield f"Theme: {theme}", "switch the colour theme", partial(setattr, app, "theme", theme)
     yield "Help: keys", "every key binding", app.action_help
+
+
+def _voice_profiles(app: ArmConsoleApp) -> Iterator[Command]:
+    """One command per trained profile (`armconsole train` in another terminal counts too), and the base model."""
+    from console.voice import profiles
+
+    engine = app.engine
+    if engine.config.voice.backend != "pocketsphinx":
+        return
+    current = engine.state.voice_profile
+    for entry in profiles.list_profiles():
+        if entry["name"] != current and "problem" not in entry:
+            yield (f"Voice profile: {entry['name']}", f"recognize with this trained voice ({entry['recordings']} "
+                   "recordings) from now on", partial(app.use_voice_profile, entry["name"]))
+    if current:
+        yield "Voice profile: base model", "recognize without a trained voice", partial(app.use_voice_profile, "")
 
 
 class ConsoleCommands(Provider):

@@ -187,7 +187,7 @@ class TrainingScreen(Screen):
                 self.post_message(Prompted(prompt.id, prompt.text, session.position(prompt), total,
                                            len(session.accepted()), attempt))
                 samples = await recorder.take(self._level, no_speech_s=self.no_speech_s)
-                take = await asyncio.to_thread(session.check, prompt, samples)
+                take = await asyncio.to_thread(session.check, prompt, samples, recorder.lost_audio)
                 if take.reason is None:
                     await asyncio.to_thread(session.keep, prompt, samples)
                 self.post_message(Verdict(prompt.id, take.reason, len(session.accepted())))
@@ -209,10 +209,16 @@ class TrainingScreen(Screen):
         except UserError as err:
             self.post_message(Status(f"the profile was not built: {err}", done=True, error=True))
             return
-        self.post_message(Status(
-            f"voice profile {report.profile!r} built from {report.used} recordings in {report.seconds:.1f} s: "
-            f"{report.path}\nuse it: [voice] profile = \"{report.profile}\" in the config, or "
-            f"`armconsole run --profile {report.profile}`", done=True))
+        built = (f"voice profile {report.profile!r} built from {report.used} recordings in {report.seconds:.1f} s: "
+                 f"{report.path}")
+        keep = (f"to use it at every start: [voice] profile = \"{report.profile}\" in the config, or "
+                f"`armconsole run --profile {report.profile}`")
+        self.post_message(Status(f"{built}\nloading it…"))
+        if await self.app.engine.use_voice_profile(report.profile):
+            self.post_message(Status(f"{built}\nin use now; {keep}", done=True))
+        else:
+            problem = self.app.engine.state.voice_profile_problem or "see the log"
+            self.post_message(Status(f"{built}\nnot in use: {problem}; {keep}", done=True, error=True))
 
     def _level(self, dbfs: float, speaking: bool) -> None:
         now = time.monotonic()
