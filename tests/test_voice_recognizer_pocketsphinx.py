@@ -353,3 +353,18 @@ def test_the_reinit_feat_fallback_also_forgets_the_noise_estimate(clips, grammar
     used.decoders = {name: NoStartStream(d) for name, d in used.decoders.items()}
     used.fresh_features = True
     assert _finals_with_scores(used, clip) == fresh
+
+
+def test_the_agreement_checks_read_the_users_own_commands(tmp_path):
+    """A command from the user's grammar file, with an amount the second opinion heard otherwise, is refused
+    like a built-in one. The agreement and amount checks parse with the recognizer's grammar: with the
+    built-in one (as before) the user's sentence was no command at all, so the amount was never checked."""
+    path = tmp_path / "mine.toml"
+    path.write_text('[[intents.jog]]\nslots = { joint = "base", direction = "left" }\n'
+                    'sentences = ["spin [it] {degrees} degrees"]\n', encoding="utf-8")
+    mine = recognizers.create("pocketsphinx", grammar_module.load_grammar([path]))
+    heard, second = "spin it thirty degrees", "spin it forty degrees"
+    assert word_error_rate(heard, second) <= mine.max_disagreement  # close enough to pass as agreement
+    reason = mine._rejection(heard, {"ngram_text": second})
+    assert reason is not None and "'thirty' or 'forty'" in reason
+    assert mine._rejection(heard, {"ngram_text": heard}) is None

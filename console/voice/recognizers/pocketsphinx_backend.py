@@ -225,7 +225,7 @@ class PocketsphinxRecognizer:
 
         self._stop_word = _stop_word_detector(grammar)
         self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone)
-        self._parse = _intent_parser()
+        self._parse = _intent_parser(grammar)
         self._frames = 0
         self._last_partial = ""
         self._vad = (vad_mode, vad_window)
@@ -379,7 +379,7 @@ class PocketsphinxRecognizer:
 
     def _is_stop_command(self, text: str) -> bool:
         """With this recognizer's grammar: a user's stop word ("cease") is a stop command only in theirs."""
-        parsed = self._parse(text, self.grammar) if self._parse is not None else None
+        parsed = self._parse(text) if self._parse is not None else None
         return getattr(parsed, "name", None) in ("stop", "emergency_stop")
 
     def _final(self, event: SpeechEnd) -> list[SpeechResult]:
@@ -498,12 +498,16 @@ def _same_command(a: str, b: str, parse) -> bool:
             and getattr(ia, "slots", None) == getattr(ib, "slots", None))
 
 
-def _intent_parser():
+def _intent_parser(grammar: Any):
+    """``text -> Intent | Rejection`` with this recognizer's grammar, the user's files included: the agreement
+    and amount checks compare what the two decoders heard as *commands of this grammar* (with the built-in
+    one, a user's own command never agreed with itself, and the first final paid for loading it)."""
     try:
         from console.voice import intents
     except ImportError:  # the grammar layer is not there yet: agreement on exact words only
         return None
-    return intents.parse
+    own = grammar if hasattr(grammar, "match") else None  # a plain phrase list: the built-in grammar parses
+    return lambda text: intents.parse(text, own)
 
 
 def _stop_word_detector(grammar: Any):
