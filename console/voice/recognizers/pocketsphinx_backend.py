@@ -8,7 +8,9 @@ time and the three together use about 60 MB):
 - the **n-gram** decoder, an LM built from the same command sentences (``pocketsphinx.lm.ArpaBoLM`` with
   ``add_start=True``), is the second opinion: it can say word sequences the grammar cannot, so when the
   speaker said something else it usually disagrees, while a grammar decoder alone forces any sound onto the
-  nearest command;
+  nearest command. It runs without the flat-lexicon second pass (``fwdflat=False``): that pass re-searched
+  the whole utterance at its end, 40-120 ms of the end-of-speech latency, and gave the second opinion no
+  measurable edge (docs/voice.md, "Latency");
 - the **phone loop** decoder (free phone recognition) scores the audio with no word constraints at all; how
   much worse the grammar's best path scores per frame is a measure of how badly the audio fits any command.
 
@@ -279,7 +281,7 @@ class PocketsphinxRecognizer:
         self.decoders[GRAMMAR] = grammar_decoder
 
         if self.require_agreement:
-            ngram_decoder = _decoder(model_path, dict=dictionary, **self.decoder_options)
+            ngram_decoder = _decoder(model_path, fwdflat=False, dict=dictionary, **self.decoder_options)
             arpa = os.path.join(tmp, "commands.arpa")
             with open(arpa, "w", encoding="utf-8") as out:
                 out.write(build_ngram_arpa(sentences))
