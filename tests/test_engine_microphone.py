@@ -6,11 +6,10 @@ mocked: PortAudio calls back from its own thread exactly as with a real micropho
 from __future__ import annotations
 
 import asyncio
-import time
 
 import pytest
 
-from tests.helpers import wait_until_async
+from tests.helpers import wait_until, wait_until_async
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -75,9 +74,9 @@ async def test_listening_off_closes_the_microphone(pulse_microphone, make_engine
 
 
 async def test_audio_lost_while_speaking_is_refused_not_acted_on(pulse_microphone, make_engine, clips) -> None:
-    """The loop frozen mid-sentence, longer than the microphone's queue holds (a computer too busy to keep
-    up): the oldest blocks are dropped, the recognizer is told of the hole (audio_gaps), and the sentence
-    is refused with the reason. The freeze is the stimulus; what is asserted is waited for."""
+    """The loop frozen mid-sentence until the device has delivered more blocks than the microphone's queue
+    holds (a computer too busy to keep up): the oldest blocks are dropped, the recognizer is told of the hole
+    (audio_gaps), and the sentence is refused with the reason."""
     from console.voice.audio import MicrophoneSource
     from console.voice.recognizers.audio_gaps import GAP_REASON
 
@@ -87,7 +86,10 @@ async def test_audio_lost_while_speaking_is_refused_not_acted_on(pulse_microphon
     joints = list(engine.state.joints)
     player = pulse_microphone.play(clip)
     await rec.wait_for(lambda e: e.type == "transcript" and e.data["kind"] == "partial", timeout=20)
-    time.sleep(MicrophoneSource.QUEUE_BLOCKS * MicrophoneSource(None).block_ms / 1000 + 0.6)
+    mic = engine.voice.microphone
+    overflowing = mic.callbacks + MicrophoneSource.QUEUE_BLOCKS + 10
+    # the loop's own thread waits (the loop is frozen), for PortAudio's callbacks in theirs
+    wait_until(lambda: mic.callbacks >= overflowing, 20, "the device delivered more than the queue holds")
     heard = await rec.wait_for(lambda e: e.type in ("intent", "rejected"), timeout=20)
     await wait_player(player)
     assert heard.type == "rejected" and GAP_REASON in heard.data["reason"], heard.data

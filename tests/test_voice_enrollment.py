@@ -254,7 +254,7 @@ async def test_a_running_engine_switches_profiles_and_keeps_its_voice_when_one_i
     first = engine.voice.recognizer_pid
     assert engine.state.voice_profile == ""
 
-    assert await engine.use_voice_profile("tester") is True
+    assert await engine.use_voice_profile("tester") is None  # in use
     assert engine.state.voice_profile == "tester" and engine.config.voice.profile == "tester"
     assert engine.voice.recognizer_pid not in (None, first)
     assert rec.of("voice_profile")[-1].data == {"name": "tester"}
@@ -263,11 +263,12 @@ async def test_a_running_engine_switches_profiles_and_keeps_its_voice_when_one_i
     path = _copy_profile(data_home, "broken-live")
     (path / "map" / "means").write_text("these are not gaussians\n")
     working = engine.voice.recognizer_pid
-    assert await engine.use_voice_profile("broken-live") is False
+    problem = await engine.use_voice_profile("broken-live")
+    assert problem is not None and str(path / "map" / "means") in problem  # why, for the training screen
     assert engine.voice.recognizer_pid == working and engine.state.voice_profile == "tester"
     assert engine.config.voice.profile == "tester"
     assert any(str(path / "map" / "means") in str(e) for e in engine.state.errors)
 
     engine.config.voice.backend = "vosk"
-    assert await engine.use_voice_profile("tester") is False  # profiles are pocketsphinx's
+    assert "pocketsphinx" in await engine.use_voice_profile("tester")  # profiles are pocketsphinx's
     assert engine.voice.recognizer_pid == working

@@ -113,6 +113,11 @@ class VoicePipeline:
         self._reader.start()
 
     @property
+    def microphone(self) -> Any:
+        """The open ``MicrophoneSource``, or None (the voice panel's device; tests watch its callbacks)."""
+        return self._mic
+
+    @property
     def recognizer_pid(self) -> int | None:
         return self._process.pid if self._process is not None else None
 
@@ -261,15 +266,13 @@ class VoicePipeline:
             if item is _CLOSE:
                 return
             try:
-                if self._hole:
+                if self._hole or item is _GAP:  # a block dropped before this one, or the device's own gap
                     self._hole = False
                     process.send_gap()
                 if isinstance(item, _Flush):
                     self._flushes[item.token] = item
                     process.send_flush(item.token)
-                elif item is _GAP:
-                    process.send_gap()
-                else:
+                elif item is not _GAP:
                     process.send_audio(item)
             except (OSError, ValueError):  # the recognizer process died
                 if isinstance(item, _Flush):

@@ -62,18 +62,19 @@ class VoiceControls:
             await self.wait_idle()
         return ok
 
-    async def use_voice_profile(self: Engine, name: str) -> bool:
+    async def use_voice_profile(self: Engine, name: str) -> str | None:
         """Switch the running console to voice profile ``name`` ("" for the base model), e.g. right after
         training one. The new recognizer is started first and only replaces the old one if the profile loads:
         a missing, corrupt or foreign profile leaves voice exactly as it was (one error says why). Listening
-        goes on in the same mode, on the new recognizer. Returns True when ``name`` is in use.
+        goes on in the same mode, on the new recognizer. Returns None when ``name`` is in use, else why not.
         """
         from console.engine.voice import VoicePipeline
 
         voice = self.config.voice
         if name and voice.backend != "pocketsphinx":
-            self.fail(f"voice profiles adapt pocketsphinx; the console runs {voice.backend}")
-            return False
+            problem = f"voice profiles adapt pocketsphinx; the console runs {voice.backend}"
+            self.fail(problem)
+            return problem
         kept = voice.profile, self._state.voice_profile, self._state.voice_profile_problem
         voice.profile = name
         fresh = VoicePipeline(self)
@@ -87,17 +88,16 @@ class VoiceControls:
             voice.profile, self._state.voice_profile, self._state.voice_profile_problem = kept
             await fresh.close()
             self.publisher.publish(now=True)
-            return False
+            return problem
         mode, old = self._state.listening, self.voice
-        self.voice = fresh
-        self._state.voice_available, self._state.voice_reason = True, ""
+        self._adopt(fresh)
         if old is not None:
             await old.close()
         if mode != "off":
             await self.set_listening(mode)
         self.emit("voice_profile", name=name)
         self.publisher.publish(now=True)
-        return True
+        return None
 
     async def _ensure_voice(self: Engine) -> Any:
         if self.voice is not None:
@@ -112,10 +112,14 @@ class VoiceControls:
             self._state.voice_reason = str(err)
             self.fail(f"voice is unavailable: {err}")
             return None
+        self._adopt(voice)
+        return voice
+
+    def _adopt(self: Engine, voice: Any) -> None:
+        """``voice`` (an open VoicePipeline) is the engine's recognizer from now on."""
         self._state.voice_available = True
         self._state.voice_reason = ""
         self.voice = voice
-        return voice
 
     # called by the voice pipeline on the loop -------------------------------------------------------
 

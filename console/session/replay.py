@@ -227,8 +227,8 @@ class ReplayEngine:
     async def play_wav(self, path: str | Path, realtime: bool = True, wait: bool = True) -> bool:
         return False
 
-    async def use_voice_profile(self, name: str) -> bool:
-        return False
+    async def use_voice_profile(self, name: str) -> str | None:
+        return READ_ONLY
 
     # ------------------------------------------------------------------ the player (ReplayControls)
 

@@ -318,7 +318,7 @@ class ArmConsoleApp(App):
         async def switch() -> None:
             what = f"voice profile {name!r}" if name else "the base model"
             self.notify(f"loading {what}…", timeout=2)
-            if await self.engine.use_voice_profile(name):
+            if await self.engine.use_voice_profile(name) is None:
                 self.notify(f"recognizing with {what}", timeout=3)
 
         self.run_worker(switch(), group="voice-profile", exclusive=True)

@@ -295,6 +295,7 @@ class MicrophoneSource(AudioSource):
         self._failure: str | None = None
         self._gap = False  # audio went missing since the last block handed out
         self._last_callback = 0.0  # monotonic time of PortAudio's latest callback (its own thread)
+        self.callbacks = 0  # blocks PortAudio delivered, whether or not anybody read them yet
 
     @staticmethod
     def _sounddevice():
@@ -335,6 +336,7 @@ class MicrophoneSource(AudioSource):
 
         def callback(indata, frames, time_info, status) -> None:  # PortAudio thread: copy, hand over, return
             self._last_callback = time.monotonic()
+            self.callbacks += 1
             if status:
                 self.status_flags += 1
             try:

@@ -214,10 +214,10 @@ class TrainingScreen(Screen):
         keep = (f"to use it at every start: [voice] profile = \"{report.profile}\" in the config, or "
                 f"`armconsole run --profile {report.profile}`")
         self.post_message(Status(f"{built}\nloading it…"))
-        if await self.app.engine.use_voice_profile(report.profile):
+        problem = await self.app.engine.use_voice_profile(report.profile)
+        if problem is None:
             self.post_message(Status(f"{built}\nin use now; {keep}", done=True))
         else:
-            problem = self.app.engine.state.voice_profile_problem or "see the log"
             self.post_message(Status(f"{built}\nnot in use: {problem}; {keep}", done=True, error=True))
 
     def _level(self, dbfs: float, speaking: bool) -> None:

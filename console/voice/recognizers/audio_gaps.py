@@ -13,7 +13,7 @@ the recognizer: the feeder calls ``mark_gap()`` where audio went missing, and ev
 that was being spoken then, or that began within ``LEAD_S`` after it (the lost audio may have held its
 first word), comes out rejected.
 
-PURE: numpy-free bookkeeping over the recognizer protocol.
+PURE: bookkeeping over the recognizer protocol, no audio I/O.
 """
 
 from __future__ import annotations
@@ -22,14 +22,14 @@ from dataclasses import replace
 from typing import Any
 
 from console.voice.recognizers import Recognizer, SpeechResult
+from console.voice.recognizers.endpointing import RATE
 
 __all__ = ["GAP_REASON", "LEAD_S", "GapGuard"]
 
 GAP_REASON = "audio was lost while you spoke (the computer fell behind); say it again"
 #: A gap this long before the speech was detected may have swallowed its first word (the endpointer's
-#: pre-roll is 0.3 s, its onset detection needs a few frames more).
+#: pre-roll is its 0.2 s window and two frames, its onset detection needs a few frames more).
 LEAD_S = 0.6
-RATE = 16000
 
 
 class GapGuard:
@@ -37,8 +37,6 @@ class GapGuard:
 
     def __init__(self, recognizer: Recognizer) -> None:
         self.recognizer = recognizer
-        self.gaps = 0  # gaps marked, for the operator's counters
-        self.refused = 0  # finals refused because of one
         self._time = 0.0  # stream seconds accepted
         self._heard_words = False  # a partial with words since the last final (recognizers without in_speech)
         self._damaged = False  # the utterance being heard lost audio
@@ -47,7 +45,6 @@ class GapGuard:
 
     def mark_gap(self) -> None:
         """Audio is missing right before the samples that come next."""
-        self.gaps += 1
         if self._speaking():
             self._damaged = True
         else:
@@ -79,7 +76,6 @@ class GapGuard:
             if self._damaged and (result.text or result.rejected is not None):
                 # The hole's reason wins over the recognizer's: what to do about it (say it again) is clearer.
                 result = replace(result, rejected=GAP_REASON)
-                self.refused += 1
             out.append(result)
             self._damaged, self._heard_words = False, False
         self._watch_onset()
