@@ -12,6 +12,7 @@ defence is to stop feeding a board whose answers are late, then to stop it.
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import signal
 import time
@@ -22,6 +23,7 @@ import pytest
 
 from console.engine import Engine
 from console.link import protocol
+from console.link.binary_session import MIN_IN_FLIGHT
 from console.link.streamer import PlannedSetpoints
 from tests.fixtures.engine import Recorder, engine_config
 from tests.fixtures.protocol_tap import WireTap
@@ -35,12 +37,20 @@ pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 # armsim's clock resynchronises instead of catching up on the frames it missed (a shorter stall measures the
 # catch-up, not the console). The issue's run used 3 s.
 STALL_S = 1.5
+FRAME_S = 0.02  # armsim's servo frame (the firmware's 50 Hz tick)
 
 
 def frozen(pid: int) -> bool:
     """The process is stopped by a signal (state T in /proc): it reads and prints nothing more."""
     with open(f"/proc/{pid}/stat") as stat:
         return stat.read().rsplit(")", 1)[1].split()[0] in ("T", "t")
+
+
+def unread_at_freeze_bytes(link) -> int:
+    """The most a board can have left unread when it froze: the link's in-flight budget (binary_session:
+    MIN_IN_FLIGHT frames always, else max_in_flight_ms of wire time, and the frame that crossed it)."""
+    frame = protocol.frame_size(protocol.SetTargets((1500,) * protocol.CHANNELS))
+    return max(MIN_IN_FLIGHT * frame, math.ceil(link.max_in_flight_s * link.baud / 10) + frame)
 
 
 def fault_of(kind: str):
@@ -61,6 +71,7 @@ async def test_a_stall_mid_move_stops_the_arm_and_nothing_from_before_it_moves_t
     await engine.start()
     try:
         slew = engine.link.slew_us_per_frame[engine.model.joint("base").channel]
+        unread = unread_at_freeze_bytes(engine.link)
         start = engine.state.pulses_us["base"]
         engine.set_speed(20)
         lines_before = len(arm.debug_lines())
@@ -109,13 +120,17 @@ async def test_a_stall_mid_move_stops_the_arm_and_nothing_from_before_it_moves_t
     before_stall = {w.seq for w in tap.frames[:stalled_at] if isinstance(w.message, protocol.SetTargets)}
     after = [w for w in tap.frames[stalled_at:] if isinstance(w.message, protocol.SetTargets)]
     assert not after, f"setpoints written after the stall: {after[:3]} (seqs before it: {sorted(before_stall)[:5]}...)"
-    # The servos: never faster than the slew limit, and after the thaw less than one frame's worth at the top
-    # speed (the interpolation frame the frozen clock owed, and at 9600 baud the byte time of the one frame
-    # fed to the silence before the STOP behind it), then held where the STOP caught them.
+    # The servos: never faster than the slew limit. After the thaw armsim runs the tick its frozen clock owed,
+    # then takes the bytes still ahead of the first STOP at the baud rate while its 20 ms ticks go on
+    # interpolating, and the STOP holds them. So the base moves on for at most 1 + that wire time's worth of
+    # ticks, by less than one frame at the top speed in all, then holds where the STOP caught it.
     steps = base_steps(engine, trace[lines_before:], start)
     assert steps.max() <= slew, f"a frame moved the base {steps.max()} us (limit {slew})"
     moved_after = base_steps(engine, trace[len(trace_at_thaw) - 1:], 0)[1:] if len(trace) > len(trace_at_thaw) else np.zeros(0)
-    assert len(moved_after) <= 3 and moved_after.sum() <= slew, f"moved after the thaw: {moved_after} us"
+    ahead = unread + sum(protocol.frame_size(w.message) for w in tap.frames[frozen_at:stalled_at + 1])
+    ticks = 1 + math.ceil(ahead * 10 / baud / FRAME_S)
+    assert len(moved_after) <= ticks and moved_after.sum() <= slew, \
+        f"moved after the thaw: {moved_after} us (at most {ticks} frames: {ahead} bytes ahead of the STOP)"
     assert not held.moving and held.pulses == status.pulses
     assert engine.state.pulses_us["base"] == held.pulses[0]
 
