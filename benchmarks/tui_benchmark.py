@@ -10,6 +10,8 @@ the real simulated arm (firmware/build/armsim). Printed:
 * setpoint-stream jitter at 50 Hz during the same motions (the engine benchmark's measure, here with the
   TUI repainting on the same loop), p50 / p99 / max, for planned motions and a held jog key, both at the wire
   (the write times of the link's one streamer thread);
+* the host's floor during those motions: a bare process on the same 20 ms deadlines beside the console
+  (benchmarks/deadline_probe.py), so that one run tells the console's share of the jitter from the machine's;
 * CPU of the console process (all threads) and armsim, % of one core: idle, and idle-listening (the
   recognizer fed live-paced room noise), with the TUI up.
 
@@ -25,7 +27,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -63,6 +67,18 @@ class MeasuredApp(ArmConsoleApp):
             self.call_after_refresh(lambda: self.frame_ms.append((time.perf_counter() - started) * 1000.0))
 
 
+async def start_deadline_probe() -> asyncio.subprocess.Process:
+    """benchmarks/deadline_probe.py in a process of its own, until ``stop_deadline_probe``."""
+    return await asyncio.create_subprocess_exec(sys.executable, str(REPO / "benchmarks" / "deadline_probe.py"),
+                                                stdout=asyncio.subprocess.PIPE)
+
+
+async def stop_deadline_probe(probe: asyncio.subprocess.Process) -> dict:
+    probe.send_signal(signal.SIGTERM)
+    out, _ = await probe.communicate()
+    return json.loads(out)
+
+
 async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None:
     config = Config()
     config.voice.listen = "off"
@@ -90,7 +106,9 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None
             assert engine.set_speed(25)
             app.measuring = True
             repaints0, t0 = app.repaints, time.monotonic()
+            probe = await start_deadline_probe()
             planned, held = await stream_phase(engine, seconds)
+            floor = await stop_deadline_probe(probe)
             rate = (app.repaints - repaints0) / (time.monotonic() - t0)
             app.measuring = False
             listening.cancel()
@@ -103,6 +121,8 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None
         print("setpoint stream at 50 Hz with the TUI repainting, deviation of each interval from 20 ms:")
         report_planned("planned motions", planned)
         report_planned("held jog key", held)
+        print(f"  host floor: a bare process on 20 ms deadlines beside it{'' if floor['niced'] else ' (not niced)'}"
+              f"  jitter p50 {floor['p50']:5.2f} ms  p99 {floor['p99']:5.2f} ms  max {floor['max']:5.2f} ms")
         print("CPU with the TUI up, % of one core (console process, all threads | armsim):")
         print(f"  idle, link heartbeats only          {idle_console:5.1f} %  | {idle_sim:5.1f} %")
         print(f"  idle-listening, live-paced WAV      {listen_console:5.1f} %  | {listen_sim:5.1f} %")
@@ -116,6 +136,9 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None
               f"jitter p99 {p99:.2f} ms (<= 2 ms: {'met' if p99 <= 2 else 'NOT met'}), "
               f"max {worst:.2f} ms (<= 5 ms: {'met' if worst <= 5 else 'NOT met'}), "
               f"idle-listening CPU {listen_console:.1f} % (<= 15 %: {'met' if listen_console <= 15 else 'NOT met'})")
+        if floor["p99"] > 2:
+            print(f"note: the host's own floor (p99 {floor['p99']:.2f} ms) is above the jitter goal: no design inside"
+                  " the console can meet it on this machine now")
         if os.getloadavg()[0] > (os.cpu_count() or 1):
             print("note: the machine is loaded (more runnable tasks than cores); rerun on a quiet machine")
 
