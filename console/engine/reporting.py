@@ -6,7 +6,9 @@ reason (and the reason spoken, where replies are on), an ``error`` event that is
 ``state.errors``, and `state` events coalesced to 10 Hz while the arm moves at 50 frames a second.
 
 The state's pose is only ever set from what was sent or what the board reported (``show_pose``), with the
-exact joint angles the pulses came from: nothing here turns pulses back into angles.
+exact joint angles the pulses came from: nothing here turns pulses back into angles. What the board reported
+wins over a frame written before it was asked: the streamer reports each frame after writing it, and on a
+busy machine a report can reach the loop after a stop's read-back (``show_board_pose``).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class StatePublisher:
         self.speaker: Any = None  # console.voice.speech_out.Speaker, when spoken replies are on
         self.loop: asyncio.AbstractEventLoop | None = None
         self._state_flush: asyncio.TimerHandle | None = None
+        self._board_asked_at = -float("inf")  # time.monotonic() of the latest read-back shown
 
     # ------------------------------------------------------------------ events
 
@@ -100,14 +103,26 @@ class StatePublisher:
         state.points = tuple(kinematics.points(self.model, q).as_list())
         state.tip = TipState(float(tip.x), float(tip.y), float(tip.z), float(tip.pitch), float(tip.roll))
 
+    def show_board_pose(self, joints: Sequence[float], pulses_by_channel: Sequence[int], asked_at: float) -> None:
+        """The pose the board reported when asked at ``asked_at`` (monotonic): frames written before that are
+        in it, so their reports, if they come later, no longer move the picture (``frame``)."""
+        self._board_asked_at = asked_at
+        self.show_pose(joints, pulses_by_channel)
+
     def show_pulses(self, pulses_by_channel: Sequence[int]) -> None:
         """The pulses last written, by channel (after a motion: what the wire carried last)."""
         assert self.model is not None
         self.state.pulses_us = {k: int(v) for k, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
 
     def frame(self, sent: SentFrame) -> None:
-        """A setpoint the streamer wrote: the `frame` event and the commanded pose, exactly as sent."""
+        """A setpoint the streamer wrote: the `frame` event and the commanded pose, exactly as sent; only the
+        event for a frame written before the board was last asked where it is (the board's answer is newer)."""
         setpoint = sent.setpoint
+        if sent.sent_at < self._board_asked_at:
+            assert self.model is not None
+            by_joint = servo.pulses_by_joint(self.model, list(setpoint.pulses))
+            self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": {k: int(v) for k, v in by_joint.items()}}))
+            return
         if setpoint.joints:
             self.show_pose(setpoint.joints, setpoint.pulses)
         else:  # raw pulses (a stream that carried no angles): show them, keep the joints as they were
