@@ -18,12 +18,17 @@ from console.link.streamer import SentFrame, Setpoint
 from console.state import ArmState
 
 
-def publisher() -> tuple[StatePublisher, list]:
+HELD = [15.96, 90.0, -90.0, 0.0, 0.0, 30.0]  # where the board said it holds, asked at t = 100 s
+
+
+def publisher_after_read_back() -> tuple[StatePublisher, list]:
+    """A publisher (and the events it published) that showed the board's answer to a question at 100 s."""
     bus = EventBus()
     events: list = []
     bus.subscribe(events.append)
     out = StatePublisher(ArmState(), bus)
     out.model = ArmModel.lynx6()
+    out.show_board_pose(HELD, servo.joints_to_pulses(out.model, HELD), asked_at=100.0)
     return out, events
 
 
@@ -33,26 +38,19 @@ def frame_at(model: ArmModel, joints: list[float], sent_at: float) -> SentFrame:
 
 
 def test_a_frame_written_before_the_board_was_asked_does_not_move_the_picture() -> None:
-    out, events = publisher()
+    out, events = publisher_after_read_back()
     model = out.model
-    held = [15.96, 90.0, -90.0, 0.0, 0.0, 30.0]
-    out.show_board_pose(held, servo.joints_to_pulses(model, held), asked_at=100.0)
-
     late = [16.0, 90.0, -90.0, 0.0, 0.0, 30.0]
     out.frame(frame_at(model, late, sent_at=99.99))  # written before the read-back, reported after it
-    assert out.state.joints == tuple(held)
-    assert out.state.pulses_us == dict(servo.pulses_by_joint(model, servo.joints_to_pulses(model, held)))
+    assert out.state.joints == tuple(HELD)
+    assert out.state.pulses_us == dict(servo.pulses_by_joint(model, servo.joints_to_pulses(model, HELD)))
     # the frame was on the wire all the same: its event carries what was written
     frames = [e for e in events if e.type == "frame"]
     assert frames and frames[-1].data["pulses_us"] == dict(servo.pulses_by_joint(model, servo.joints_to_pulses(model, late)))
 
 
 def test_a_frame_written_after_the_read_back_shows_as_usual() -> None:
-    out, _ = publisher()
-    model = out.model
-    held = [15.96, 90.0, -90.0, 0.0, 0.0, 30.0]
-    out.show_board_pose(held, servo.joints_to_pulses(model, held), asked_at=100.0)
-
+    out, _ = publisher_after_read_back()
     moving = [17.5, 90.0, -90.0, 0.0, 0.0, 30.0]
-    out.frame(frame_at(model, moving, sent_at=100.02))  # the next motion's first frame
+    out.frame(frame_at(out.model, moving, sent_at=100.02))  # the next motion's first frame
     assert out.state.joints == tuple(moving)
