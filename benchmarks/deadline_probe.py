@@ -30,7 +30,7 @@ from benchmarks.stats import percentile  # noqa: E402
 
 PERIOD_S = 0.02
 FRAME_BYTES = 20  # a binary setpoint frame for six servos is about this long
-NICE = -10  # the streamer thread's (console/link/streamer.py THREAD_NICE)
+NICE = -10  # the streamer thread's (console/priority.py STREAMER_NICE)
 
 
 def probe(seconds: float | None) -> tuple[list[float], bool]:

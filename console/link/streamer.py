@@ -30,7 +30,7 @@ Rules it keeps:
   automatic collection is switched off and the streamer thread runs the young-generation collections
   itself, right after sending a frame, when the next deadline is a frame away; full collections wait until
   the stream ends (a motion lasts seconds; reference counting still frees everything not in a cycle).
-- The thread asks the kernel for a higher priority (nice ``THREAD_NICE``, this thread only) so that on a
+- The thread asks the kernel for a higher priority (``console.priority``, this thread only) so that on a
   loaded machine it is scheduled soon after its timer fires. That needs CAP_SYS_NICE (root, or a raised
   RLIMIT_NICE); without it the thread silently keeps the normal priority. Not SCHED_FIFO: a real-time
   thread in a terminal program is more than a console should ask for.
@@ -39,9 +39,7 @@ Rules it keeps:
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import gc
-import os
 import sys
 import threading
 import time
@@ -51,14 +49,14 @@ from typing import Protocol
 
 import numpy as np
 
+from console import priority
+
 #: A frame later than this (in frames) shifts the rest of the schedule rather than catching up.
 LATE_SHIFT_FRAMES = 0.5
 #: GIL switch interval while a stream runs (Python's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0002
 #: Longest ``cancel()`` waits for a frame being written to finish.
 CANCEL_WAIT_S = 0.02
-#: Nice value asked for the streamer thread (best effort, see the module docstring).
-THREAD_NICE = -10
 
 
 
@@ -209,7 +207,7 @@ class StreamHandle:
     # --- the thread ---------------------------------------------------------------------------------------
 
     def _run(self, send: Send) -> None:
-        _raise_thread_priority()
+        priority.raise_thread_priority(priority.STREAMER_NICE)
         _raise_switch_rate()
         _hold_gc()
         try:
@@ -292,11 +290,6 @@ def start_stream(send: Send, source: SetpointSource, frame_s: float, *, start_at
     handle = StreamHandle(source, time.monotonic() if start_at is None else start_at, frame_s, loop, on_frame)
     threading.Thread(target=handle._run, args=(send,), name=name, daemon=True).start()
     return handle
-
-
-def _raise_thread_priority() -> None:
-    with contextlib.suppress(OSError, AttributeError):  # no privilege, or not Linux: normal priority
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), THREAD_NICE)
 
 
 # The switch interval is process-wide: count the running streams and restore the old value after the last.

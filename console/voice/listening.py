@@ -20,6 +20,7 @@ from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from console import priority
 from console.voice import grammar as grammar_module
 from console.voice.audio import AudioSource
 from console.voice.interpreter import Heard, Interpreter
@@ -96,14 +97,21 @@ async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = Non
         async for block in source:
             if block.gap:
                 guarded.mark_gap()
-            results = await asyncio.to_thread(guarded.accept, block.samples)
+            results = await asyncio.to_thread(_decoding, guarded.accept, block.samples)
             for event in listener.events(results):
                 yield event
-        results = await asyncio.to_thread(guarded.flush)
+        results = await asyncio.to_thread(_decoding, guarded.flush)
         for event in listener.events(results):
             yield event
     finally:
         source.close()
+
+
+def _decoding(step: Any, *args: Any) -> Any:
+    """One decoding step in a worker thread, at the decoder's priority (console/priority.py): a decoder the
+    machine's other work slows below real time drops audio, and the utterance is refused."""
+    priority.raise_thread_priority(priority.DECODER_NICE)
+    return step(*args)
 
 
 def decode_samples(recognizer: Recognizer, samples, block: int = 480, grammar: Any = None) -> list[VoiceEvent]:

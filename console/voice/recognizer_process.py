@@ -33,6 +33,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from console import priority
+
 __all__ = ["RecognizerProcess", "RecognizerUnavailable", "Result", "main", "read_message", "serve", "write_message"]
 
 START_TIMEOUT_S = 60.0  # a vosk model can take a while to load on a slow disk
@@ -150,6 +152,7 @@ class RecognizerProcess:
 
 def serve(settings: dict[str, Any], inbox: IO[bytes], outbox: IO[bytes]) -> None:
     """The child's main loop: build the recognizer, then decode what arrives until told to close."""
+    priority.raise_thread_priority(priority.DECODER_NICE)  # keep up with the microphone on a busy machine
     try:
         from console.voice import recognizers
         from console.voice.grammar import load_grammar
