@@ -27,10 +27,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.stats import percentile  # noqa: E402
+from console import priority  # noqa: E402
 
 PERIOD_S = 0.02
 FRAME_BYTES = 20  # a binary setpoint frame for six servos is about this long
-NICE = -10  # the streamer thread's (console/priority.py STREAMER_NICE)
 
 
 def probe(seconds: float | None) -> tuple[list[float], bool]:
@@ -43,11 +43,8 @@ def probe(seconds: float | None) -> tuple[list[float], bool]:
         stopped = True
 
     signal.signal(signal.SIGTERM, stop)
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, NICE)
-        niced = True
-    except OSError:  # not permitted: neither is it for the streamer thread, so the comparison still holds
-        niced = False
+    # not permitted: neither is it for the streamer thread, so the comparison still holds
+    niced = priority.raise_thread_priority(priority.STREAMER_NICE)
     sink = os.open(os.devnull, os.O_WRONLY)
     frame = b"\x00" * FRAME_BYTES
     start = time.monotonic() + PERIOD_S

@@ -15,7 +15,7 @@ import threading
 
 from console import priority
 from console.voice.recognizer_process import RecognizerProcess
-from console.voice.listening import _decoding
+from console.voice.listening import decoder_thread
 
 
 def permitted() -> bool:
@@ -34,17 +34,13 @@ def nice_of(tid: int, pid: int | None = None) -> int:
         return int(stat.read().rsplit(")", 1)[1].split()[16])
 
 
-def in_a_thread(work):
-    out: list = []
-    thread = threading.Thread(target=lambda: out.append((threading.get_native_id(), work())))
-    thread.start()
-    thread.join()
-    return out[0]
-
-
-def test_a_decoding_step_runs_at_the_decoders_priority_and_the_caller_keeps_its_own() -> None:
+def test_a_listener_decodes_at_the_decoders_priority_and_the_callers_thread_keeps_its_own() -> None:
     before = nice_of(threading.get_native_id())
-    _, nice = in_a_thread(lambda: _decoding(lambda: nice_of(threading.get_native_id())))
+    decoder = decoder_thread()
+    try:
+        nice = decoder.submit(lambda: nice_of(threading.get_native_id())).result(timeout=10)
+    finally:
+        decoder.shutdown()
     assert nice == (priority.DECODER_NICE if permitted() else before)
     assert nice_of(threading.get_native_id()) == before  # the caller's thread is untouched
 

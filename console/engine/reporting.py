@@ -118,17 +118,19 @@ class StatePublisher:
         """A setpoint the streamer wrote: the `frame` event and the commanded pose, exactly as sent; only the
         event for a frame written before the board was last asked where it is (the board's answer is newer)."""
         setpoint = sent.setpoint
-        if sent.sent_at < self._board_asked_at:
+        superseded = sent.sent_at < self._board_asked_at  # on the wire all the same: its event says so
+        if superseded:
             assert self.model is not None
-            by_joint = servo.pulses_by_joint(self.model, list(setpoint.pulses))
-            self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": {k: int(v) for k, v in by_joint.items()}}))
-            return
-        if setpoint.joints:
-            self.show_pose(setpoint.joints, setpoint.pulses)
-        else:  # raw pulses (a stream that carried no angles): show them, keep the joints as they were
-            self.show_pulses(setpoint.pulses)
-        self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": dict(self.state.pulses_us)}))
-        self.publish()
+            written = servo.pulses_by_joint(self.model, list(setpoint.pulses))
+        else:
+            if setpoint.joints:
+                self.show_pose(setpoint.joints, setpoint.pulses)
+            else:  # raw pulses (a stream that carried no angles): show them, keep the joints as they were
+                self.show_pulses(setpoint.pulses)
+            written = self.state.pulses_us
+        self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": {k: int(v) for k, v in written.items()}}))
+        if not superseded:
+            self.publish()
 
     # ------------------------------------------------------------------ state events
 

@@ -2,7 +2,7 @@
 
 What results mean is decided by the interpreter (``console.voice.interpreter``), the same one the console's
 engine uses; this module decodes and reports. The recognizer is blocking, so each block is decoded in a
-worker thread (``asyncio.to_thread``) while the loop stays free. Each result becomes ``VoiceEvent``s, in
+worker thread of the listener's own (``decoder_thread``) while the loop stays free. Each result becomes ``VoiceEvent``s, in
 this order:
 
 1. the result itself: ``partial`` (words so far, the live transcript) or ``final`` (the recognizer's last
@@ -17,6 +17,7 @@ this order:
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -93,25 +94,28 @@ async def listen(source: AudioSource, recognizer: Recognizer, grammar: Any = Non
 
     listener = Listener(grammar, min_confidence)
     guarded = GapGuard(recognizer)  # an utterance that lost audio is refused (audio_gaps)
+    decoder, loop = decoder_thread(), asyncio.get_running_loop()
     try:
         async for block in source:
             if block.gap:
                 guarded.mark_gap()
-            results = await asyncio.to_thread(_decoding, guarded.accept, block.samples)
+            results = await loop.run_in_executor(decoder, guarded.accept, block.samples)
             for event in listener.events(results):
                 yield event
-        results = await asyncio.to_thread(_decoding, guarded.flush)
+        results = await loop.run_in_executor(decoder, guarded.flush)
         for event in listener.events(results):
             yield event
     finally:
+        decoder.shutdown(wait=False)
         source.close()
 
 
-def _decoding(step: Any, *args: Any) -> Any:
-    """One decoding step in a worker thread, at the decoder's priority (console/priority.py): a decoder the
-    machine's other work slows below real time drops audio, and the utterance is refused."""
-    priority.raise_thread_priority(priority.DECODER_NICE)
-    return step(*args)
+def decoder_thread() -> ThreadPoolExecutor:
+    """The one worker thread a listener decodes in, at the decoder's priority (console/priority.py): a
+    decoder that the machine's other work slows below real time drops audio, and the utterance is refused.
+    Its own thread, so that no shared worker of the process keeps the raised priority afterwards."""
+    return ThreadPoolExecutor(1, thread_name_prefix="decoder", initializer=priority.raise_thread_priority,
+                              initargs=(priority.DECODER_NICE,))
 
 
 def decode_samples(recognizer: Recognizer, samples, block: int = 480, grammar: Any = None) -> list[VoiceEvent]:
