@@ -18,7 +18,7 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
-from console.link.streamer import PlannedSetpoints
+from console.link.streamer import PlannedSetpoints, start_stream
 from tests.helpers import wait_until_async
 from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
 from tests.test_execution_sim import by_joint, power_up_at_home, trace
@@ -135,6 +135,53 @@ async def test_a_new_command_cancels_the_stream(sim_arm_factory):
         assert await handle.wait() is False and handle.frames_sent == sent
         await link.wait_idle()
         assert list((await status_when(link)).pulses) == home
+
+
+async def test_a_streamer_thread_that_wakes_after_the_stop_writes_nothing(sim_arm_factory):
+    """``cancel()`` waits only 20 ms for the streamer thread; a load run showed the thread can be descheduled
+    for longer between its last check of the cancel flag and its write. When it wakes, after the stop is on
+    the wire, it calls the link's send, as here (played from a thread of the test's: the descheduling itself
+    cannot be arranged). Before the link checked the cancel under its write lock, this frame moved the arm."""
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        ramp = base_ramp(200, step_us=2)
+        handle = link.stream(planned(ramp, 40), FRAME_S)
+        await wait_until_async(lambda: handle.frames_sent >= 10, 20, "0.2 s of the stream sent")
+        link.stop()
+        await link.wait_idle()
+        held = await frames_pass(link, 3, since=await link.request_status())
+        wire = link.wire_pulses
+        away = tuple(int(p) for p in ramp[-1])  # far from where the stop held the arm
+        assert await asyncio.to_thread(link._stream_send, handle, away, 40) is False
+        later = await frames_pass(link, 10, since=held)
+        assert later.pulses == held.pulses and later.targets == held.targets  # the arm did not move
+        assert link.wire_pulses == wire  # no SET_TARGETS went out
+        assert link.current_targets is None  # and a reconnect would restate the stop, not this frame
+
+
+async def test_a_report_that_reaches_the_loop_after_the_cancel_says_so():
+    """The engine's picture ignores the pose of such a report (a stop's read-back is newer). The wire here is
+    a list: what is under test is the streamer's own bookkeeping."""
+    sent: list[tuple[int, ...]] = []
+    seen = []
+
+    def send(handle, pulses, move_ms) -> bool:
+        sent.append(pulses)
+        return True
+
+    handle = start_stream(send, planned(base_ramp(50), 40), FRAME_S, on_frame=seen.append)
+    # The loop is held (a long render): frames go out, their reports wait in the loop's queue.
+    held_until = time.monotonic() + 10
+    while handle.frames_sent < 3 and time.monotonic() < held_until:
+        time.sleep(0.001)
+    handle.cancel()
+    assert await handle.wait() is False
+    assert len(seen) == handle.frames_sent >= 3 and len(sent) == handle.frames_sent
+    assert all(frame.stream_cancelled for frame in seen)
+    calm = start_stream(send, planned(base_ramp(3), 40), FRAME_S, on_frame=seen.append)
+    assert await calm.wait() is True
+    assert [frame.stream_cancelled for frame in seen[-3:]] == [False] * 3  # reported while it ran
 
 
 def test_stream_refuses_frames_it_cannot_send():

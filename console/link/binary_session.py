@@ -38,6 +38,7 @@ import contextlib
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 import serial
 
@@ -356,27 +357,32 @@ class BinarySession(BoardLimits, Retries, Session):
         with self.lock:
             return sum(1 for p in self.outstanding.values() if not p.superseded)
 
-    def send_now(self, setpoint: QueuedTargets) -> bool:
-        """Write a streamed frame from the calling thread (the streamer's); False: not now, the loop takes it.
+    def send_now(self, setpoint: QueuedTargets, cancelled: Callable[[], bool]) -> bool | None:
+        """Write a streamed frame from the calling thread (the streamer's): True when it is done with.
 
         Registered and written in one critical section like every frame (module docstring), so no other frame
-        comes between its registration and its bytes. Refused, leaving it to the loop's sender, when the port
-        is lost or the window of unacknowledged frames is full. True also when it was dropped (older than a
+        comes between its registration and its bytes. False, and nothing written, when ``cancelled()`` (its
+        stream was stopped): checked under the write lock, which a stop's write also holds, so the frame is
+        either ahead of the stop on the wire or not on it. None (not now, the loop takes it) when the port is
+        lost or the window of unacknowledged frames is full. True also when it was dropped (older than a
         setpoint already written, or the board stalled): nothing is left to do with it.
         """
         link = self.link
         message = setpoint.message
         with self.write_lock:
+            if cancelled():
+                return False
             with self.lock:
                 if self.lost is not None or link.closed or len(self.outstanding) >= link.window:
-                    return False
+                    return None
                 if self._answer_overdue(time.monotonic()):
-                    return False
+                    return None
+            self.queue.record(setpoint)  # its stream still runs, and the stop's write waits for this lock
             try:
                 entry = self._write_new(message, setpoint)
             except Exception as exc:
                 self.loop.call_soon_threadsafe(self._on_lost, f"write failed: {exc}")
-                return False
+                return None
         if entry is not None:
             self.queue.latency_ms.append((time.monotonic() - entry.first_sent) * 1000)
             self._note_sent(message)

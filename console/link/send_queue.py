@@ -18,14 +18,20 @@ sessions: what was asked while the port was gone is sent when it comes back. Its
 - **Restating after a reconnect** (``restate``): the board may have restarted or held the arm, so the last
   motion command is said again; repeating it is safe whichever it was (targets are idempotent, a repeated
   stop or limp only holds or relaxes an arm already told to).
+- **What the arm was last told is the newest request by stamp** (``record``), stops and limps included. A
+  streamed frame is recorded only once it is known to go out (its stream still runs: the session records it
+  under the wire lock, the loop when it takes the frame over), never when the streamer asks: a streamer
+  thread descheduled across a stop would otherwise make a reconnect restate the cancelled frame instead of
+  the stop.
 
-Threads: ``streamed()`` runs in the streamer thread; ``may_write``/``wrote`` under the session's wire lock;
-everything else on the event loop.
+Threads: ``streamed()`` runs in the streamer thread; ``may_write``/``wrote``/``record`` under the session's
+wire lock (``record`` also on the loop, so it has a small lock of its own); everything else on the event loop.
 """
 
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -65,6 +71,8 @@ class SendQueue:
         self.latency_ms: deque[float] = deque(maxlen=RTT_WINDOW)  # asked -> written, per setpoint
         self._stamps = itertools.count(1)  # next() is atomic under the GIL: safe from both threads
         self._written = 0  # stamp of the newest SET_TARGETS written; only touched under the wire lock
+        self._recorded = 0  # stamp of the request last_motion names
+        self._record_lock = threading.Lock()  # record() runs on the loop and in the streamer's thread
 
     # --- asking (the engine's side) ------------------------------------------------------------------
 
@@ -73,19 +81,21 @@ class SendQueue:
         self._offer(self._new_setpoint(pulses, move_ms))
 
     def streamed(self, pulses: tuple[int, ...], move_ms: int) -> QueuedTargets:
-        """A frame of a planned motion, asked in the streamer thread: it is now the latest request."""
-        return self._new_setpoint(pulses, move_ms)
+        """A frame of a planned motion, asked in the streamer thread: stamped now, its place in the wire
+        order. Not yet recorded as what the arm was told: only once it is known to go out (``record``)."""
+        return self._stamped(pulses, move_ms)
 
     def fallback(self, setpoint: QueuedTargets) -> None:
         """A streamed frame the streamer could not write (window full, no port): the loop's sender takes it.
 
         Dropped when a later frame of the stream already went out (the streamer went on while this one
-        waited for the loop), so it can never be written after it. ``current_targets`` is left alone: the
-        streamer set it when it asked, and it may already name a later frame.
+        waited for the loop), so it can never be written after it. The caller has checked on the loop that its
+        stream still runs, so it is recorded (unless a later frame already was).
         """
         if not self.may_write(setpoint.stamp):  # the wire lock re-checks; this only saves a useless wake-up
             self.stats.coalesced += 1
             return
+        self.record(setpoint)
         self._offer(setpoint)
 
     def ask_stop(self) -> None:
@@ -96,15 +106,30 @@ class SendQueue:
 
     def _ask_urgent(self, kind: str) -> None:
         self.setpoint = None
-        self.current_targets = None
-        self.last_motion = kind
+        with self._record_lock:
+            self._recorded = next(self._stamps)
+            self.current_targets = None
+            self.last_motion = kind
         if kind not in self.urgent:
             self.urgent.append(kind)
 
+    def record(self, setpoint: QueuedTargets) -> None:
+        """``setpoint`` is what the arm was last told, unless a newer request (a later frame, a stop) is."""
+        with self._record_lock:
+            if setpoint.stamp < self._recorded:
+                return
+            self._recorded = setpoint.stamp
+            self.current_targets = list(setpoint.pulses)
+            self.current_move_ms = setpoint.move_ms
+            self.last_motion = "targets"
+
     def _new_setpoint(self, pulses: tuple[int, ...], move_ms: int) -> QueuedTargets:
-        self.current_targets = list(pulses)
-        self.current_move_ms = int(move_ms)
-        self.last_motion = "targets"
+        """A setpoint asked on the loop: recorded at once (a stop asked later is newer and wins)."""
+        setpoint = self._stamped(pulses, move_ms)
+        self.record(setpoint)
+        return setpoint
+
+    def _stamped(self, pulses: tuple[int, ...], move_ms: int) -> QueuedTargets:
         return QueuedTargets(tuple(pulses), int(move_ms), time.monotonic(), next(self._stamps))
 
     def _offer(self, setpoint: QueuedTargets) -> None:

@@ -210,14 +210,22 @@ class ArmLink:
         if stream is not None:
             stream.cancel()
 
-    def _stream_send(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int) -> None:
-        """In the streamer's thread, under the handle's lock (so never after the stream was cancelled)."""
+    def _stream_send(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int) -> bool:
+        """In the streamer's thread, under the handle's lock; False: the stream was cancelled first.
+
+        The handle's lock alone does not keep a frame behind a stop: ``cancel()`` waits for it only briefly,
+        and a thread descheduled after its last check would write after the stop. So the write checks
+        ``handle.cancelled`` under the port's write lock, which the stop's write takes too.
+        """
         setpoint = self.queue.streamed(pulses, move_ms)  # stamped now: its place in the wire order
         session = self._session
-        if isinstance(session, BinarySession) and session.send_now(setpoint):
-            return
+        if isinstance(session, BinarySession):
+            written = session.send_now(setpoint, cancelled=lambda: handle.cancelled)
+            if written is not None:
+                return written
         if self._loop is not None:  # not writable now: the loop's latest-wins setpoint takes it
             self._loop.call_soon_threadsafe(self._queue_streamed, handle, setpoint)
+        return True
 
     def _queue_streamed(self, handle: StreamHandle, setpoint: QueuedTargets) -> None:
         if handle.cancelled:

@@ -17,10 +17,14 @@ Rules it keeps:
   which would bunch setpoints into one servo frame and break the speed limit (``late_frames`` counts them).
 - ``cancel()`` is final: each frame is sent under the handle's lock after checking the cancel flag, and
   ``cancel()`` waits (briefly) for a send in progress, so once it returns no frame of this stream is being or
-  will be sent. This is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame
-  on the wire.
+  will be sent. The wait is bounded, so the ``send`` callable checks ``handle.cancelled`` once more where the
+  wire's order is decided (``ArmLink`` does, under the port's write lock, and says False: not written). This
+  is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame on the wire, even
+  when the streamer thread was descheduled between its check and its write.
 - The loop hears about frames afterwards (``on_frame(SentFrame)`` via ``call_soon_threadsafe``, with the
-  joints, the pulses and the time each was written): reporting may lag when the loop is busy, sending does not.
+  joints, the pulses and the time each was written): reporting may lag when the loop is busy, sending does
+  not. A report that reaches the loop after its stream was cancelled says so (``stream_cancelled``): by then
+  a stop may have read the board back, and the board's answer is newer than the report.
 - While a stream runs, the interpreter's GIL switch interval is lowered (``SWITCH_INTERVAL_S``): a waking
   thread otherwise waits up to 5 ms for a busy loop thread to let go of the GIL, which alone would spend the
   3 ms jitter budget (measured here with a busy loop thread: lateness p50 5.3 ms at the default 5 ms, 0.4 ms
@@ -39,12 +43,12 @@ Rules it keeps:
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import gc
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -60,7 +64,7 @@ CANCEL_WAIT_S = 0.02
 
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class Setpoint:
     """One frame for the wire: pulses by channel reached in ``move_ms``, and the joint angles behind them.
 
@@ -73,7 +77,7 @@ class Setpoint:
     joints: tuple[float, ...] = ()
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class SentFrame:
     """A frame the streamer handed to the wire: which one, what, when it was written and when it was due."""
 
@@ -81,6 +85,7 @@ class SentFrame:
     setpoint: Setpoint
     sent_at: float  # time.monotonic()
     deadline: float
+    stream_cancelled: bool = False  # the stream was cancelled before this report reached the loop
 
 
 class SetpointSource(Protocol):
@@ -132,7 +137,8 @@ class PlannedSetpoints:
 
 
 #: ``send(handle, pulses_by_channel, move_ms)``: hand one setpoint to the wire; runs in the streamer's thread.
-Send = Callable[["StreamHandle", tuple[int, ...], int], None]
+#: False: not written, because ``handle`` was cancelled meanwhile (the stream ends, the frame is not reported).
+Send = Callable[["StreamHandle", tuple[int, ...], int], bool]
 #: ``on_frame(frame)``: called on the event loop after a frame was sent.
 OnFrame = Callable[[SentFrame], None]
 
@@ -189,8 +195,9 @@ class StreamHandle:
         """No new frame of this stream starts after this; a send in progress (~0.1 ms) is waited for.
 
         The wait is bounded (``CANCEL_WAIT_S``): a port that stopped draining must not freeze the caller, the
-        event loop, which is about to send a stop. Even then the order on the wire holds, because the stop's
-        write waits for the port's write lock, which the frame in progress holds.
+        event loop, which is about to send a stop. Even then the order on the wire holds: a frame already
+        writing holds the port's write lock, which the stop's write waits for, and one that had not got that
+        far is dropped there, because ``send`` checks ``cancelled`` under that lock.
         """
         self._cancelled = True  # checked under the lock before every send
         self._wake.set()
@@ -239,7 +246,8 @@ class StreamHandle:
         with self.lock:
             if self._cancelled:
                 return False
-            send(self, setpoint.pulses, setpoint.move_ms)
+            if not send(self, setpoint.pulses, setpoint.move_ms):
+                return False  # cancelled while it waited for the wire: nothing went out
             sent_at = time.monotonic()
             self.send_times.append(sent_at)
             self.deadlines.append(deadline)
@@ -247,7 +255,7 @@ class StreamHandle:
             self.sent.append(setpoint)
             self.last_due = due
         if self._on_frame is not None and self._loop is not None:
-            self._call_on_loop(self._on_frame, SentFrame(index, setpoint, sent_at, deadline))
+            self._call_on_loop(self._report, SentFrame(index, setpoint, sent_at, deadline))
         _collect_young()
         return True
 
@@ -264,6 +272,11 @@ class StreamHandle:
             self.late_frames += 1
             deadline = now
         return deadline
+
+    def _report(self, frame: SentFrame) -> None:
+        """On the loop: ``on_frame(frame)``, marked when the stream was cancelled before the report got here."""
+        assert self._on_frame is not None
+        self._on_frame(dataclasses.replace(frame, stream_cancelled=True) if self._cancelled else frame)
 
     def _resolve(self) -> None:
         if self._finished is not None and not self._finished.done():
