@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -284,7 +283,6 @@ class MotionControl:
         pose is assumed and the first motion starts from it.
         """
         assert self.model is not None
-        asked_at = time.monotonic()  # every frame written before this is in the board's answer
         pulses = await self.links.board_pulses(timeout=1.0)
         if pulses is None or len(pulses) != len(JOINTS) or not all(pulses):
             return
@@ -293,7 +291,7 @@ class MotionControl:
             return  # a new motion started meanwhile: it owns the picture now
         if all(spec.contains(angle, 0.5) for spec, angle in zip(self.model.joints, joints)):
             self.state.targets = joints
-            self.publisher.show_board_pose(joints, pulses, asked_at)
+            self.publisher.show_pose(joints, pulses)
 
 
 def _differences(model: ArmModel | None, held: Any, sent: Any) -> str:

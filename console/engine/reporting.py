@@ -7,8 +7,9 @@ reason (and the reason spoken, where replies are on), an ``error`` event that is
 
 The state's pose is only ever set from what was sent or what the board reported (``show_pose``), with the
 exact joint angles the pulses came from: nothing here turns pulses back into angles. What the board reported
-wins over a frame written before it was asked: the streamer reports each frame after writing it, and on a
-busy machine a report can reach the loop after a stop's read-back (``show_board_pose``).
+after a stop wins over a frame report that lagged behind it: the streamer reports each frame after writing
+it, and on a busy machine a report can reach the loop after the stop's read-back. Such a report says its
+stream was cancelled (``SentFrame.stream_cancelled``), and only its event is published.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ class StatePublisher:
         self.speaker: Any = None  # console.voice.speech_out.Speaker, when spoken replies are on
         self.loop: asyncio.AbstractEventLoop | None = None
         self._state_flush: asyncio.TimerHandle | None = None
-        self._board_asked_at = -float("inf")  # time.monotonic() of the latest read-back shown
 
     # ------------------------------------------------------------------ events
 
@@ -103,22 +103,20 @@ class StatePublisher:
         state.points = tuple(kinematics.points(self.model, q).as_list())
         state.tip = TipState(float(tip.x), float(tip.y), float(tip.z), float(tip.pitch), float(tip.roll))
 
-    def show_board_pose(self, joints: Sequence[float], pulses_by_channel: Sequence[int], asked_at: float) -> None:
-        """The pose the board reported when asked at ``asked_at`` (monotonic): frames written before that are
-        in it, so their reports, if they come later, no longer move the picture (``frame``)."""
-        self._board_asked_at = asked_at
-        self.show_pose(joints, pulses_by_channel)
-
     def show_pulses(self, pulses_by_channel: Sequence[int]) -> None:
         """The pulses last written, by channel (after a motion: what the wire carried last)."""
         assert self.model is not None
         self.state.pulses_us = {k: int(v) for k, v in servo.pulses_by_joint(self.model, list(pulses_by_channel)).items()}
 
     def frame(self, sent: SentFrame) -> None:
-        """A setpoint the streamer wrote: the `frame` event and the commanded pose, exactly as sent; only the
-        event for a frame written before the board was last asked where it is (the board's answer is newer)."""
+        """A setpoint the streamer wrote: the `frame` event and the commanded pose, exactly as sent.
+
+        Only the event when the report came after its stream was cancelled: whatever cancelled it (a stop, a
+        newer motion) shows the pose from then on, and a stop's read-back of the board is newer than the
+        frame. Timestamps cannot decide this: a descheduled streamer thread stamps its frame late.
+        """
         setpoint = sent.setpoint
-        superseded = sent.sent_at < self._board_asked_at  # on the wire all the same: its event says so
+        superseded = sent.stream_cancelled  # on the wire all the same: its event says so
         if superseded:
             assert self.model is not None
             written = servo.pulses_by_joint(self.model, list(setpoint.pulses))
