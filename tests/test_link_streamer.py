@@ -18,7 +18,7 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
-from console.link.streamer import PlannedSetpoints, start_stream
+from console.link.streamer import PlannedSetpoints, StreamHandle, start_stream
 from tests.helpers import wait_until_async
 from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
 from tests.test_execution_sim import by_joint, power_up_at_home, trace
@@ -41,6 +41,14 @@ def base_ramp(frames: int, step_us: int = 4) -> np.ndarray:
 def planned(pulses: np.ndarray, move_ms: int, times_s: np.ndarray | None = None) -> PlannedSetpoints:
     """Raw frames as a setpoint source: frame i at ``times_s[i]`` (default i frames)."""
     return PlannedSetpoints.from_pulses(pulses, FRAME_S, move_ms, times_s=times_s)
+
+
+async def stopped_mid_stream(link: ArmLink, ramp: np.ndarray, after_frames: int) -> StreamHandle:
+    """Stream ``ramp`` and stop the link once ``after_frames`` of it are sent: a stop in mid-motion."""
+    handle = link.stream(planned(ramp, 40), FRAME_S)
+    await wait_until_async(lambda: handle.frames_sent >= after_frames, 20, f"{after_frames} frames of the stream sent")
+    link.stop()
+    return handle
 
 
 async def block_loop(seconds: float) -> tuple[float, float]:
@@ -81,9 +89,7 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         ramp = base_ramp(200, step_us=2)
-        handle = link.stream(planned(ramp, 40), FRAME_S)
-        await wait_until_async(lambda: handle.frames_sent >= 30, 20, "0.6 s of the stream sent")
-        link.stop()
+        handle = await stopped_mid_stream(link, ramp, 30)
         sent_at_stop = handle.frames_sent
         stopped_at = time.monotonic()
         assert await handle.wait() is False
@@ -146,9 +152,7 @@ async def test_a_streamer_thread_that_wakes_after_the_stop_writes_nothing(sim_ar
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
         ramp = base_ramp(200, step_us=2)
-        handle = link.stream(planned(ramp, 40), FRAME_S)
-        await wait_until_async(lambda: handle.frames_sent >= 10, 20, "0.2 s of the stream sent")
-        link.stop()
+        handle = await stopped_mid_stream(link, ramp, 10)
         await link.wait_idle()
         held = await frames_pass(link, 3, since=await link.request_status())
         wire = link.wire_pulses
