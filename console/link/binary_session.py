@@ -377,7 +377,6 @@ class BinarySession(BoardLimits, Retries, Session):
                     return None
                 if self._answer_overdue(time.monotonic()):
                     return None
-            self.queue.record(setpoint)  # its stream still runs, and the stop's write waits for this lock
             try:
                 entry = self._write_new(message, setpoint)
             except Exception as exc:
@@ -465,6 +464,8 @@ class BinarySession(BoardLimits, Retries, Session):
                 if self.stalled is not None and message.TYPE not in (protocol.MsgType.STOP, protocol.MsgType.LIMP):
                     self.stats.discarded += 1
                     return None
+                if setpoint is not None:  # what a reconnect says again (a streamed frame is recorded only here)
+                    self.queue.record(setpoint)
                 entry = self._register(message, time.monotonic(), setpoint)
             try:
                 self._write_frame(entry)

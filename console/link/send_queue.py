@@ -19,10 +19,9 @@ sessions: what was asked while the port was gone is sent when it comes back. Its
   motion command is said again; repeating it is safe whichever it was (targets are idempotent, a repeated
   stop or limp only holds or relaxes an arm already told to).
 - **What the arm was last told is the newest request by stamp** (``record``), stops and limps included. A
-  streamed frame is recorded only once it is known to go out (its stream still runs: the session records it
-  under the wire lock, the loop when it takes the frame over), never when the streamer asks: a streamer
-  thread descheduled across a stop would otherwise make a reconnect restate the cancelled frame instead of
-  the stop.
+  streamed frame is recorded only as the session writes it (under the wire lock, after the checks that may
+  drop it: a stop, a stall, a newer frame), never when the streamer asks: a streamer thread descheduled
+  across a stop would otherwise make a reconnect restate the cancelled frame instead of the stop.
 
 Threads: ``streamed()`` runs in the streamer thread; ``may_write``/``wrote``/``record`` under the session's
 wire lock (``record`` also on the loop, so it has a small lock of its own); everything else on the event loop.
@@ -89,13 +88,12 @@ class SendQueue:
         """A streamed frame the streamer could not write (window full, no port): the loop's sender takes it.
 
         Dropped when a later frame of the stream already went out (the streamer went on while this one
-        waited for the loop), so it can never be written after it. The caller has checked on the loop that its
-        stream still runs, so it is recorded (unless a later frame already was).
+        waited for the loop), so it can never be written after it. Recorded as what the arm was told only when
+        the session writes it (``record``): dropped meanwhile (a stop, a stall), it never was.
         """
         if not self.may_write(setpoint.stamp):  # the wire lock re-checks; this only saves a useless wake-up
             self.stats.coalesced += 1
             return
-        self.record(setpoint)
         self._offer(setpoint)
 
     def ask_stop(self) -> None:
