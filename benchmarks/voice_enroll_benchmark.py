@@ -37,8 +37,14 @@ NEW_VOICES = ("espeak:en-gb-scotland", "espeak:en-029")
 VOICES = vb.VOICES + NEW_VOICES
 CONDITIONS = ("clean", "20dB")
 BASE, PROFILE, WHISPER = "pocketsphinx", "pocketsphinx + profile", "whisper tiny.en"
-COLUMNS = (BASE, PROFILE, WHISPER)
-COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "whisper": WHISPER}
+MAP, MAP_MLLR = "pocketsphinx + MAP model", "pocketsphinx + MAP + MLLR"
+COLUMNS = (BASE, PROFILE, MAP, MAP_MLLR, WHISPER)
+COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "map": MAP, "map-mllr": MAP_MLLR, "whisper": WHISPER}
+DEFAULT_COLUMNS = ("base", "profile", "whisper")
+PER_VOICE = (PROFILE, MAP, MAP_MLLR)
+"""Columns whose recognizer is built for each voice. A profile loads its MLLR transform
+(``ResolvedProfile.decoder_options``); the MAP columns load the same profile's MAP model instead, or both:
+the A/B that choice rests on, on the voices it was not made with."""
 
 GOALS = {
     "clean": "profile: >= 97 % right, <= 1 % wrong motions, <= 1 % false stops",
@@ -110,6 +116,8 @@ def _recognizer(column: str, voice: str):
         from benchmarks.whisper_recognizer import WhisperRecognizer
 
         return WhisperRecognizer(g)
+    if column in (MAP, MAP_MLLR):
+        return _map_recognizer(g, voice, with_mllr=column == MAP_MLLR)
     profile = profile_name(voice) if column == PROFILE else None
     recognizer = recognizers.create("pocketsphinx", g, profile=profile, profiles_root=str(profiles_root()))
     if profile and recognizer.profile != profile:
@@ -117,10 +125,22 @@ def _recognizer(column: str, voice: str):
     return recognizer
 
 
+def _map_recognizer(g, voice: str, with_mllr: bool):
+    """pocketsphinx on ``voice``'s profile's MAP model (and its MLLR transform), checked like a profile."""
+    from console.voice import profiles, recognizers
+    from console.voice.recognizers.sphinx_adaptation import model_identity
+
+    resolved = profiles.resolve(profile_name(voice), model_identity(), profiles_root())
+    if resolved.map_dir is None or (with_mllr and resolved.mllr is None):
+        raise RuntimeError(f"profile {resolved.name} has no MAP model (or no MLLR transform)")
+    options = {"hmm": str(resolved.map_dir), **({"mllr": str(resolved.mllr)} if with_mllr else {})}
+    return recognizers.create("pocketsphinx", g, decoder_options=options)
+
+
 def decode_task(task: tuple[str, str, vb.Clip]) -> dict:
     """Decode one clip with the recognizer of ``column`` (for ``voice``'s profile), via voice_benchmark.decode."""
     column, voice, clip = task
-    key = (column, voice if column == PROFILE else "")  # only the profile column differs per voice
+    key = (column, voice if column in PER_VOICE else "")  # only the profile columns differ per voice
     if vb._STATE.get("key") != key:
         vb._STATE.pop("recognizer", None)
         before = vb.rss_mb()
@@ -162,7 +182,7 @@ def tasks_for(column: str, per_voice, noise) -> list[tuple[str, str, vb.Clip]]:
     """Grouped by recognizer, so each worker builds each recognizer about once. The noise clips go through
     every voice's profile, and once through the recognizers that have none."""
     tasks = [(column, voice, clip) for voice, clips in per_voice.items() for clip in clips]
-    noise_voices = list(per_voice) if column == PROFILE else ["-"]
+    noise_voices = list(per_voice) if column in PER_VOICE else ["-"]
     return tasks + [(column, voice, clip) for voice in noise_voices for clip in noise]
 
 
@@ -190,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--oog", type=int, default=20, help="out-of-grammar sentences per voice")
     parser.add_argument("--noise-seeds", type=int, default=2)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--columns", nargs="+", choices=list(COLUMN_NAMES), default=list(COLUMN_NAMES),
+    parser.add_argument("--columns", nargs="+", choices=list(COLUMN_NAMES), default=list(DEFAULT_COLUMNS),
                         help="recognizers to measure (a column measured in another run: --report FILE FILE ...)")
     parser.add_argument("--reuse-profiles", action="store_true",
                         help="keep the profiles (and their enrollment figures) an earlier run built")
