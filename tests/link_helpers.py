@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 from console.engine.link_supervisor import SIM_STALL_MS
+from console.link import protocol
+from console.link.binary_session import MIN_IN_FLIGHT
 from console.link.serial_link import ArmLink, LinkState
 from tests.helpers import wait_until_async
 
@@ -74,3 +77,19 @@ async def frames_pass(link: ArmLink, frames: int, since: Any) -> Any:
     that checks the arm *stays* put waits on the board's own clock, not on the test's."""
     return await status_when(link, lambda s: (s.frame_count - since.frame_count) & 0xFFFF >= frames,
                              what=f"the board ran {frames} more frames")
+
+
+SETPOINT_FRAME_BYTES = protocol.frame_size(protocol.SetTargets((1500,) * protocol.CHANNELS))
+
+
+def unread_at_freeze_bytes(link: ArmLink) -> int:
+    """The most a board can have left unread when it froze: the link's in-flight budget (binary_session:
+    MIN_IN_FLIGHT frames always, else max_in_flight_ms of wire time, and the frame that crossed it)."""
+    return max(MIN_IN_FLIGHT * SETPOINT_FRAME_BYTES, math.ceil(link.max_in_flight_s * link.baud / 10) + SETPOINT_FRAME_BYTES)
+
+
+def unread_setpoints(link: ArmLink) -> int:
+    """How many setpoint frames written before a stop the board may never apply: those it had not read
+    (the in-flight budget), which the stop's flush of the port's output buffer throws away or which a
+    simulated board, descheduled on a busy machine, reads together with the stop."""
+    return math.ceil(unread_at_freeze_bytes(link) / SETPOINT_FRAME_BYTES)

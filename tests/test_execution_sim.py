@@ -21,7 +21,7 @@ from console.intent import Intent, Rejection
 from console.link import protocol
 from console.link.serial_link import ArmLink
 from tests.helpers import wait_until_async
-from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows, unread_setpoints
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -196,10 +196,12 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
         later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
         assert len(tap.sent) == sent_at_stop  # nothing after stop()
         assert not later.moving and later.pulses == held.pulses  # the arm holds still
-        # It stopped where it was: behind the last setpoint by at most the interpolation lead.
-        last = np.array(tap.sent[-1], dtype=float)
+        # It stopped where it was: within the interpolation lead of a setpoint it applied last. Which one is
+        # not known here: the last few written may never have been applied (unread_setpoints); under load the
+        # board was once four frames behind the last one written, against the lead's three.
+        recent = np.array(tap.sent[-(unread_setpoints(link) + 1):], dtype=float)
         lag = (LEAD_FRAMES + 1) * MAX_STEP_US[[j.channel for j in MODEL.joints]]
-        assert np.all(np.abs(np.array(held.pulses) - last) <= lag)
+        assert np.any(np.all(np.abs(np.array(held.pulses) - recent) <= lag, axis=1)), "held off the path"
         lines_at_hold = await trace_shows(arm, held.pulses)
         await frames_pass(link, 15, since=await link.request_status())
         lines_later = arm.debug_lines()

@@ -23,12 +23,11 @@ import pytest
 
 from console.engine import Engine
 from console.link import protocol
-from console.link.binary_session import MIN_IN_FLIGHT
 from console.link.streamer import PlannedSetpoints
 from tests.fixtures.engine import Recorder, engine_config
 from tests.fixtures.protocol_tap import WireTap
 from tests.helpers import wait_until, wait_until_async
-from tests.link_helpers import running_link
+from tests.link_helpers import running_link, unread_at_freeze_bytes
 from tests.test_link_integrity import base_steps
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
@@ -44,13 +43,6 @@ def frozen(pid: int) -> bool:
     """The process is stopped by a signal (state T in /proc): it reads and prints nothing more."""
     with open(f"/proc/{pid}/stat") as stat:
         return stat.read().rsplit(")", 1)[1].split()[0] in ("T", "t")
-
-
-def unread_at_freeze_bytes(link) -> int:
-    """The most a board can have left unread when it froze: the link's in-flight budget (binary_session:
-    MIN_IN_FLIGHT frames always, else max_in_flight_ms of wire time, and the frame that crossed it)."""
-    frame = protocol.frame_size(protocol.SetTargets((1500,) * protocol.CHANNELS))
-    return max(MIN_IN_FLIGHT * frame, math.ceil(link.max_in_flight_s * link.baud / 10) + frame)
 
 
 def fault_of(kind: str):
