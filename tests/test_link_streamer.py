@@ -62,7 +62,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
-        frames_out, acks = link.stats.frames_out, link.stats.acks
+        frames_out, acks, coalesced = link.stats.frames_out, link.stats.acks, link.stats.coalesced
         ramp = base_ramp(50)
         seen: list[int] = []
         handle = link.stream(planned(ramp, 40), FRAME_S, on_frame=lambda frame: seen.append(frame.index))
@@ -74,9 +74,13 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
         await link.wait_idle()
         status = await status_when(link)
         assert list(status.pulses) == list(ramp[-1])
-        # Framed, acknowledged frames like any other: one frame out per setpoint, each ACKed.
-        assert link.stats.frames_out - frames_out >= 50
-        assert link.stats.acks - acks >= 50
+        # Framed, acknowledged frames like any other: one frame out per setpoint, each ACKed. Except where the
+        # board was late to answer (a busy machine): then the next setpoint replaces one not yet written
+        # (latest wins, never a backlog). Load run F.2 saw 49 ACKs and one timeout.
+        replaced = link.stats.coalesced - coalesced
+        assert replaced <= 5
+        assert link.stats.frames_out - frames_out >= 50 - replaced
+        assert link.stats.acks - acks >= 50 - replaced
         assert link.in_flight == 0
         frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
