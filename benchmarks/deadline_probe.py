@@ -43,7 +43,7 @@ def probe(seconds: float | None) -> tuple[list[float], bool]:
         stopped = True
 
     signal.signal(signal.SIGTERM, stop)
-    # not permitted: neither is it for the streamer thread, so the comparison still holds
+    # False when not permitted: then neither is it for the streamer thread, so the comparison still holds
     niced = priority.raise_thread_priority(priority.STREAMER_NICE)
     sink = os.open(os.devnull, os.O_WRONLY)
     frame = b"\x00" * FRAME_BYTES

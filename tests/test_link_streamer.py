@@ -10,6 +10,7 @@ bounds are generous on purpose (a shared, loaded machine): this is a behavioural
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 
 import numpy as np
@@ -148,10 +149,10 @@ async def test_a_new_command_cancels_the_stream(sim_arm_factory):
 
 
 async def test_a_streamer_thread_that_wakes_after_the_stop_writes_nothing(sim_arm_factory):
-    """``cancel()`` waits only 20 ms for the streamer thread; a load run showed the thread can be descheduled
-    for longer between its last check of the cancel flag and its write. When it wakes, after the stop is on
-    the wire, it calls the link's send, as here (played from a thread of the test's: the descheduling itself
-    cannot be arranged). Before the link checked the cancel under its write lock, this frame moved the arm."""
+    """``cancel()`` waits only 20 ms for the streamer thread, and a thread descheduled for longer between its
+    last check of the cancel flag and its write (a busy machine can do that) calls the link's send after the
+    stop is on the wire, as here (played from a thread of the test's: the descheduling itself cannot be
+    arranged). Before the link checked the cancel under its write lock, this frame moved the arm."""
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
@@ -173,17 +174,18 @@ async def test_a_report_that_reaches_the_loop_after_the_cancel_says_so():
     a list: what is under test is the streamer's own bookkeeping."""
     sent: list[tuple[int, ...]] = []
     seen = []
+    three_sent = threading.Event()
 
     def send(handle, pulses, move_ms) -> bool:
         sent.append(pulses)
+        if len(sent) == 3:
+            three_sent.set()
         return True
 
     handle = start_stream(send, planned(base_ramp(50), 40), FRAME_S, on_frame=seen.append)
     # The loop is held (a long render): frames go out, their reports wait in the loop's queue.
-    held_until = time.monotonic() + 10
-    while handle.frames_sent < 3 and time.monotonic() < held_until:
-        time.sleep(0.001)
-    handle.cancel()
+    assert three_sent.wait(10), "the streamer sent three frames"
+    handle.cancel()  # waits for the third frame's send to finish: it is counted in frames_sent
     assert await handle.wait() is False
     assert len(seen) == handle.frames_sent >= 3 and len(sent) == handle.frames_sent
     assert all(frame.stream_cancelled for frame in seen)

@@ -116,19 +116,19 @@ class StatePublisher:
         frame. Timestamps cannot decide this: a descheduled streamer thread stamps its frame late.
         """
         setpoint = sent.setpoint
-        superseded = sent.stream_cancelled  # on the wire all the same: its event says so
-        if superseded:
+        if sent.stream_cancelled:  # on the wire all the same: its event says so, the picture stays
             assert self.model is not None
-            written = servo.pulses_by_joint(self.model, list(setpoint.pulses))
-        else:
-            if setpoint.joints:
-                self.show_pose(setpoint.joints, setpoint.pulses)
-            else:  # raw pulses (a stream that carried no angles): show them, keep the joints as they were
-                self.show_pulses(setpoint.pulses)
-            written = self.state.pulses_us
-        self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": {k: int(v) for k, v in written.items()}}))
-        if not superseded:
-            self.publish()
+            self._frame_event(servo.pulses_by_joint(self.model, list(setpoint.pulses)))
+            return
+        if setpoint.joints:
+            self.show_pose(setpoint.joints, setpoint.pulses)
+        else:  # raw pulses (a stream that carried no angles): show them, keep the joints as they were
+            self.show_pulses(setpoint.pulses)
+        self._frame_event(self.state.pulses_us)
+        self.publish()
+
+    def _frame_event(self, pulses_by_joint: dict[str, Any]) -> None:
+        self.bus.publish(Event("frame", time.monotonic(), {"pulses_us": {k: int(v) for k, v in pulses_by_joint.items()}}))
 
     # ------------------------------------------------------------------ state events
 
