@@ -80,13 +80,36 @@ def test_unasked_and_malformed_replies_are_counted_not_delivered():
     assert parser.errors == 4
 
 
-def test_timeout_forgets_the_question_so_later_replies_line_up():
+def test_an_answer_given_up_on_is_counted_late_and_never_delivered():
+    parser = ssc32.ReplyParser()
+    parser.expect_pulses([0, 1])
+    parser.feed(bytes([150]))  # half an answer, then the transport gives up on it
+    parser.give_up()
+    assert parser.feed(bytes([60])) == []  # the rest comes after all: it may be stale, and it is no garbage
+    assert parser.late == 1 and parser.errors == 0 and parser.pending == 0
+    parser.forget_late()
+    parser.expect_moving()
+    assert parser.feed(b"+") == [ssc32.MovingReply(True)]
+
+
+def test_forgetting_an_unanswered_question_lines_later_replies_up():
     parser = ssc32.ReplyParser()
     parser.expect_pulses([0, 1])
     parser.feed(bytes([150]))  # half an answer, then silence
-    parser.timeout()
+    parser.give_up()
+    parser.forget_late()
     parser.expect_moving()
     assert parser.feed(b".") == [ssc32.MovingReply(False)]
+    assert parser.late == 0 and parser.errors == 0
+
+
+def test_a_question_asked_after_giving_up_is_not_late():
+    parser = ssc32.ReplyParser()
+    parser.expect_moving()
+    parser.give_up()
+    parser.expect_version()  # asked after giving up on the Q: its answer is wanted
+    assert parser.feed(b".SSC32-1.06XE\r") == [ssc32.VersionReply("SSC32-1.06XE")]
+    assert parser.late == 1 and parser.errors == 0
 
 
 @settings(deadline=None)  # a loaded CI machine must not turn slowness into failures

@@ -43,9 +43,9 @@ async def test_moves_are_confirmed_by_polling(sim_arm_factory):
         assert await confirmed(events, 2) == B
         assert isinstance(link.last_status, Ssc32Status) and list(link.last_status.pulses) == B
         stats = link.stats
-        # No reply garbled. A poll answered after its deadline counts as a timeout: on a CPU shared with the
-        # simulated arm (two busy processes beside it) that happened twice in a run, and both moves were still
-        # confirmed above, which is what polling is for.
+        # No reply garbled. A poll answered after its deadline counts as a timeout and its answer as late: on
+        # a CPU shared with the simulated arm (two busy processes beside it) that happened twice in a run, and
+        # both moves were still confirmed above, which is what polling is for.
         assert stats.frames_out >= 4 and stats.frames_in >= 4 and stats.decode_errors == 0
         assert stats.timeouts < stats.frames_out
         assert stats.rtt_p50_ms is not None
@@ -92,6 +92,42 @@ async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
         await link.close()
         await task
     finally:
+        os.close(master)
+        os.close(slave)
+
+
+async def test_an_answer_after_its_timeout_is_dropped_and_the_next_one_lines_up():
+    # The real armsim answers at once and cannot be told to answer late, so the test plays the board on a pty
+    # here (its answers are the SSC-32's bytes; the firmware's own answers are tested above). The poll period
+    # is long because it is also the quiet time after a timeout: the test has that long to answer late.
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    heard = bytearray()
+    loop = asyncio.get_running_loop()
+    loop.add_reader(master, lambda: heard.extend(os.read(master, 1024)))
+    link = ArmLink(os.ttyname(slave), 115200, board="ssc32", status_poll_ms=3000)
+    task = asyncio.create_task(link.run())
+    try:
+        await wait_until_async(lambda: b"VER\r" in heard, 10, "the link asked for the version")
+        os.write(master, b"SSC32-TEST\r")
+        await link.wait_state(LinkState.UP, timeout=10)
+        await wait_until_async(lambda: heard.count(b"Q\r") == 1, 10, "the first poll")
+        await wait_until_async(lambda: link.stats.timeouts == 1, 10, "the poll timed out")
+        os.write(master, b"+")  # "moving", too late to be trusted
+        await wait_until_async(lambda: link.stats.late_replies == 1, 10, "the late answer was read")
+        assert link.stats.decode_errors == 0, "a late answer is no garbage"
+        assert link.last_status is None or not link.last_status.moving, "a late answer says nothing"
+        await wait_until_async(lambda: heard.count(b"Q\r") == 2, 10, "the next poll, after the quiet time")
+        os.write(master, b".")
+        await wait_until_async(lambda: link.stats.frames_in == 2, 10, "the next answer was read")
+        assert link.last_status is not None and not link.last_status.moving
+        assert link.stats.late_replies == 1 and link.stats.decode_errors == 0 and link.stats.timeouts == 1
+    finally:
+        loop.remove_reader(master)
+        await link.close()
+        await task
         os.close(master)
         os.close(slave)
 

@@ -51,6 +51,7 @@ class LinkStats:
     decode_errors: int = 0  # bad length, unknown type, wrong payload size, malformed SSC-32 replies
     noise_bytes: int = 0
     late_acks: int = 0  # ACKs for frames no longer waited for (already retried, superseded or duplicates)
+    late_replies: int = 0  # SSC-32 answers that came after their question timed out (dropped, not trusted)
     protocol_errors: int = 0  # answers naming a SEQ that was never sent
     stalls: int = 0  # times the board fell silent with frames unanswered (motion stopped each time)
     discarded: int = 0  # setpoints asked while the board was stalled: never sent
@@ -91,7 +92,7 @@ class LinkStats:
             for name in (
                 "bytes_out", "bytes_in", "frames_out", "frames_in", "acks", "naks", "retries", "timeouts",
                 "superseded", "coalesced", "crc_errors", "decode_errors", "noise_bytes", "late_acks",
-                "protocol_errors", "stalls", "discarded", "reconnects",
+                "late_replies", "protocol_errors", "stalls", "discarded", "reconnects",
             )
         }
         out["rtt_last_ms"] = _round(self.rtt_last_ms)

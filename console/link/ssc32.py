@@ -168,17 +168,29 @@ Reply = MovingReply | PulsesReply | VersionReply
 
 
 @dataclass
+class _Question:
+    kind: str  # "Q", "QP" or "VER"
+    channels: list[int] | None = None  # QP only
+    late: bool = False  # given up on: an answer that still comes is dropped
+
+
+@dataclass
 class ReplyParser:
     """Matches raw reply bytes against the queue of questions asked, never raising on input.
 
     Call ``expect_moving()``, ``expect_pulses(channels)`` or ``expect_version()`` when a query is sent;
     ``feed(data)`` returns the completed replies. A ``Q`` answer that is neither ``.`` nor ``+``, or bytes
-    nobody asked for, are counted in ``errors`` and dropped. ``timeout()`` forgets the oldest question when
-    the board never answered it (the transport decides when), so later replies are not misread.
+    nobody asked for, are counted in ``errors`` and dropped.
+
+    When the board is slow to answer (the transport decides when it is too slow), ``give_up()`` marks every
+    pending question late: an answer that still comes is counted in ``late`` and dropped, because what it
+    says may be stale, but it is no garbage either. ``forget_late()`` then ends the wait before the next
+    question, so a later answer lines up with the question it answers.
     """
 
     errors: int = 0
-    _queue: deque = field(default_factory=deque)
+    late: int = 0
+    _queue: deque[_Question] = field(default_factory=deque)
     _partial: bytearray = field(default_factory=bytearray)
 
     @property
@@ -186,28 +198,35 @@ class ReplyParser:
         return len(self._queue)
 
     def expect_moving(self) -> None:
-        self._queue.append(("Q", None))
+        self._queue.append(_Question("Q"))
 
     def expect_pulses(self, channels: Sequence[int]) -> None:
-        self._queue.append(("QP", list(channels)))
+        self._queue.append(_Question("QP", list(channels)))
 
     def expect_version(self) -> None:
-        self._queue.append(("VER", None))
+        self._queue.append(_Question("VER"))
 
-    def timeout(self) -> None:
-        if self._queue:
-            self._queue.popleft()
-        self._partial.clear()
+    def give_up(self) -> None:
+        """Stop waiting for the pending answers; any that still arrive are counted late, not delivered."""
+        for question in self._queue:
+            question.late = True
 
-    def reset(self) -> None:
-        self._queue.clear()
-        self._partial.clear()
+    def forget_late(self) -> None:
+        """The late answers had their chance: forget the questions, and any half answer, they left behind."""
+        if self._queue and self._queue[0].late:
+            self._partial.clear()
+        self._queue = deque(q for q in self._queue if not q.late)
 
     def feed(self, data: bytes) -> list[Reply]:
         replies: list[Reply] = []
         for byte in data:
+            question = self._queue[0] if self._queue else None
             reply = self._feed_byte(byte)
-            if reply is not None:
+            if reply is None:
+                continue
+            if question is not None and question.late:
+                self.late += 1
+            else:
                 replies.append(reply)
         return replies
 
@@ -215,7 +234,7 @@ class ReplyParser:
         if not self._queue:
             self.errors += 1  # nobody asked: noise
             return None
-        kind, channels = self._queue[0]
+        kind, channels = self._queue[0].kind, self._queue[0].channels
         if kind == "Q":
             self._queue.popleft()
             if byte in b".+":

@@ -35,6 +35,7 @@ class Ssc32Session(Session):
         self._confirming = False  # a move was sent and is not confirmed yet
         self._last_poll = 0.0
         self._parser_errors = 0
+        self._parser_late = 0
         self._want_pulses = False
         self._moving = False
         self._moving_asked_at = 0.0
@@ -56,6 +57,10 @@ class Ssc32Session(Session):
                 asked_at, about_move = self._question[1], self._question[3]
                 self._question = None
             self._on_reply(reply, current=about_move == self._moves, asked_at=asked_at)
+        if self.parser.late != self._parser_late:  # answered after all, too late to be trusted: still alive
+            self.stats.late_replies += self.parser.late - self._parser_late
+            self._parser_late = self.parser.late
+            self.link.board_answered()
         if self.parser.errors != self._parser_errors:
             new = self.parser.errors - self._parser_errors
             self._parser_errors = self.parser.errors
@@ -113,16 +118,17 @@ class Ssc32Session(Session):
         link = self.link
         if self._question is not None and now > self._question[2]:
             self.stats.timeouts += 1
-            self.parser.reset()
+            self.parser.give_up()
             link.report_fault("timeout", f"no answer to {self._question[0]}")
             self._question = None
-            # Ask nothing for a poll period: a late answer then arrives while no question is pending and
-            # is counted as noise, instead of being read as the answer to the next question.
+            # Ask nothing for a poll period: a late answer then arrives while no question is pending and is
+            # counted late and dropped, instead of being read as the answer to the next question.
             self._quiet_until = now + link.status_poll_s
         if not await self._send_urgent() or not await self._send_setpoint():
             return
         if self._question is None and time.monotonic() >= self._quiet_until:
             now = time.monotonic()
+            self.parser.forget_late()
             if self._want_pulses:
                 self._want_pulses = False
                 await self._ask("QP", ssc32.query_pulses(self.channels))
