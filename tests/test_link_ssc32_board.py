@@ -99,7 +99,8 @@ async def test_a_board_that_never_answers_is_not_up(sim_arm_factory, tmp_path):
 async def test_an_answer_after_its_timeout_is_dropped_and_the_next_one_lines_up():
     # The real armsim answers at once and cannot be told to answer late, so the test plays the board on a pty
     # here (its answers are the SSC-32's bytes; the firmware's own answers are tested above). The poll period
-    # is long because it is also the quiet time after a timeout: the test has that long to answer late.
+    # is long because it is also the quiet time after a timeout: the test has that long to answer late. A
+    # second to answer in time, so that the answers the test does give in time count as such on a busy CPU.
     import os
     import pty
 
@@ -107,14 +108,15 @@ async def test_an_answer_after_its_timeout_is_dropped_and_the_next_one_lines_up(
     heard = bytearray()
     loop = asyncio.get_running_loop()
     loop.add_reader(master, lambda: heard.extend(os.read(master, 1024)))
-    link = ArmLink(os.ttyname(slave), 115200, board="ssc32", status_poll_ms=3000)
+    link = ArmLink(os.ttyname(slave), 115200, board="ssc32", status_poll_ms=3000, ack_timeout_ms=1000)
     task = asyncio.create_task(link.run())
     try:
         await wait_until_async(lambda: b"VER\r" in heard, 10, "the link asked for the version")
         os.write(master, b"SSC32-TEST\r")
         await link.wait_state(LinkState.UP, timeout=10)
-        await wait_until_async(lambda: heard.count(b"Q\r") == 1, 10, "the first poll")
-        await wait_until_async(lambda: link.stats.timeouts == 1, 10, "the poll timed out")
+        await wait_until_async(lambda: heard.count(b"Q\r") == 1 and link.stats.timeouts == 1, 10,
+                               "the first poll timed out")
+        assert link.stats.late_replies == 0 and link.stats.frames_in == 1  # the version was in time
         os.write(master, b"+")  # "moving", too late to be trusted
         await wait_until_async(lambda: link.stats.late_replies == 1, 10, "the late answer was read")
         assert link.stats.decode_errors == 0, "a late answer is no garbage"

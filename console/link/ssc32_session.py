@@ -20,6 +20,9 @@ from console.link.send_queue import LIMP, STOP
 from console.link.session import LinkOwner, Session
 
 CHANNELS = protocol.CHANNELS
+#: After a question timed out, ask nothing for this long (or a poll period, if longer): a late answer then
+#: arrives while nothing else is asked, and cannot be read as the answer to the next question.
+QUIET_AFTER_TIMEOUT_S = 0.5
 
 
 class Ssc32Session(Session):
@@ -121,9 +124,8 @@ class Ssc32Session(Session):
             self.parser.give_up()
             link.report_fault("timeout", f"no answer to {self._question[0]}")
             self._question = None
-            # Ask nothing for a poll period: a late answer then arrives while no question is pending and is
-            # counted late and dropped, instead of being read as the answer to the next question.
-            self._quiet_until = now + link.status_poll_s
+            # A late answer then arrives while no question is pending and is counted late and dropped.
+            self._quiet_until = now + max(link.status_poll_s, QUIET_AFTER_TIMEOUT_S)
         if not await self._send_urgent() or not await self._send_setpoint():
             return
         if self._question is None and time.monotonic() >= self._quiet_until:
