@@ -96,9 +96,12 @@ async def test_an_engine_on_a_wrong_seq_board_refuses_to_move(tmp_path: Path) ->
     assert not sent_motion, "nothing was told to move"
 
 
-async def test_after_a_stop_the_link_believes_the_board_not_the_setpoint_it_last_wrote() -> None:
-    """A stop flushes setpoints still in the OS buffer: the pose it holds is the board's, not the last one sent."""
-    with FakeBoard(LosesTheLastSetpoint(lost=1200)) as board:
+@pytest.mark.parametrize("lost_status_requests", [0, 2])
+async def test_after_a_stop_the_link_believes_the_board_not_the_setpoint_it_last_wrote(lost_status_requests) -> None:
+    """A stop flushes setpoints still in the OS buffer: the pose it holds is the board's, not the last one sent.
+    A status request lost after the stop (or answered too late, on a busy machine) is asked again, heartbeats
+    or not: until the board has said where it stopped, the link does not know."""
+    with FakeBoard(LosesTheLastSetpoint(lost=1200, unanswered_after_stop=lost_status_requests)) as board:
         async with running_link(board.path) as link:
             link.heartbeats_paused = True
             await link.wait_idle()

@@ -5,13 +5,14 @@ its own, which that module's docstring states with the others:
 
 - **Retries never reorder motion** (``_on_expired``): a motion frame whose ACK is overdue is resent with the
   same SEQ (the board's duplicate check re-ACKs it) only while it is the newest frame written; otherwise it is
-  superseded. Keep-alive frames are not retried.
+  superseded. Keep-alive frames are not retried, but a status request lost while the link still has to learn
+  where a stop left the arm is asked again (``want_status``), heartbeats paused or not.
 - **A frame is never given up**: after ``retries`` resends the link is DEGRADED, and the frame is resent more
   and more slowly, so a stop is never lost and nothing is applied twice.
 - An overdue answer with unread input waiting gets a short grace first: it may be sitting in the kernel's buffer.
 
 It uses the session's state (``outstanding``, ``lock``, ``write_lock``, ``_order``, ``_newest_motion``, the
-queue) and its write helpers; it owns none of its own.
+queue, ``_stopped_at``) and its write helpers; it owns none of its own.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ class Retries:
     _control: deque[protocol.Message]
     _order: int
     _newest_motion: int
+    _stopped_at: float | None  # a stop was written and no status asked after it has answered yet
+    want_status: bool
 
     async def _expire(self, now: float) -> None:
         with self.lock:
@@ -97,6 +100,8 @@ class Retries:
         if isinstance(entry.message, (protocol.Heartbeat, protocol.StatusRequest)):
             del self.outstanding[entry.seq]
             link.report_fault("timeout", f"no answer to {name}")
+            if isinstance(entry.message, protocol.StatusRequest) and self._stopped_at is not None:
+                self.want_status = True  # where the arm stopped is still to learn: ask again, heartbeats or not
             return False
         if entry.order == self._order:
             return True  # the newest frame written: resent by _resend, which checks that again
