@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 
 import numpy as np
 import pytest
@@ -189,8 +190,10 @@ async def test_stop_halts_the_arm_within_one_frame(sim_arm_factory):
         task = asyncio.create_task(ex.run(plan))
         await wait_until_async(lambda: len(tap.sent) >= 75, 20, "1.5 s of the dance on the wire")
         ex.stop()
+        stopped_at = time.monotonic()
         sent_at_stop = len(tap.sent)
         assert await task is False
+        assert ex.send_times and ex.send_times[-1] <= stopped_at  # nothing written after stop()
         await link.wait_idle()
         held = await link.request_status()
         later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock

@@ -1,10 +1,10 @@
 """The executor on the link's streamer thread: the real ArmLink on the simulated arm.
 
 Every motion goes through ``link.stream`` (timed by a thread, written straight to the wire): each pass of a
-plan, and a held jog key's tracker. Contract: every setpoint out, the arm reaches the goal, stop within a
-frame, nothing moves on an unsafe plan; plus the reason for the thread: a blocked loop does not hold frames
-back. A loop-timed ticker runs under the same block as a contrast, which shows the test can tell the
-difference.
+plan, and a held jog key's tracker. Contract: every setpoint out, the arm reaches the goal (a stop mid-plan
+is tests/test_execution_sim.py's), nothing moves on an unsafe plan; plus the reason for the thread: a blocked
+loop does not hold frames back. A loop-timed ticker runs under the same block as a contrast, which shows the
+test can tell the difference.
 """
 
 from __future__ import annotations
@@ -97,27 +97,6 @@ async def test_a_plan_streams_every_setpoint_and_reaches_its_goal(sim_arm_factor
     assert {p.step_index for p in progress} == set(range(len(plan.steps)))  # every step reported
     assert len(frames) > expected / 2
     assert_trace_within_limits(frames, pulses)
-
-
-async def test_stop_halts_a_threaded_plan_within_one_frame(sim_arm_factory):
-    arm = sim_arm_factory()
-    async with running_link(arm.path) as link:
-        ex = Executor(link, MODEL)
-        await power_up_at_home(link, arm)
-        plan = actions.dance(MODEL, LIMITS, np.array(MODEL.home))
-        task = asyncio.create_task(ex.run(plan))
-        await wait_until_async(lambda: ex.frames_sent >= 50, 20, "1 s of the dance on the wire")
-        ex.stop()
-        stopped_at = time.monotonic()
-        assert await task is False
-        assert ex.send_times and ex.send_times[-1] <= stopped_at  # nothing after stop()
-        await link.wait_idle()
-        held = await link.request_status()
-        later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
-        assert not later.moving and later.pulses == held.pulses
-        last = np.array(servo.joints_to_pulses(MODEL, ex.last_joints), dtype=float)
-        assert np.all(np.abs(np.array(held.pulses) - last) <= 3 * MAX_STEP_US)
-        assert ex.frames_sent < plan.duration / FRAME_S / 2  # stopped mid-motion
 
 
 @pytest.mark.timing  # the passes join within a few frames of wall-clock time

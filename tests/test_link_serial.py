@@ -34,7 +34,9 @@ def between(a: list[int], b: list[int], pulses) -> bool:
 
 async def test_targets_arrive_as_exact_pulses(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
-    async with running(arm.path) as link:
+    # A second to answer each frame instead of 40 ms: on a CPU shared with busy processes the simulated arm
+    # can be descheduled past 40 ms, and this test is about every frame being answered, not how fast.
+    async with running(arm.path, ack_timeout_ms=1000) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
         status = await status_when(link)

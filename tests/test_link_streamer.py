@@ -21,7 +21,7 @@ from console.arm.model import ArmModel
 from console.link.serial_link import ArmLink
 from console.link.streamer import PlannedSetpoints, StreamHandle, start_stream
 from tests.helpers import wait_until_async
-from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
+from tests.link_helpers import frames_pass, running_link, status_when, trace_shows, unread_setpoints
 from tests.test_execution_sim import by_joint, power_up_at_home, trace
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
@@ -105,9 +105,12 @@ async def test_stop_mid_stream_halts_within_one_frame(sim_arm_factory):
         held = await link.request_status()
         later = await frames_pass(link, 15, since=held)  # 300 ms of the board's clock
         assert not later.moving and later.pulses == held.pulses  # the arm holds still
-        # It stopped where it was: at most the interpolation lead (two frames) behind the last frame sent.
-        last = ramp[sent_at_stop - 1]
-        assert abs(held.pulses[BASE] - last[BASE]) <= 3 * 2 + 2
+        # It stopped where it was: at most the interpolation lead (two frames of 2 us) behind a frame it
+        # applied, and never past the last one written. Which one it applied last is not known here: the last
+        # few written may never have been read (unread_setpoints), as in test_execution_sim's stop test.
+        written = [setpoint.pulses[BASE] for setpoint in handle.sent]
+        recent = written[-(unread_setpoints(link) + 1):]
+        assert recent[0] - (3 * 2 + 2) <= held.pulses[BASE] <= recent[-1], (held.pulses[BASE], recent)
         assert link.current_targets is None
 
 
