@@ -7,11 +7,12 @@ what the firmware says it outputs (STATUS and its own debug trace of generated p
 from __future__ import annotations
 
 import asyncio
+import time
 
 import pytest
 
 from console.arm import servo
-from tests.fixtures.engine import board_pulses, state_shows_the_board
+from tests.fixtures.engine import board_pulses, last_write_at, state_shows_the_board
 from tests.helpers import wait_until_async
 
 pytestmark = pytest.mark.timeout(60)
@@ -33,7 +34,8 @@ async def test_jog_reaches_the_firmware_and_state_matches_the_wire(make_engine) 
     # The firmware agrees, through its STATUS reply and through its own trace of generated pulses.
     by_channel = servo.pulses_by_channel(engine.model, final_state.data["pulses_us"])
     assert await board_pulses(engine) == by_channel
-    assert engine.sim_arm.last_pulses() == by_channel
+    # The trace is read from armsim's stderr by a thread of its own, which may be behind the STATUS reply.
+    await wait_until_async(lambda: engine.sim_arm.last_pulses() == by_channel, 10, "the trace shows the pose")
     # The move was streamed: many frames, monotonic toward the goal, each one a valid `frame` event.
     frames = [e.data["pulses_us"]["base"] for e in rec.of("frame")]
     assert len(frames) >= 10
@@ -72,11 +74,11 @@ async def test_emergency_stop_latches_until_resume(make_engine) -> None:
     motion = engine.jog("base", 60.0)  # about a second at the default speed
     await rec.wait_for(lambda e: e.type == "frame")
     engine.emergency_stop("keyboard")
-    frames_at_stop = len(rec.of("frame"))
+    stop_time = time.monotonic()
     assert await motion is False
     assert engine.state.estopped and not engine.state.moving
     assert rec.last("estop").data == {"source": "keyboard"}
-    assert len(rec.of("frame")) == frames_at_stop  # not one setpoint after the stop
+    assert last_write_at(engine) <= stop_time  # not one setpoint written after the stop
     stopped_at = engine.state.joints[0]
     assert 0.0 < stopped_at < 60.0
 

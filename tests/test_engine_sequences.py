@@ -17,7 +17,7 @@ import pytest
 from console.arm import kinematics, safety, servo
 from console.arm.poses import SequenceStep
 from console.config import Config
-from tests.fixtures.engine import board_pulses, board_status, engine_config
+from tests.fixtures.engine import board_pulses, board_status, engine_config, last_write_at
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -125,7 +125,7 @@ async def test_loop_until_stopped_plays_on_until_stop(make_engine) -> None:
     stopped = rec.last("stopped")
     assert stopped is not None and not engine.state.moving
     await board_status(engine)  # the barrier: everything asked for is on the board, and it stands still
-    assert [e for e in rec.of("frame") if e.t > stopped.t] == []
+    assert last_write_at(engine) <= stopped.t  # not one setpoint written after the stop
     assert not [e for e in rec.of("rejected") if e.data["text"] == "loop sequence five forever"]
     assert await engine.execute("open the gripper")  # not latched: the next command runs
 

@@ -8,7 +8,7 @@ import asyncio
 
 import pytest
 
-from tests.fixtures.engine import state_shows_the_board
+from tests.fixtures.engine import last_write_at, state_shows_the_board
 from tests.helpers import require_tool
 from tests.link_helpers import frames_pass
 
@@ -41,9 +41,7 @@ async def test_emergency_stop_from_a_partial_result_interrupts_a_move(make_engin
     assert finals and finals[0].t > estop.t
     partials_before = [e for e in rec.of("transcript") if e.data["kind"] == "partial" and e.t <= estop.t + 0.001]
     assert partials_before or rec.events.index(estop) < rec.events.index(finals[0])
-    # Within a frame or two: setpoints sent after the e-stop.
-    late = [e for e in rec.of("frame") if e.t > estop.t]
-    assert len(late) <= 2
+    assert last_write_at(engine) <= estop.t  # not one setpoint written after the e-stop
     assert engine.state.estopped
     base_deg = engine.state.joints[0]
     assert 0.0 < base_deg < 80.0  # stopped on the way
