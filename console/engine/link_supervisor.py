@@ -28,7 +28,8 @@ __all__ = ["LINK_EVENT_PERIOD_S", "LINK_POLL_PERIOD_S", "LinkSupervisor"]
 
 LINK_POLL_PERIOD_S = 0.25  # how often link state/stats are sampled
 LINK_EVENT_PERIOD_S = 1.0  # `link` events: at once on a state change, else stats once a second
-CLOSE_GRACE_S = 0.1  # time for the stop/limp frames to reach the wire before the port closes
+#: At most this long, at close, for the board to acknowledge the stop (and limp) and run a servo frame on it.
+CLOSE_WAIT_S = 1.0
 #: The stall deadline for the simulated arm when ``[link] stall_ms`` is 0 (auto). The simulated board shares
 #: this machine's CPU: on a loaded machine it can miss 100 ms (the real board's auto deadline at 50 Hz)
 #: without anything being wrong with a wire, and a false stall stops the motion.
@@ -137,7 +138,7 @@ class LinkSupervisor:
             self._fail(str(err) if isinstance(err, PortInUse) else f"link to {self._state.link.port} failed: {err}")
 
     async def close(self, *, limp: bool) -> None:
-        """Hold (and limp if asked), give those frames time to go out, close the port and the sim."""
+        """Hold (and limp if asked), wait until the board has applied that, close the port and the sim."""
         link, task = self.link, self._task
         if link is not None:
             with contextlib.suppress(Exception):
@@ -145,7 +146,7 @@ class LinkSupervisor:
             if limp:
                 with contextlib.suppress(Exception):
                     link.limp()
-            await asyncio.sleep(CLOSE_GRACE_S)
+            await _let_the_board_apply(link)
             with contextlib.suppress(Exception):
                 await link.close()
         if task is not None:
@@ -241,3 +242,20 @@ class LinkSupervisor:
             self._emit("link", state=info.state, stats=stats, port=info.port, board=info.board)
         if was_up and not info.up:
             self._on_lost()
+
+
+async def _let_the_board_apply(link: ArmLink) -> None:
+    """Wait until the board acknowledged the stop (and limp) and ran a servo frame since, so its outputs hold
+    (or are off) before the port closes; bounded by CLOSE_WAIT_S. The board applies a frame at its next 20 ms
+    servo frame, not when it acknowledges it: a simulated arm ended right after the ACK never would. A board
+    that does not answer is left to its watchdog; the SSC-32 answers nothing, so its lines only go out."""
+    deadline = time.monotonic() + CLOSE_WAIT_S
+    with contextlib.suppress(Exception):  # a timeout, or the link lost meanwhile: close all the same
+        await link.wait_idle(timeout=CLOSE_WAIT_S)
+        if not link.up or link.board != "binary":
+            return
+        first = await link.request_status(timeout=max(0.0, deadline - time.monotonic()))
+        while time.monotonic() < deadline:
+            status = await link.request_status(timeout=max(0.0, deadline - time.monotonic()))
+            if (status.frame_count - first.frame_count) & 0xFFFF >= 1:
+                return
