@@ -153,11 +153,13 @@ async def test_a_held_jog_follows_a_new_target_and_stops_within_a_frame(sim_arm_
         await power_up_at_home(link, arm)
         ex = Executor(link, MODEL)
         home = np.array(MODEL.home)
-        tracker = JogTracker(MODEL, home, home + [5, 0, 0, 0, 0, 0], LIMITS.speed, LIMITS.accel, FRAME_S)
+        # The first target is a few tenths of a second away, so a loop late to retarget on a busy machine
+        # still finds the jog under way; passing it shows the new target was picked up.
+        tracker = JogTracker(MODEL, home, home + [15, 0, 0, 0, 0, 0], LIMITS.speed, LIMITS.accel, FRAME_S)
         task = asyncio.create_task(ex.follow(tracker))
-        await wait_until_async(lambda: ex.frames_sent >= 5, 10, "the jog's first frames")
+        await wait_until_async(lambda: ex.frames_sent >= 1, 10, "the jog's first frame")
         tracker.retarget(home + [60, 0, 0, 0, 0, 0])  # the next press of a held key
-        await wait_until_async(lambda: task.done() or ex.last_joints[0] >= home[0] + 20, 10,
+        await wait_until_async(lambda: task.done() or ex.last_joints[0] >= home[0] + 25, 10,
                                "the jog heading for its new target")
         assert not task.done(), "the jog ended at its first target: the new one was not picked up"
         ex.stop()

@@ -134,20 +134,23 @@ async def test_a_blocked_event_loop_does_not_trip_the_watchdog(sim_arm_factory):
 async def test_watchdog_holds_the_arm_when_heartbeats_stop(sim_arm_factory):
     arm = sim_arm_factory(debug=True)
     faults: list[str] = []
-    async with running(arm.path, watchdog_ms=200, on_event=lambda e: faults.append(e.data.get("kind"))) as link:
+    # The default 500 ms watchdog, not a shorter one: armsim descheduled on a busy machine runs the frames it
+    # owes before it reads the heartbeats that arrived meanwhile, so a short watchdog trips while the host was
+    # on time. For the same reason "held" is 30 frames (600 ms) without an output change, not 10.
+    async with running(arm.path, watchdog_ms=500, on_event=lambda e: faults.append(e.data.get("kind"))) as link:
         link.send_targets(A, 0)
         await link.wait_idle()
         link.send_targets(B, 3000)
         await link.wait_idle()
         started = await link.request_status()
         alive = await frames_pass(link, 25, since=started)  # 500 ms: heartbeats keep the slow move going
-        assert alive.moving and list(alive.targets) == B and alive.watchdog_ms == 200
+        assert alive.moving and list(alive.targets) == B and alive.watchdog_ms == 500
         assert not alive.watchdog_tripped
         link.heartbeats_paused = True
-        # > 200 ms without a frame: the firmware must hold. Watch its trace, not its STATUS (a STATUS_REQ is
+        # > 500 ms without a frame: the firmware must hold. Watch its trace, not its STATUS (a STATUS_REQ is
         # a valid frame and feeds the watchdog again): the 3 s move changes the outputs in every 20 ms frame,
-        # so ten frames without a new line is the hold.
-        trace_before = await outputs_hold(arm, frames=10)
+        # so thirty frames without a new line is the hold.
+        trace_before = await outputs_hold(arm, frames=30)
         held = await link.request_status()
         assert held.watchdog_tripped, "STATUS latches the trip even though the request itself ended it"
         assert "watchdog" in faults, "the link reports the trip to its listener"
