@@ -37,14 +37,14 @@ NEW_VOICES = ("espeak:en-gb-scotland", "espeak:en-029")
 VOICES = vb.VOICES + NEW_VOICES
 CONDITIONS = ("clean", "20dB")
 BASE, PROFILE, WHISPER = "pocketsphinx", "pocketsphinx + profile", "whisper tiny.en"
-MAP, MAP_MLLR = "pocketsphinx + MAP model", "pocketsphinx + MAP + MLLR"
-COLUMNS = (BASE, PROFILE, MAP, MAP_MLLR, WHISPER)
-COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "map": MAP, "map-mllr": MAP_MLLR, "whisper": WHISPER}
+MLLR, MAP_MLLR = "pocketsphinx + MLLR transform", "pocketsphinx + MAP + MLLR"
+COLUMNS = (BASE, PROFILE, MLLR, MAP_MLLR, WHISPER)
+COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "mllr": MLLR, "map-mllr": MAP_MLLR, "whisper": WHISPER}
 DEFAULT_COLUMNS = ("base", "profile", "whisper")
-PER_VOICE = (PROFILE, MAP, MAP_MLLR)
-"""Columns whose recognizer is built for each voice. A profile loads its MLLR transform
-(``ResolvedProfile.decoder_options``); the MAP columns load the same profile's MAP model instead, or both:
-the A/B that choice rests on, on the voices it was not made with."""
+PER_VOICE = (PROFILE, MLLR, MAP_MLLR)
+"""Columns whose recognizer is built for each voice. A profile loads its MAP model
+(``ResolvedProfile.decoder_options``); the other two load the same profile's MLLR transform on the base model
+instead, or on the MAP model: the A/B that choice rests on."""
 
 GOALS = {
     "clean": "profile: >= 97 % right, <= 1 % wrong motions, <= 1 % false stops",
@@ -116,8 +116,8 @@ def _recognizer(column: str, voice: str):
         from benchmarks.whisper_recognizer import WhisperRecognizer
 
         return WhisperRecognizer(g)
-    if column in (MAP, MAP_MLLR):
-        return _map_recognizer(g, voice, with_mllr=column == MAP_MLLR)
+    if column in (MLLR, MAP_MLLR):
+        return _adapted_recognizer(g, voice, with_map=column == MAP_MLLR)
     profile = profile_name(voice) if column == PROFILE else None
     recognizer = recognizers.create("pocketsphinx", g, profile=profile, profiles_root=str(profiles_root()))
     if profile and recognizer.profile != profile:
@@ -125,15 +125,15 @@ def _recognizer(column: str, voice: str):
     return recognizer
 
 
-def _map_recognizer(g, voice: str, with_mllr: bool):
-    """pocketsphinx on ``voice``'s profile's MAP model (and its MLLR transform), checked like a profile."""
+def _adapted_recognizer(g, voice: str, with_map: bool):
+    """pocketsphinx with ``voice``'s profile's MLLR transform (on its MAP model), checked like a profile."""
     from console.voice import profiles, recognizers
     from console.voice.recognizers.sphinx_adaptation import model_identity
 
     resolved = profiles.resolve(profile_name(voice), model_identity(), profiles_root())
-    if resolved.map_dir is None or (with_mllr and resolved.mllr is None):
-        raise RuntimeError(f"profile {resolved.name} has no MAP model (or no MLLR transform)")
-    options = {"hmm": str(resolved.map_dir), **({"mllr": str(resolved.mllr)} if with_mllr else {})}
+    if resolved.mllr is None or (with_map and resolved.map_dir is None):
+        raise RuntimeError(f"profile {resolved.name} has no MLLR transform (or no MAP model)")
+    options = {"mllr": str(resolved.mllr), **({"hmm": str(resolved.map_dir)} if with_map else {})}
     return recognizers.create("pocketsphinx", g, decoder_options=options)
 
 

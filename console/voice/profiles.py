@@ -56,14 +56,15 @@ class ResolvedProfile:
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def decoder_options(self) -> dict[str, str]:
-        """pocketsphinx ``Decoder`` options that apply this profile: the MLLR transform when there is one, else
-        the MAP model as ``hmm``. In the enrollment figures (docs/voice.md) MLLR gained on every voice and
-        condition but one (level) and never added a wrong intent; MAP gained more on espeak (37 against 35 of
-        40) but turned flite slt at 20 dB into 2 wrong motions: a wrong move is the worse error."""
-        if self.mllr is not None:
-            return {"mllr": str(self.mllr)}
+        """pocketsphinx ``Decoder`` options that apply this profile: the MAP model as ``hmm`` when there is
+        one, else the MLLR transform. Side by side on all seven benchmark voices, 40 commands each (docs/voice.md,
+        "MAP against MLLR on every voice"): MAP understood 92.9 % clean against MLLR's 80.0 % (the accents most:
+        Caribbean 32.5 -> 85 %), 63.6 against 59.6 % at 20 dB, with the same wrong motions (0 clean, 0.7 % at
+        20 dB), fewer false stops and every stop heard. Never both: together they added wrong motions."""
         if self.map_dir is not None:
             return {"hmm": str(self.map_dir)}
+        if self.mllr is not None:
+            return {"mllr": str(self.mllr)}
         return {}
 
 
