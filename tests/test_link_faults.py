@@ -225,14 +225,15 @@ async def test_a_board_that_goes_silent_is_a_stall_that_stops_the_motion_and_res
         elif event.type == "fault":
             faults.append(event.data["kind"])
 
-    # stall_ms 0: the automatic deadline (100 ms), well inside the 400 ms move
+    # stall_ms 0: the automatic deadline (100 ms), well inside the 2 s move (so that a loop late by a few
+    # hundred ms on a busy machine still finds the move under way when it stops it)
     async with running(url, watchdog_ms=0, stall_ms=0, on_event=listen) as link:
         link.heartbeats_paused = True
         link.send_targets(A, 0)
         await link.wait_idle()
         await trace_shows(arm, A)
         proxy.set_rates(TO_HOST, drop=1.0)  # every answer lost for a while
-        link.send_targets(B, 400)
+        link.send_targets(B, 2000)
         await wait_until_async(lambda: "stall" in faults, 10, "the link reported the stall")
         assert link.state == LinkState.DEGRADED and link.stalled
         assert link.current_targets is None, "the move was replaced by a stop"
@@ -240,8 +241,9 @@ async def test_a_board_that_goes_silent_is_a_stall_that_stops_the_motion_and_res
         proxy.clear()
         await wait_until_async(lambda: "resumed" in faults, 10, "the link reported the resume")
         assert not link.stalled
+        stalls = link.stats.stalls  # read before the check below, which runs on the real board's deadline
         status = await quiet_status(link, proxy)
-    assert link.stats.stalls == 1
+    assert stalls == 1, "one blackout is one stall, however many frames went unanswered in it"
     assert not status.moving
     assert all(min(a, b) <= p <= max(a, b) for a, b, p in zip(A, B, status.pulses)), "held on the way"
     assert list(status.pulses) != B, "the STOP caught the move: it is not finished after the stall"
