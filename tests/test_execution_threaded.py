@@ -23,7 +23,7 @@ from console.execution import Executor, Progress, UnsafePlan
 from console.link.serial_link import ArmLink
 from tests.helpers import wait_until_async
 from tests.link_helpers import frames_pass, running_link, status_when, trace_shows
-from tests.test_execution_sim import MAX_STEP_US, assert_trace_within_limits, power_up_at_home, trace
+from tests.test_execution_sim import assert_trace_within_limits, power_up_at_home, trace
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
