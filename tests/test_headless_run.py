@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from console.arm import servo
+from console.engine.link_supervisor import SIM_STALL_MS
 from console.headless import run_headless
 from tests.fixtures.engine import engine_config
 from tests.helpers import REPO
@@ -32,8 +33,9 @@ def parse_lines(text: str) -> list[dict]:
     return events
 
 
-def run_cli(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, XDG_DATA_HOME=os.environ.get("PYTEST_TMP_XDG", "/tmp/armconsole-test-data"))
+def run_cli(*args: str, timeout: float = 90, **extra_env: str) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, XDG_DATA_HOME=os.environ.get("PYTEST_TMP_XDG", "/tmp/armconsole-test-data"),
+               **extra_env)
     return subprocess.run(
         [sys.executable, "-m", "console", "run", "--headless", *args],
         capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env,
@@ -151,7 +153,11 @@ def test_port_drives_a_board_on_that_port(sim_arm: str, tmp_path: Path) -> None:
     """--port: no simulator is started by the console; the given port (here a simulated board's pty) is used."""
     script = tmp_path / "s.txt"
     script.write_text("open the gripper\n")
-    result = run_cli("--port", sim_arm, "--script", str(script), "--no-frames")
+    # A port, so the console takes it for a real board; it is armsim sharing this CPU, so it gets the stall
+    # deadline the console gives its own simulated arm.
+    config = tmp_path / "config.toml"
+    config.write_text(f"[link]\nstall_ms = {SIM_STALL_MS}\n")
+    result = run_cli("--port", sim_arm, "--script", str(script), "--no-frames", ARMCONSOLE_CONFIG=str(config))
     events = parse_lines(result.stdout)
     assert result.returncode == 0, [e for e in events if e["type"] in ("rejected", "error")]
     links = [e for e in events if e["type"] == "link"]

@@ -25,6 +25,7 @@ from console.arm import servo
 from console.arm.model import JOINTS, ArmModel
 from console.config import load_config
 from console.engine import Engine
+from console.engine.link_supervisor import SIM_STALL_MS
 from console.tui.app import ArmConsoleApp, demo_clips
 from console.tui.screens.calibration import CalibrationScreen
 from console.tui.widgets.voice import VoicePanel
@@ -43,6 +44,9 @@ listen = "off"  # no microphone on this machine
 [poses]
 file = "{poses}"  # kept beside the config
 
+[link]
+stall_ms = {stall_ms}  # armsim shares this CPU: the stall deadline the console gives its own simulated arm
+
 [servo.base]  # to be measured
 center_us = 1500.0  # a guess
 """
@@ -50,7 +54,7 @@ center_us = 1500.0  # a guess
 
 def write_config(tmp_path: Path) -> Path:
     path = tmp_path / "config.toml"
-    path.write_text(CONFIG.format(poses=tmp_path / "poses.toml"))
+    path.write_text(CONFIG.format(poses=tmp_path / "poses.toml", stall_ms=SIM_STALL_MS))
     return path
 
 
@@ -242,7 +246,7 @@ async def test_calibrating_every_joint_makes_commanded_angles_land(sim_arm_facto
             for fraction in (0.0, 0.25, 0.5, 0.75, 1.0):
                 angle = spec.min_deg + fraction * (spec.max_deg - spec.min_deg)
                 pulse = servo.angle_to_pulse(spec.servo, angle)
-                assert await engine.hold_pulse(joint, pulse)
+                assert await engine.hold_pulse(joint, pulse), _why_refused(engine, joint, pulse)
                 await asyncio.to_thread(_wait_for_output, arm, spec.channel, pulse)
                 _, physical = operator.seen(joint)
                 assert abs(physical - angle) <= 1.0, f"{joint} at {angle:.1f} deg is physically {physical:.2f}"
@@ -253,6 +257,12 @@ async def test_calibrating_every_joint_makes_commanded_angles_land(sim_arm_facto
             assert abs(physical - home) <= 1.0, f"{joint} home {home} is physically {physical:.2f}"
     finally:
         await engine.shutdown()
+
+
+def _why_refused(engine: Engine, joint: str, pulse: int) -> str:
+    """What the engine said about a raw move that did not end held: its last refusal and errors."""
+    errors = [e["message"] for e in engine.state.errors[-3:]]
+    return f"{joint} to {pulse} us: refused {engine.state.last_rejection}, errors {errors}, link {engine.state.link}"
 
 
 def _wait_for_output(arm, channel: int, pulse: int) -> None:
