@@ -38,13 +38,16 @@ VOICES = vb.VOICES + NEW_VOICES
 CONDITIONS = ("clean", "20dB")
 BASE, PROFILE, WHISPER = "pocketsphinx", "pocketsphinx + profile", "whisper tiny.en"
 MLLR, MAP_MLLR = "pocketsphinx + MLLR transform", "pocketsphinx + MAP + MLLR"
-COLUMNS = (BASE, PROFILE, MLLR, MAP_MLLR, WHISPER)
-COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "mllr": MLLR, "map-mllr": MAP_MLLR, "whisper": WHISPER}
+CLEAN_PROFILE = "pocketsphinx + profile of clean takes only"
+COLUMNS = (BASE, PROFILE, CLEAN_PROFILE, MLLR, MAP_MLLR, WHISPER)
+COLUMN_NAMES = {"base": BASE, "profile": PROFILE, "clean-profile": CLEAN_PROFILE, "mllr": MLLR,
+                "map-mllr": MAP_MLLR, "whisper": WHISPER}
 DEFAULT_COLUMNS = ("base", "profile", "whisper")
-PER_VOICE = (PROFILE, MLLR, MAP_MLLR)
+PER_VOICE = (PROFILE, CLEAN_PROFILE, MLLR, MAP_MLLR)
 """Columns whose recognizer is built for each voice. A profile loads its MAP model
 (``ResolvedProfile.decoder_options``); the other two load the same profile's MLLR transform on the base model
-instead, or on the MAP model: the A/B that choice rests on."""
+instead, or on the MAP model: the A/B that choice rests on. The clean-takes profile is built from the same
+takes without the noisy copies adaptation also learns from (console/voice/noise_copies.py): that A/B."""
 
 GOALS = {
     "clean": "profile: >= 97 % right, <= 1 % wrong motions, <= 1 % false stops",
@@ -57,8 +60,8 @@ GOALS = {
 }
 
 
-def profile_name(voice: str) -> str:
-    return voice.replace(":", "-")
+def profile_name(voice: str, clean: bool = False) -> str:
+    return voice.replace(":", "-") + ("-clean" if clean else "")
 
 
 def profiles_root() -> Path:
@@ -81,6 +84,7 @@ def enroll(voice: str) -> dict:
     for prompt in prompts:
         shutil.copy(maker.clean(prompt.text, voice, 1.0), takes / f"{prompt.id}.wav")
     report = enrollment.build_profile(profile_name(voice), takes, prompts, g, root=profiles_root())
+    enrollment.build_profile(profile_name(voice, clean=True), takes, prompts, g, root=profiles_root(), noise=())
     return {"voice": voice, "used": report.used, "prompts": len(prompts), "rejected": report.rejected,
             "seconds": report.seconds, "adaptation_seconds": report.details["adaptation_seconds"]}
 
@@ -118,7 +122,7 @@ def _recognizer(column: str, voice: str):
         return WhisperRecognizer(g)
     if column in (MLLR, MAP_MLLR):
         return _adapted_recognizer(g, voice, with_map=column == MAP_MLLR)
-    profile = profile_name(voice) if column == PROFILE else None
+    profile = profile_name(voice, clean=column == CLEAN_PROFILE) if column in (PROFILE, CLEAN_PROFILE) else None
     recognizer = recognizers.create("pocketsphinx", g, profile=profile, profiles_root=str(profiles_root()))
     if profile and recognizer.profile != profile:
         raise RuntimeError(f"profile {profile} not in use: {recognizer.profile_problem}")

@@ -23,6 +23,8 @@ from console.voice import grammar as grammar_module
 from console.voice.audio import read_wav, write_wav
 from tests.fixtures.audio import finals_of_file
 from console.voice.enrollment_prompts import choose_prompts
+from console.voice.enrollment_session import TrainingSession
+from console.voice.noise_copies import DEFAULT_COPIES
 from console.voice.recognizers import sphinx_adaptation
 from tests.helpers import require_tool
 
@@ -116,6 +118,57 @@ def test_missing_silent_clipped_quiet_and_wrong_takes_are_rejected_with_reasons(
     assert reasons[prompts[5].id].startswith("not the prompted sentence")
     assert reasons[prompts[6].id].startswith("unreadable")
     assert reasons[prompts[7].id] is None
+
+
+ACCENT = "espeak:en-029"  # a voice the base model mishears: it rejects several of its takes (issue 12 figures)
+
+
+def test_takes_the_base_model_missed_are_heard_again_after_adaptation_and_a_wrong_one_still_is_not(
+        clips, grammar, tmp_path):
+    """An accent is what enrollment is for: the first adaptation, on the takes the base model heard as their
+    prompt, hears the others again. A take of another sentence stays rejected: the adapted model still
+    decodes it against every prompt, so it hears the sentence it is."""
+    require_tool("espeak-ng")
+    chosen = choose_prompts(grammar)[:12]
+    folder = tmp_path / "accent"
+    folder.mkdir()
+    for prompt in chosen[:-1]:
+        shutil.copy(clips.clean(prompt.text, ACCENT), folder / f"{prompt.id}.wav")
+    wrong = chosen[-1]
+    shutil.copy(clips.clean("what is your status", ACCENT), folder / f"{wrong.id}.wav")
+    base = {t.id: t.reason for t in enrollment.read_takes(chosen, folder, enrollment.PromptChecker(grammar, chosen))}
+    missed = {i for i, reason in base.items() if reason and reason.startswith("not the prompted") and i != wrong.id}
+    assert missed, f"the premise: the base model rejects some of {ACCENT}'s takes ({base})"
+
+    report = enrollment.build_profile("accent", folder, chosen, grammar, root=tmp_path / "voices")
+    again = set(report.details["heard_again"])
+    assert again and again <= missed
+    assert [r["id"] for r in report.rejected] == sorted(missed - again) + [wrong.id]
+    assert report.rejected[-1]["reason"].startswith("not the prompted sentence")
+    meta = json.loads((Path(report.path) / "profile.json").read_text())
+    assert set(meta["figures"]["heard_again"]) == again and report.used == len(chosen) - 1 - len(missed - again)
+    assert {f"{i}.wav" for i in again} <= {f.name for f in (Path(report.path) / "recordings").iterdir()}
+    assert [c["colour"] for c in meta["noise_copies"]] == [c.colour for c in DEFAULT_COPIES]
+
+
+def test_a_training_session_keeps_the_takes_the_base_model_missed_for_the_build_to_hear_again(
+        clips, grammar, tmp_path):
+    """The microphone flow (CLI and screen) records through ``TrainingSession.record``: a take rejected only
+    because the base model did not hear its prompt is kept aside, its prompt is still asked next time, and
+    the build hears it again with the adapted model."""
+    require_tool("espeak-ng")
+    chosen = choose_prompts(grammar)[:12]
+    session = TrainingSession("accent", chosen, grammar, root=tmp_path / "voices")
+    takes = {p.id: session.record(p, read_wav(clips.clean(p.text, ACCENT))) for p in chosen}
+    missed = {i for i, t in takes.items() if t.reason is not None}
+    assert missed and all(takes[i].reason.startswith("not the prompted sentence") for i in missed)
+    assert {p.id for p in session.remaining()} == missed  # asked again next time
+    assert all(session.doubtful_path(p).exists() != session.take_path(p).exists() for p in chosen)
+
+    report = session.build()
+    assert set(report.details["heard_again"]) <= missed and report.details["heard_again"]
+    assert report.used == len(chosen) - len(missed) + len(report.details["heard_again"])
+    assert not session.directory.exists()  # the pending takes go once the profile is installed
 
 
 def test_too_few_usable_takes_exit_1_and_leave_the_existing_profile_alone(built, takes_dir, prompts, tmp_path):

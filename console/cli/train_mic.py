@@ -66,12 +66,13 @@ async def _run(args: argparse.Namespace, session: Any, out: Any) -> int:
             for attempt in range(1, MAX_TRIES + 1):
                 out.print(f"{prompt.id}  {session.position(prompt)} of {total}  say: [b]{prompt.text}[/b]")
                 samples = await _take(recorder, args, out)
-                take = await asyncio.to_thread(session.check, prompt, samples, recorder.lost_audio)
+                take = await asyncio.to_thread(session.record, prompt, samples, recorder.lost_audio)
                 if take.reason is None:
-                    session.keep(prompt, samples)
                     out.print("  [green]ok[/]")
                     break
                 again = "say it again" if attempt < MAX_TRIES else "left for the next run"
+                if take.unheard is not None and attempt == MAX_TRIES:
+                    again += " (its last take is heard again once the model has learned your voice)"
                 out.print(f"  [red]rejected:[/] {take.reason}; {again}")
             else:
                 skipped += 1

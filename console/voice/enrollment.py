@@ -11,6 +11,10 @@ A take is used only when it passes every check, in this order, and the first tha
   Measured with the whole command grammar on 30 prompts x 4 synthetic voices (clean and 20 dB): takes of the
   right sentence were at most 0.5 apart except a few short espeak prompts (rejected: read them again),
   takes of another prompt at least 0.75 apart.
+  A take rejected only for this is **heard again** once the model has been adapted to the takes that passed:
+  an accent the base model does not know is what enrollment is for, and the adapted model still decodes
+  against every prompt and distractor, so another sentence is still heard as itself. Those it now hears as
+  their prompt are used, and the model is adapted again with them (``heard_again`` in the metadata).
 
 What adaptation learns from is the speech the decoder would hear (the VAD's frames with its noise floor),
 and those samples are what the profile keeps as its recordings, so ``--add`` rebuilds from exactly them.
@@ -18,7 +22,9 @@ and those samples are what the profile keeps as its recordings, so ``--add`` reb
 
 from __future__ import annotations
 
+import shutil
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -30,6 +36,7 @@ import numpy as np
 from console.errors import UserError
 from console.voice import profiles
 from console.voice.enrollment_prompts import Prompt
+from console.voice.noise_copies import DEFAULT_COPIES, NoiseCopy, with_copies
 
 MIN_USABLE = 5
 """Fewest usable recordings a profile is built from (10 already give most of MLLR's gain: DESIGN.md 6)."""
@@ -42,6 +49,10 @@ DISTRACTORS = 200
 CHUNK = 480
 
 DEFAULT_METHODS = ("mllr", "map")
+
+DOUBTFUL_SUFFIX = ".doubtful.wav"
+"""A training session's take of a prompt the base model did not hear (``<id>.doubtful.wav``): used when there
+is no accepted ``<id>.wav``, and then only if the adapted model hears it as its prompt."""
 
 
 class TooFewRecordings(UserError):
@@ -57,6 +68,7 @@ class Take:
     speech: np.ndarray | None = None
     reason: str | None = None
     heard: str | None = None
+    unheard: np.ndarray | None = None  # the speech of a take the base model did not hear as its prompt
 
 
 @dataclass
@@ -107,7 +119,7 @@ class PromptChecker:
     here), and a wrong take only has to lose to the sentence it really is or one near it.
     """
 
-    def __init__(self, grammar: Any, prompts: Sequence[Prompt]) -> None:
+    def __init__(self, grammar: Any, prompts: Sequence[Prompt], model: str | None = None) -> None:
         import os
         import tempfile
 
@@ -119,7 +131,7 @@ class PromptChecker:
             dictionary = os.path.join(tmp, "prompts.dict")
             ps.write_dictionary({w for s in sentences for w in s.split()}, dictionary)
             # Wide beams: with the console's, a 24-word prompt's only path was pruned and nothing came back.
-            self._decoder = ps._decoder(None, bestpath=False, dict=dictionary, beam=1e-80, wbeam=1e-60, pbeam=1e-80)
+            self._decoder = ps._decoder(model, bestpath=False, dict=dictionary, beam=1e-80, wbeam=1e-60, pbeam=1e-80)
         self._decoder.add_jsgf_string("prompts", f"#JSGF V1.0;\ngrammar prompts;\npublic <s> = {alternatives};\n")
         self._decoder.activate_search("prompts")
         self._ps = ps
@@ -152,6 +164,8 @@ def check_take(prompt: Prompt, samples: np.ndarray, checker: PromptChecker) -> T
     take.reason = level_problem(samples, speech)
     if take.reason is None:
         take.reason, take.heard = checker.problem(prompt.text, speech)
+        if take.reason is not None:
+            take.unheard = speech  # heard again by the adapted model (``build_profile``)
     if take.reason is None:
         take.speech = speech
     return take
@@ -164,6 +178,8 @@ def read_takes(prompts: Sequence[Prompt], from_dir: Path, checker: PromptChecker
     takes = []
     for prompt in prompts:
         path = from_dir / f"{prompt.id}.wav"
+        if not path.exists() and (from_dir / f"{prompt.id}{DOUBTFUL_SUFFIX}").exists():
+            path = from_dir / f"{prompt.id}{DOUBTFUL_SUFFIX}"  # a training session's: heard again after adapting
         if not path.exists():
             takes.append(Take(prompt.id, prompt.text, reason=f"missing ({path.name} not in {from_dir})"))
             continue
@@ -178,16 +194,18 @@ def read_takes(prompts: Sequence[Prompt], from_dir: Path, checker: PromptChecker
 
 def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar: Any, *, add: bool = False,
                   methods: Sequence[str] = DEFAULT_METHODS, root: Path | None = None,
+                  noise: Sequence[NoiseCopy] = DEFAULT_COPIES,
                   progress: Callable[[Take], None] | None = None) -> BuildReport:
     """Check the takes, adapt the model, and install profile ``name`` (see the module docstring).
 
     ``add``: the existing profile's recordings are used too (a new take of the same id replaces the old).
+    ``noise``: adaptation also learns from these noisy copies of every take (console/voice/noise_copies.py);
+    the profile keeps only the takes themselves.
     Raises ``TooFewRecordings`` (nothing written) when fewer than ``MIN_USABLE`` takes are usable, and the
     adaptation module's errors when a tool is missing or fails; the old profile stays as it was either way.
     """
-    from console.voice.audio import read_wav, write_wav
+    from console.voice.audio import read_wav
     from console.voice.recognizers import sphinx_adaptation
-    from console.voice.recognizers.pocketsphinx_backend import CMN_PRIOR
 
     started = time.perf_counter()
     profiles.check_name(name)
@@ -214,36 +232,87 @@ def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar:
                                "record the rejected prompts again" + _reasons(rejected))
     build = profiles.new_build_dir(name, root)
     try:
-        recordings = build / profiles.RECORDINGS
-        recordings.mkdir()
+        result = _adapt(usable, build, methods, noise)
+        adaptation_seconds = result.seconds
+        recovered = _hear_again(takes, grammar, prompts, build, methods)
+        if recovered:
+            usable.update({t.id: t for t in recovered})
+            result = _adapt(usable, build, methods, noise)
+            adaptation_seconds += result.seconds
+        for take in recovered:
+            if progress is not None:
+                progress(take)
         ordered = sorted(usable.values(), key=lambda t: t.id)
-        for take in ordered:
-            write_wav(recordings / f"{take.id}.wav", take.speech)
-        utterances = [sphinx_adaptation.Utterance(t.id, t.text, t.speech) for t in ordered]
-        result = sphinx_adaptation.adapt(utterances, build, build / ".work", methods=methods, cmn_prior=CMN_PRIOR)
-        _remove_tree(build / ".work")
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         profiles.write_metadata(build, {
             "name": name, "created": previous.get("created", now), "updated": now,
             "base_model": sphinx_adaptation.model_identity(), "adaptation": result.files,
             "checksums": profiles.adaptation_checksums(build, result.files),
             "prompts": [{"id": t.id, "text": t.text} for t in ordered],
+            "noise_copies": [{"colour": c.colour, "snr_db": c.snr_db} for c in noise],
             "figures": {"recordings": len(ordered), "speech_seconds": round(sum(t.speech.size for t in ordered) / 16000, 2),
-                        "frames": result.frames, "adaptation_seconds": result.seconds},
+                        "frames": result.frames, "adaptation_seconds": round(adaptation_seconds, 3),
+                        "heard_again": [t.id for t in recovered]},
         })
         path = profiles.install(build, name, root)
     except BaseException:
         profiles.discard(build)
         raise
+    rejected = [r for r in rejected if r["id"] not in {t.id for t in recovered}]
     return BuildReport(name, len(usable), rejected, str(path), round(time.perf_counter() - started, 2),
-                       {"frames": result.frames, "adaptation_seconds": result.seconds})
+                       {"frames": result.frames, "adaptation_seconds": round(adaptation_seconds, 3),
+                        "heard_again": [t.id for t in recovered]})
+
+
+def _adapt(usable: dict[str, Take], build: Path, methods: Sequence[str], noise: Sequence[NoiseCopy]) -> Any:
+    """Write the usable takes as the profile's recordings and adapt the model to them (and their noisy
+    copies) in ``build``; the adaptation's result."""
+    from console.voice.audio import write_wav
+    from console.voice.recognizers import sphinx_adaptation
+    from console.voice.recognizers.pocketsphinx_backend import CMN_PRIOR
+
+    recordings = build / profiles.RECORDINGS
+    shutil.rmtree(recordings, ignore_errors=True)
+    recordings.mkdir()
+    ordered = sorted(usable.values(), key=lambda t: t.id)
+    for take in ordered:
+        write_wav(recordings / f"{take.id}.wav", take.speech)
+    utterances = _utterances(ordered, noise, sphinx_adaptation.Utterance)
+    result = sphinx_adaptation.adapt(utterances, build, build / ".work", methods=methods, cmn_prior=CMN_PRIOR)
+    shutil.rmtree(build / ".work", ignore_errors=True)
+    return result
+
+
+def _hear_again(takes: Sequence[Take], grammar: Any, prompts: Sequence[Prompt], build: Path,
+                methods: Sequence[str]) -> list[Take]:
+    """The takes the base model did not hear as their prompt that the model just adapted to this speaker
+    does: an accent the base model does not know is what enrollment is for (module docstring)."""
+    from console.voice.recognizers import sphinx_adaptation
+
+    doubtful = [t for t in takes if t.unheard is not None]
+    if not doubtful or "map" not in methods:
+        return []
+    checker = PromptChecker(grammar, prompts, model=str(build / sphinx_adaptation.MAP_DIR))
+    recovered = []
+    for take in doubtful:
+        reason, heard = checker.problem(take.text, take.unheard)
+        if reason is None:
+            take.speech, take.reason, take.heard, take.unheard = take.unheard, None, heard, None
+            recovered.append(take)
+    return recovered
+
+
+def _utterances(takes: Sequence[Take], noise: Sequence[NoiseCopy], utterance: Callable[..., Any]) -> list[Any]:
+    """Every take, then its noisy copies (ids ``p01-brown15db``...), as the adaptation's utterances."""
+    out = [utterance(t.id, t.text, t.speech) for t in takes]
+    for take in takes:
+        seed = zlib.crc32(take.id.encode())
+        out += [utterance(f"{take.id}-{suffix}", take.text, samples)
+                for suffix, samples in with_copies(take.speech, noise, seed)]
+    return out
 
 
 def _reasons(rejected: list[dict[str, str]]) -> str:
     return "".join(f"\n  {r['id']}: {r['reason']}" for r in rejected)
 
 
-def _remove_tree(path: Path) -> None:
-    import shutil
-
-    shutil.rmtree(path, ignore_errors=True)

@@ -147,21 +147,36 @@ class TrainingSession:
             self._checker = enrollment.PromptChecker(self.grammar, self.prompts)
         return self._checker
 
-    def keep(self, prompt: Prompt, samples: np.ndarray) -> Path:
-        """Store an accepted take (written beside, then renamed: an interrupted write leaves no half take)."""
+    def record(self, prompt: Prompt, samples: np.ndarray, lost_audio: bool = False) -> enrollment.Take:
+        """Check a take and keep it: accepted, as the prompt's take; rejected only because the base model did
+        not hear its prompt, as the prompt's doubtful take, which the build hears again with the adapted
+        model (``enrollment.build_profile``). The prompt of a doubtful take is still asked next time."""
+        take = self.check(prompt, samples, lost_audio)
+        if take.reason is None:
+            self.keep(prompt, samples)
+        elif take.unheard is not None:
+            self.keep(prompt, samples, doubtful=True)
+        return take
+
+    def keep(self, prompt: Prompt, samples: np.ndarray, doubtful: bool = False) -> Path:
+        """Store a take (written beside, then renamed: an interrupted write leaves no half take)."""
         self.directory.mkdir(parents=True, exist_ok=True)
         _write_session(self.directory, self.prompts)
-        target = self.take_path(prompt)
+        target = self.doubtful_path(prompt) if doubtful else self.take_path(prompt)
         partial = target.with_name(f".{target.name}.part")
         write_wav(partial, samples)
         os.replace(partial, target)
         return target
 
+    def doubtful_path(self, prompt: Prompt) -> Path:
+        return self.directory / f"{prompt.id}{enrollment.DOUBTFUL_SUFFIX}"
+
     def build(self, add: bool = False,
               progress: Callable[[enrollment.Take], None] | None = None) -> enrollment.BuildReport:
-        """Build the profile from the accepted takes (the same build as ``train --from``); the pending takes
-        are removed once the profile is installed, and kept when the build fails."""
-        report = enrollment.build_profile(self.name, self.directory, self.accepted(), self.grammar, add=add,
+        """Build the profile from the accepted takes and the doubtful ones (the same build as ``train
+        --from``); the pending takes are removed once the profile is installed, and kept when it fails."""
+        prompts = [p for p in self.prompts if self.take_path(p).exists() or self.doubtful_path(p).exists()]
+        report = enrollment.build_profile(self.name, self.directory, prompts, self.grammar, add=add,
                                           root=self.root, progress=progress)
         self.discard()
         return report

@@ -187,9 +187,7 @@ class TrainingScreen(Screen):
                 self.post_message(Prompted(prompt.id, prompt.text, session.position(prompt), total,
                                            len(session.accepted()), attempt))
                 samples = await recorder.take(self._level, no_speech_s=self.no_speech_s)
-                take = await asyncio.to_thread(session.check, prompt, samples, recorder.lost_audio)
-                if take.reason is None:
-                    await asyncio.to_thread(session.keep, prompt, samples)
+                take = await asyncio.to_thread(session.record, prompt, samples, recorder.lost_audio)
                 self.post_message(Verdict(prompt.id, take.reason, len(session.accepted())))
                 if take.reason is None:
                     break
