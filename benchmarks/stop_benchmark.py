@@ -163,7 +163,10 @@ def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float) -> dict
         if source is not None:
             text = grammar_text if source == "grammar" else ngram_text
             return {"stopped": f"{'final' if final else 'partial'}: {text}", "latency": audio_time, "trace": []}
-    return {"stopped": None, "latency": None, "trace": []}
+    # The interpreter also acts on a stop word in any final, accepted or not (the live run counts those too).
+    finals = [text for *_, results in decoded["trace"] for kind, text, *_ in results if kind == "final" and text]
+    said = next((text for text in finals if intents.stop_word(text, grammar)), None)
+    return {"stopped": f"final: {said}" if said else None, "latency": None, "trace": []}
 
 
 def enroll(voice: str, maker: ClipMaker, grammar, root: Path) -> tuple[str, float]:
