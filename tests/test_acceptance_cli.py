@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from console.engine.link_supervisor import SIM_STALL_MS
+from tests.fixtures.sim_arm import shared_cpu_config
 from tests.helpers import REPO, in_ci, require_tool, wait_until
 
 JOINTS = ("base", "shoulder", "elbow", "wrist", "wrist_rotate", "gripper")
@@ -746,10 +746,7 @@ def test_headless_frames_are_exactly_what_the_arm_received(home, tmp_path, armsi
         ready, _, _ = select.select([sim.stdout], [], [], 15)
         assert ready, "`armconsole sim` printed no pty path"
         path = sim.stdout.readline().strip()
-        # A port, so the console takes it for a real board; it is the simulated arm sharing this CPU, so
-        # it gets the stall deadline the console gives its own simulated arm (SIM_STALL_MS).
-        config = tmp_path / "config.toml"
-        config.write_text(f"[link]\nstall_ms = {SIM_STALL_MS}\n")
+        config = shared_cpu_config(tmp_path / "config.toml")
         proc, events = headless(home, tmp_path, "--port", path, script=SCRIPT[:2], ARMCONSOLE_CONFIG=str(config))
         assert proc.returncode == 0, proc.stderr
         assert_event_contract(events)

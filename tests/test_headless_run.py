@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 
 from console.arm import servo
-from console.engine.link_supervisor import SIM_STALL_MS
 from console.headless import run_headless
 from tests.fixtures.engine import engine_config
+from tests.fixtures.sim_arm import shared_cpu_config
 from tests.helpers import REPO
 
 pytestmark = pytest.mark.timeout(120)
@@ -153,10 +153,7 @@ def test_port_drives_a_board_on_that_port(sim_arm: str, tmp_path: Path) -> None:
     """--port: no simulator is started by the console; the given port (here a simulated board's pty) is used."""
     script = tmp_path / "s.txt"
     script.write_text("open the gripper\n")
-    # A port, so the console takes it for a real board; it is armsim sharing this CPU, so it gets the stall
-    # deadline the console gives its own simulated arm.
-    config = tmp_path / "config.toml"
-    config.write_text(f"[link]\nstall_ms = {SIM_STALL_MS}\n")
+    config = shared_cpu_config(tmp_path / "config.toml")
     result = run_cli("--port", sim_arm, "--script", str(script), "--no-frames", ARMCONSOLE_CONFIG=str(config))
     events = parse_lines(result.stdout)
     assert result.returncode == 0, [e for e in events if e["type"] in ("rejected", "error")]

@@ -243,6 +243,7 @@ def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar:
             if progress is not None:
                 progress(take)
         ordered = sorted(usable.values(), key=lambda t: t.id)
+        heard_again = [t.id for t in recovered]
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         profiles.write_metadata(build, {
             "name": name, "created": previous.get("created", now), "updated": now,
@@ -252,16 +253,16 @@ def build_profile(name: str, from_dir: Path, prompts: Sequence[Prompt], grammar:
             "noise_copies": [{"colour": c.colour, "snr_db": c.snr_db} for c in noise],
             "figures": {"recordings": len(ordered), "speech_seconds": round(sum(t.speech.size for t in ordered) / 16000, 2),
                         "frames": result.frames, "adaptation_seconds": round(adaptation_seconds, 3),
-                        "heard_again": [t.id for t in recovered]},
+                        "heard_again": heard_again},
         })
         path = profiles.install(build, name, root)
     except BaseException:
         profiles.discard(build)
         raise
-    rejected = [r for r in rejected if r["id"] not in {t.id for t in recovered}]
+    rejected = [r for r in rejected if r["id"] not in heard_again]
     return BuildReport(name, len(usable), rejected, str(path), round(time.perf_counter() - started, 2),
                        {"frames": result.frames, "adaptation_seconds": round(adaptation_seconds, 3),
-                        "heard_again": [t.id for t in recovered]})
+                        "heard_again": heard_again})
 
 
 def _adapt(usable: dict[str, Take], build: Path, methods: Sequence[str], noise: Sequence[NoiseCopy]) -> Any:
