@@ -260,6 +260,23 @@ def test_pacing_at_9600_baud(sim_arm_factory):
     assert expected * 0.95 <= elapsed <= expected + 0.5, (elapsed, expected)
 
 
+def test_a_reply_reaches_the_client_in_one_piece(sim_arm_factory):
+    """A status reply (52 bytes, 54 ms on a 9600 baud wire) is in the client's input all at once, at the
+    time its last byte crossed the wire: a UART sends a frame's bytes back to back. armsim once wrote each
+    byte at its own wire time, and when a loaded machine descheduled it between two of them, the console
+    saw a frame with a hole in it and gave it up as malformed: a fault no real board makes."""
+    arm = sim_arm_factory(baud=9600)
+    size = 4 + 46 + 2
+    with serial.Serial(arm.path, 9600, timeout=3) as port:
+        for seq in range(3):
+            port.write(frame(seq, STATUS_REQ))
+            assert port.read(1) == bytes([SYNC])
+            waiting = port.in_waiting  # the rest of the frame came with its first byte
+            rest = port.read(size - 1)
+            assert waiting == size - 1, f"{waiting} of {size - 1} bytes behind the first"
+            assert rest[2] == STATUS and len(rest) == size - 1
+
+
 def test_port_survives_close_and_reopen_and_link_follows(sim_arm_factory, tmp_path):
     link = tmp_path / "ttyARM"
     arm = sim_arm_factory(link=link)

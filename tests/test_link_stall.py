@@ -96,11 +96,15 @@ async def test_a_stall_mid_move_stops_the_arm_and_nothing_from_before_it_moves_t
         held = await engine.link.request_status()
         trace = arm.debug_lines()
         rejected = [e.data["reason"] for e in recorder.of("rejected")]
+        broken = engine.link.stats.decode_errors + engine.link.stats.crc_errors
     finally:
         await engine.shutdown()
         tap.close()
 
     assert ok is False and any("stalled" in r for r in rejected), rejected
+    # A board frozen mid-reply finishes the reply when it wakes: a pause is no broken frame (a UART sends a
+    # frame's bytes back to back; armsim releases each reply in one piece, firmware/host/armsim.c).
+    assert broken == 0, f"{broken} broken frame(s) counted from a board that only paused"
     # During the stall only STOPs were written, each after an output flush: what the board finds when it
     # wakes starts with a STOP, and no frame written before the stall is written again after it.
     during = tap.frames[stalled_at:written_at_thaw]

@@ -12,8 +12,10 @@
  * clock_nanosleep() so that input and SIGTERM also wake it.
  *
  * --baud N paces both directions at N/10 bytes/s like a real 8N1 wire
- * (default 115200, 0 = unpaced). --link PATH makes PATH a symlink to the slave
- * (replaced atomically, removed at exit). --fd N uses an open fd instead of a
+ * (default 115200, 0 = unpaced); what the firmware answers in one event
+ * reaches the client in one piece, when its last byte would have. --link
+ * PATH makes PATH a symlink to the slave (replaced atomically, removed at
+ * exit). --fd N uses an open fd instead of a
  * new pty (prints its tty name, or "fd:N"; EOF on it ends the program).
  * --debug prints "frame=<n> pulses=p0,...,p5" on stderr for every frame in
  * which an output changed (0 = off).
@@ -104,6 +106,23 @@ static int queue_push(struct byte_queue *q, uint8_t b, int64_t t)
     q->ready[q->tail % QUEUE_SIZE] = q->last_ready;
     q->tail++;
     return 1;
+}
+
+/* The reply bytes one event queued (from tx_start on) leave together, when
+ * the last of them has crossed the wire. A UART sends a frame's bytes back to
+ * back; armsim writing each byte at its own time could be descheduled between
+ * two of them on a loaded machine, and the client would see a frame with a
+ * hole in it, which a real board never sends. The client still has the whole
+ * frame exactly when a real wire would have completed it. */
+static void leave_together(unsigned tx_start)
+{
+    unsigned i;
+    int64_t last;
+    if (txq.tail - tx_start < 2)
+        return;
+    last = txq.ready[(txq.tail - 1) % QUEUE_SIZE];
+    for (i = tx_start; i != txq.tail; i++)
+        txq.ready[i % QUEUE_SIZE] = last;
 }
 
 static void tx_push(uint8_t b)
@@ -421,12 +440,16 @@ int main(int argc, char **argv)
             int have_rx = queue_count(&rxq) > 0;
             int64_t t_rx = have_rx ? rxq.ready[rxq.head % QUEUE_SIZE] : INT64_MAX;
             if (t_rx <= next_tick && t_rx <= now) {
+                unsigned tx_start = txq.tail;
                 sim_now = t_rx;
                 core_rx_byte(rxq.data[rxq.head % QUEUE_SIZE]);
+                leave_together(tx_start);
                 rxq.head++;
             } else if (next_tick <= now) {
+                unsigned tx_start = txq.tail;
                 sim_now = next_tick;
                 core_frame_tick();
+                leave_together(tx_start);
                 frame++;
                 if (debug)
                     debug_frame(frame);
