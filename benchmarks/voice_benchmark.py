@@ -234,9 +234,11 @@ class Policy:
     max_gap: float | None = None
     amounts: bool = False
     verdict: bool = False
+    max_sound: float | None = None  # words that differ but sound alike pass (``heard_alike``); None: off
 
     def accepts(self, final: dict, parse_same) -> bool:
-        from console.voice.recognizers.pocketsphinx_backend import amount_disagreement, word_error_rate
+        from console.voice.recognizers.pocketsphinx_backend import (amount_disagreement, heard_alike,
+                                                                     word_error_rate)
 
         d = final["details"]
         if not final["text"]:
@@ -245,7 +247,8 @@ class Policy:
             return final["rejected"] is None
         other = d.get("ngram_text") or ""
         if (self.max_dis is not None and word_error_rate(final["text"], other) > self.max_dis
-                and not parse_same(final["text"], other)):
+                and not parse_same(final["text"], other)
+                and not heard_alike(final["text"], other, _parse, self.max_sound)):
             return False
         if self.amounts and self.max_dis is not None and amount_disagreement(final["text"], other, _parse):
             return False
@@ -469,7 +472,8 @@ def main() -> int:
         with open(args.rescore, "rb") as dump:
             clips, outputs = pickle.load(dump)
         report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True))
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True,
+                                                         max_sound=pocketsphinx_backend.MAX_SOUND_DISAGREEMENT))
         tradeoff(clips, outputs, g)
         return 0
     clips = build_corpus(args, g)
@@ -489,7 +493,8 @@ def main() -> int:
             with open(args.dump, "wb") as out:
                 pickle.dump((clips, outputs), out)
         report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True))
+                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True,
+                                                         max_sound=pocketsphinx_backend.MAX_SOUND_DISAGREEMENT))
         tradeoff(clips, outputs, g)
     if args.backend in ("vosk", "all"):
         if not args.model:

@@ -15,7 +15,7 @@ from console.voice import grammar as grammar_module
 from console.voice import amount_twins, intents, recognizers
 from console.voice.audio import read_wav
 from console.voice.listening import decode_samples
-from console.voice.recognizers.pocketsphinx_backend import word_error_rate
+from console.voice.recognizers.pocketsphinx_backend import sound_disagreement, word_error_rate
 from tests.fixtures.audio import add_noise, finals_of_file, pink_noise, read_clip
 from tests.helpers import require_tool
 from tests.voice_decoding import decode, grammar, recognizer  # noqa: F401 - fixtures
@@ -160,6 +160,33 @@ def test_word_error_rate():
     assert word_error_rate("open the gripper", "open gripper") == pytest.approx(1 / 3)
     assert word_error_rate("pose three", "go three") == 0.5
     assert word_error_rate("stop", "") == 1
+
+
+@pytest.mark.parametrize("sentence,second,name", [("undo", "and you", "undo"), ("do it", "to it", "confirm")])
+def test_a_second_opinion_that_spells_the_same_sounds_otherwise_agrees(clips, recognizer, grammar, sentence,
+                                                                       second, name):
+    """flite slt's "undo" is "and you" to the n-gram decoder, "do it" is "to it": one word against two, so the
+    word error rate calls it disagreement, though both decoders heard the same phones. Refused before
+    (MAX_SOUND_DISAGREEMENT), understood now."""
+    events = decode(recognizer, grammar, clips.clip(sentence, "flite:slt"))
+    final = next(e for e in events if e.type == "final")
+    assert intents_of(events) == [(name, {})], [e.to_json() for e in events if e.type != "partial"]
+    assert final.confidence > 0.5
+    details = {"ngram_text": second}
+    assert recognizer._rejection(sentence, details) is None
+    assert details["sound_disagreement"] <= recognizer.max_sound_disagreement < details["disagreement"]
+
+
+def test_alike_sounds_do_not_agree_when_the_second_opinion_is_another_command(recognizer):
+    """Two decoders that heard two commands disagree however alike they sound; and sounds far apart stay
+    a disagreement whatever the words."""
+    assert sound_disagreement("microphone off", "microphone on") <= recognizer.max_sound_disagreement
+    assert "second opinion heard 'microphone on'" in recognizer._rejection("microphone off",
+                                                                          {"ngram_text": "microphone on"})
+    assert sound_disagreement("open the gripper", "the claw you repeat") > recognizer.max_sound_disagreement
+    assert recognizer._rejection("open the gripper", {"ngram_text": "the claw you repeat"}) is not None
+    assert sound_disagreement("undo", "and you") == pytest.approx(1 / 4)  # AH N D UW -> AH N D Y UW
+    assert sound_disagreement("stop", "") == 1
 
 
 def test_zero_padded_and_noisy_files_decode_alike(clips, recognizer, grammar):

@@ -14,8 +14,9 @@ time and the three together use about 60 MB):
 - the **phone loop** decoder (free phone recognition) scores the audio with no word constraints at all; how
   much worse the grammar's best path scores per frame is a measure of how badly the audio fits any command.
 
-A final is accepted when the two word decoders agree on the intent and the grammar's score per frame is
-within ``max_phone_gap`` of the phone loop's (tuned on the benchmark corpus, see docs/voice.md); a command
+A final is accepted when the two word decoders agree on the intent (or their words differ only in spelling
+the same sounds: ``heard_alike``) and the grammar's score per frame is within ``max_phone_gap`` of the phone
+loop's (tuned on the benchmark corpus, see docs/voice.md); a command
 with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
 else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
 (``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
@@ -70,6 +71,18 @@ DEFAULT_MAX_DISAGREEMENT = 0.34
 """Accept a final only if the n-gram decoder's words differ from the grammar's by at most this word error
 rate (or mean the same intent). On the benchmark corpus: exact agreement 85.2 % clean accuracy / 0.4 % false
 accepts; 0.34 -> 88.3 % / 0.8 %; 0.5 -> 89.5 % / 4.8 %; no limit 92 % / 39 %."""
+
+MAX_SOUND_DISAGREEMENT = 0.25
+"""... or their words differ but their sounds do not: the n-gram's words are no command of the grammar and
+their phones (the dictionary's first pronunciation of each word) differ from the grammar's by at most this
+phone error rate (``heard_alike``). "undo" / "and you", "do it" / "to it", "stop that" / "top that": both
+decoders heard the same sounds and only spelled them differently, which the word rate took for two different
+utterances. Chosen on the enrollment benchmark's stored finals of the five tuning voices (0.25: clean 90.5 ->
+91.5 % without a profile, 98.0 -> 98.5 % with one; 20 dB 72.5 -> 74.0 %, 80.5 -> 82.5 %; no wrong intent
+added; 0.3 added one), then checked on the two accents no threshold was chosen on: with a profile clean
+88.8 -> 92.5 %, 20 dB 68.8 -> 73.8 %, no wrong motion and no false accept added (0.3 added one of each).
+Out-of-grammar speech and noise: 0 of 140 and 0 of 63 accepted, as before. docs/voice.md, "Second opinion:
+words that differ, sounds that do not"."""
 
 CMN_PRIOR = "57.30,-1.67,3.20,10.17,-2.66,-0.33,0.17,-4.37,-2.17,-3.34,2.18,0.64,0.31"
 """Cepstral mean every utterance starts from, so no utterance depends on the ones before it.
@@ -201,7 +214,8 @@ class PocketsphinxRecognizer:
                  decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR,
                  fresh_features: bool = True, profile: str | None = None,
                  profiles_root: str | None = None, stop_hold: float = STOP_HOLD_S,
-                 stop_hold_alone: float = STOP_HOLD_ALONE_S) -> None:
+                 stop_hold_alone: float = STOP_HOLD_ALONE_S,
+                 max_sound_disagreement: float | None = MAX_SOUND_DISAGREEMENT) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
         self.fresh_features = fresh_features
@@ -210,6 +224,7 @@ class PocketsphinxRecognizer:
         self.profile_problem: str | None = None  # why the profile asked for is not in use (one line)
         self.max_phone_gap = max_phone_gap
         self.max_disagreement = max_disagreement
+        self.max_sound_disagreement = max_sound_disagreement
         self.require_agreement = max_disagreement is not None
         self.partial_every = max(1, partial_every)
         self.detector = UtteranceDetector(vad_mode=vad_mode, window=vad_window)
@@ -422,7 +437,9 @@ class PocketsphinxRecognizer:
             disagreement = word_error_rate(text, other)
             details["disagreement"] = disagreement
             if disagreement > self.max_disagreement and not _same_command(text, other, self._parse):
-                return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
+                details["sound_disagreement"] = sound_disagreement(text, other)
+                if not heard_alike(text, other, self._parse, self.max_sound_disagreement):
+                    return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
             amount = amount_disagreement(text, other, self._parse)
             if amount is not None:
                 return amount
@@ -433,7 +450,7 @@ class PocketsphinxRecognizer:
 
     def _confidence(self, details: dict[str, Any], reason: str | None) -> float:
         """0..1: half from the two decoders' agreement, half from the phone-loop gap (0.5 at the threshold)."""
-        agreement = 1.0 - min(1.0, details.get("disagreement", 0.0))
+        agreement = 1.0 - min(1.0, details.get("disagreement", 0.0), details.get("sound_disagreement", 1.0))
         gap = details.get("phone_gap")
         limit = DEFAULT_MAX_PHONE_GAP if self.max_phone_gap is None or self.max_phone_gap > 10 else self.max_phone_gap
         fit = 0.5 if gap is None else 1.0 / (1.0 + math.exp((gap - limit) / 0.05))
@@ -449,6 +466,26 @@ def word_error_rate(reference: str, hypothesis: str) -> float:
         for j, other in enumerate(hyp, 1):
             diagonal, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, diagonal + (word != other))
     return row[len(hyp)] / max(1, len(ref))
+
+
+def sound_disagreement(reference: str, hypothesis: str) -> float:
+    """Phone edits from ``reference`` to ``hypothesis`` per reference phone (first pronunciations; a word the
+    dictionary lacks counts as one phone of its own)."""
+    table = pronunciations()
+
+    def phones(text: str) -> str:
+        return " ".join(table[word][0].split(" ", 1)[1] if word in table else word.upper() for word in text.split())
+
+    return word_error_rate(phones(reference), phones(hypothesis))
+
+
+def heard_alike(text: str, other: str, parse, max_sound: float | None) -> bool:
+    """Do two readings that differ in words say the same sounds (``MAX_SOUND_DISAGREEMENT``)? Never when the
+    second opinion is a command of the grammar itself: two decoders that heard two commands disagree, however
+    alike they sound ("microphone on" / "microphone off")."""
+    if max_sound is None or not other or parse is None or getattr(parse(other), "name", None) is not None:
+        return False
+    return sound_disagreement(text, other) <= max_sound
 
 
 def amount_disagreement(text: str, other: str, parse) -> str | None:
