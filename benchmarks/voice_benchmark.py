@@ -238,7 +238,7 @@ class Policy:
 
     def accepts(self, final: dict, parse_same) -> bool:
         from console.voice.recognizers.pocketsphinx_backend import (amount_disagreement, heard_alike,
-                                                                     word_error_rate)
+                                                                     sound_disagreement, word_error_rate)
 
         d = final["details"]
         if not final["text"]:
@@ -248,7 +248,8 @@ class Policy:
         other = d.get("ngram_text") or ""
         if (self.max_dis is not None and word_error_rate(final["text"], other) > self.max_dis
                 and not parse_same(final["text"], other)
-                and not heard_alike(final["text"], other, _parse, self.max_sound)):
+                and not (self.max_sound is not None
+                         and heard_alike(other, sound_disagreement(final["text"], other), _parse, self.max_sound))):
             return False
         if self.amounts and self.max_dis is not None and amount_disagreement(final["text"], other, _parse):
             return False

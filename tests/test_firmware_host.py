@@ -266,7 +266,7 @@ def test_a_reply_reaches_the_client_in_one_piece(sim_arm_factory):
     byte at its own wire time, and when a loaded machine descheduled it between two of them, the console
     saw a frame with a hole in it and gave it up as malformed: a fault no real board makes."""
     arm = sim_arm_factory(baud=9600)
-    size = 4 + 46 + 2
+    size = 4 + struct.calcsize(STATUS_FORMAT) + 2  # SYNC, LEN, SEQ, TYPE, payload, CRC
     with serial.Serial(arm.path, 9600, timeout=3) as port:
         for seq in range(3):
             port.write(frame(seq, STATUS_REQ))

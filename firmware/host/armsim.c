@@ -15,8 +15,8 @@
  * (default 115200, 0 = unpaced); what the firmware answers in one event
  * reaches the client in one piece, when its last byte would have. --link
  * PATH makes PATH a symlink to the slave (replaced atomically, removed at
- * exit). --fd N uses an open fd instead of a
- * new pty (prints its tty name, or "fd:N"; EOF on it ends the program).
+ * exit). --fd N uses an open fd instead of a new pty (prints its tty name,
+ * or "fd:N"; EOF on it ends the program).
  * --debug prints "frame=<n> pulses=p0,...,p5" on stderr for every frame in
  * which an output changed (0 = off).
  *

@@ -437,8 +437,8 @@ class PocketsphinxRecognizer:
             disagreement = word_error_rate(text, other)
             details["disagreement"] = disagreement
             if disagreement > self.max_disagreement and not _same_command(text, other, self._parse):
-                details["sound_disagreement"] = sound_disagreement(text, other)
-                if not heard_alike(text, other, self._parse, self.max_sound_disagreement):
+                sound = details["sound_disagreement"] = sound_disagreement(text, other)
+                if not heard_alike(other, sound, self._parse, self.max_sound_disagreement):
                     return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
             amount = amount_disagreement(text, other, self._parse)
             if amount is not None:
@@ -479,13 +479,14 @@ def sound_disagreement(reference: str, hypothesis: str) -> float:
     return word_error_rate(phones(reference), phones(hypothesis))
 
 
-def heard_alike(text: str, other: str, parse, max_sound: float | None) -> bool:
-    """Do two readings that differ in words say the same sounds (``MAX_SOUND_DISAGREEMENT``)? Never when the
-    second opinion is a command of the grammar itself: two decoders that heard two commands disagree, however
-    alike they sound ("microphone on" / "microphone off")."""
-    if max_sound is None or not other or parse is None or getattr(parse(other), "name", None) is not None:
+def heard_alike(other: str, sound: float, parse, max_sound: float | None) -> bool:
+    """Do two readings that differ in words say the same sounds: is the second opinion ``other``, ``sound``
+    (``sound_disagreement``) from the grammar's reading, within ``max_sound``? Never when it is a command of
+    the grammar itself: two decoders that heard two commands disagree, however alike they sound ("microphone
+    on" / "microphone off")."""
+    if max_sound is None or sound > max_sound or not other or parse is None:
         return False
-    return sound_disagreement(text, other) <= max_sound
+    return getattr(parse(other), "name", None) is None
 
 
 def amount_disagreement(text: str, other: str, parse) -> str | None:
