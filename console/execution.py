@@ -249,9 +249,8 @@ class Executor:
                 raise UnsafePlan(f"refused to run '{plan.description}': step '{step.label}' does not start "
                                  f"where '{previous.label}' ends (the arm would jump)")
         for step in plan.all_steps():
-            safe = safety.check_joints_batch(self.model, step.trajectory.joints)
-            if not np.all(safe):
-                i = int(np.argmax(~safe))
+            i = safety.first_unsafe(self.model, step.trajectory.joints)
+            if i is not None:
                 problems = safety.check_joints(self.model, step.trajectory.joints[i]) or ["unsafe pose"]
                 raise UnsafePlan(f"refused to run '{plan.description}': step '{step.label}' sample {i}: "
                                  f"{problems[0]}")

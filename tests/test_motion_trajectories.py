@@ -239,3 +239,51 @@ def test_wire_pulses_of_a_move_stay_within_speed_and_limits(start, goal, limits)
     if len(traj) > 1:
         # Rounding to whole microseconds: at most 1 us per frame beyond the exact sample difference.
         assert np.all(np.abs(np.diff(by_joint, axis=0)) <= limits.speed * us_per_deg * traj.dt + 1.0)
+
+
+# ---------------------------------------------------------------------------------------------- unsafe starts
+
+LOW = np.array(MODEL.max_deg)  # every joint at its limit: the fingertip is below the table limit
+
+
+def _through(*poses: np.ndarray) -> motion.Trajectory:
+    joints = np.vstack(poses)
+    return motion.Trajectory(np.arange(len(joints)) * motion.FRAME_S, joints)
+
+
+def test_a_motion_may_leave_an_unsafe_start():
+    assert any("fingertip" in p for p in safety.check_joints(MODEL, LOW))
+    traj = motion.joint_move(MODEL, motion.MotionLimits(), LOW, HOME)  # would raise if the start were refused
+    assert np.allclose(traj.joints[0], LOW) and np.allclose(traj.joints[-1], HOME)
+    assert safety.first_unsafe(MODEL, traj.joints) is None
+    beyond = HOME.copy()
+    beyond[0] = MODEL.max_deg[0] + 3.0  # a board found 3 deg past the base limit
+    assert safety.first_unsafe(MODEL, motion.joint_move(MODEL, motion.MotionLimits(), beyond, HOME).joints) is None
+
+
+def test_a_motion_from_an_unsafe_start_must_not_go_deeper_nor_come_back():
+    start = LOW.copy()
+    start[3] -= 0.5  # the fingertip 1.2 mm below the limit; the wrist at its limit tips it 1.4 mm below
+    deeper = LOW
+    assert 0 < safety.unsafety(MODEL, start)[0, 8] < safety.unsafety(MODEL, deeper)[0, 8]
+    assert safety.first_unsafe(MODEL, _through(start, deeper, HOME).joints) == 1
+    with pytest.raises(Rejected, match="fingertip .* below the table .* at 50 % of the way"):
+        motion.ensure_safe(MODEL, _through(start, deeper, HOME))
+    # out, then back in: refused where it comes back
+    assert safety.first_unsafe(MODEL, _through(LOW, HOME, LOW, HOME).joints) == 2
+    past = HOME.copy()
+    past[0] = MODEL.max_deg[0] + 3.0
+    further = past.copy()
+    further[0] += 1.0
+    assert safety.first_unsafe(MODEL, _through(past, further, HOME).joints) == 1
+    # an unsafe goal is still named as the goal
+    with pytest.raises(Rejected, match="at the goal"):
+        motion.ensure_safe(MODEL, _through(LOW, LOW))
+    assert safety.first_unsafe(MODEL, np.array([[np.nan] * 6, HOME])) == 0
+
+
+def test_the_executor_lets_the_same_plan_go_as_the_planner():
+    from console.arm.actions import home
+
+    plan = home(MODEL, motion.MotionLimits(), LOW)
+    assert [safety.first_unsafe(MODEL, step.trajectory.joints) for step in plan.all_steps()] == [None]

@@ -345,16 +345,18 @@ def _require_vector(q: np.ndarray, what: str) -> None:
 
 
 def ensure_safe(model: ArmModel, traj: Trajectory) -> None:
-    """Raise ``Rejected`` unless every sample is within the joint limits and above the table.
+    """Raise ``Rejected`` unless ``safety.first_unsafe`` lets the whole trajectory go: every sample within
+    the joint limits and above the table, or, from an unsafe start, only ever getting out of it.
 
-    The batch check screens all samples at once; the first unsafe one is explained by ``check_joints``
-    (the same words the pose editor and IK use). An unsafe goal is named first: how far the goal itself is
-    outside says what to change, a sample part of the way there does not.
+    The first unsafe sample is explained by ``check_joints`` (the same words the pose editor and IK use).
+    An unsafe goal is named first: how far the goal itself is outside says what to change, a sample part
+    of the way there does not.
     """
-    safe = safety.check_joints_batch(model, traj.joints)
-    if np.all(safe):
+    i = safety.first_unsafe(model, traj.joints)
+    if i is None:
         return
-    i = len(traj) - 1 if not safe[-1] else int(np.argmax(~safe))
+    if not safety.check_joints_batch(model, traj.joints[-1:])[0]:
+        i = len(traj) - 1
     problems = safety.check_joints(model, traj.joints[i]) or ["unsafe pose"]
     code = "below_table" if any("below the table" in p for p in problems) else "joint_limit"
     where = "the goal" if i == len(traj) - 1 else f"{100.0 * i / max(1, len(traj) - 1):.0f} % of the way"
