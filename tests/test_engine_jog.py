@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from console.arm import servo
+from console.arm import safety, servo
 from tests.fixtures.engine import board_pulses, last_write_at, state_shows_the_board
 from tests.helpers import wait_until_async
 
@@ -149,3 +149,25 @@ async def test_stop_without_limp_holds_the_last_pose(make_engine) -> None:
     assert held is not None and all(held)
     await engine.shutdown()
     assert sim.last_pulses() == held  # the default: hold where it is, outputs stay on
+
+
+async def test_after_raw_pulse_moves_the_next_motion_starts_where_the_servos_are(make_engine) -> None:
+    """Calibration moves servos by pulse width, to their end stops, where the arm may reach below the table
+    limit. The joints shown are then the board's pulses read back, and "go home" leaves that pose from
+    where it is: its first frame is next to the raw pulses, not a jump from the pose held before."""
+    engine, rec = await make_engine()
+    model = engine.model
+    ends = servo.joints_to_pulses(model, list(model.max_deg))  # every joint at its limit: tip below z_min
+    assert safety.check_joints(model, model.max_deg), "the test needs a start outside the safe set"
+    for spec in model.joints:
+        assert await engine.hold_pulse(spec.name, ends[spec.channel])
+    assert engine.state.joints == pytest.approx(model.max_deg, abs=0.1)
+    await wait_until_async(lambda: engine.sim_arm.last_pulses() == ends, 10, "the servos at their ends")
+
+    before = len(rec.of("frame"))
+    assert await engine.execute("go home"), engine.state.last_rejection
+    frames = [servo.pulses_by_channel(model, e.data["pulses_us"]) for e in rec.of("frame")[before:]]
+    assert max(abs(a - b) for a, b in zip(frames[0], ends)) <= 30  # one 20 ms frame of a min-jerk start
+    home = servo.joints_to_pulses(model, list(model.home))
+    assert frames[-1] == home
+    await wait_until_async(lambda: engine.sim_arm.last_pulses() == home, 10, "the servos at home")

@@ -59,9 +59,12 @@ class CalibrationControls:
         if refusal:
             dispatcher._refuse(done, label, refusal, "keyboard")
             return
-        # Where the board really is (its STATUS): channels that are off stay off, a halted move starts where
-        # the servo stopped. Without an answer, the pulses last sent.
-        start = await self._links.board_pulses(timeout=1.0)
+        # Where the board is heading (its STATUS targets): an earlier raw move still interpolating goes on to
+        # its end instead of freezing where its servo was; a halted move starts where the servo stopped (a
+        # hold sets the targets there); channels that are off stay off. Without targets (SSC-32), the
+        # outputs; without an answer, the pulses last sent.
+        status = await self._links.board_status(timeout=1.0)
+        start = _heading(status)
         if not start or len(start) != len(JOINTS):
             start = [int(self.state.pulses_us.get(spec.name, 0))
                      for spec in sorted(self.model.joints, key=lambda spec: spec.channel)]
@@ -175,3 +178,14 @@ class CalibrationControls:
             if not getattr(status, "moving", False) or asyncio.get_running_loop().time() > deadline:
                 return int(pulses[channel])
             await asyncio.sleep(0.02)  # one servo frame: the board's interpolation moves on per frame
+
+
+def _heading(status: Any) -> list[int] | None:
+    """The pulses (by channel) a board's STATUS says it is heading for: its targets where a channel is on."""
+    if status is None:
+        return None
+    pulses = [int(p) for p in status.pulses]
+    targets = getattr(status, "targets", None)
+    if targets is None:
+        return pulses
+    return [int(t) if p else 0 for p, t in zip(pulses, targets)]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -220,6 +220,10 @@ class MotionControl:
             ok = await self.confirm_on_board()
         elif self.failure is not None:
             self.publisher.reject(label, self.failure, "keyboard")
+        if ok and kind == "pulse":
+            # Raw frames carry no angles: the joints shown (and planned from next) are what the pulses the
+            # board confirmed mean, so "go home" after calibrating starts where the servos are going.
+            self.adopt_pulses(servo.pulses_by_channel(self.model, self.state.pulses_us))
         self.publisher.publish(now=True)
         waiters = self.jog_waiters if self.tracker is tracker else [done]
         for waiter in waiters:
@@ -277,21 +281,29 @@ class MotionControl:
         self.publisher.publish(now=True)
 
     async def adopt_board_pose(self) -> None:
-        """Start from where the board says the servos are, so the first move does not assume a pose.
+        """Start from where the board says the servos are, so the next move does not assume a pose."""
+        pulses = await self.links.board_pulses(timeout=1.0)
+        if pulses is None or self.state.moving:
+            return  # no answer, or a new motion started meanwhile: it owns the picture now
+        self.adopt_pulses(pulses)
 
-        A board whose outputs are off (0 us: limp, never started) tells nothing: then the model's home
-        pose is assumed and the first motion starts from it.
+    def adopt_pulses(self, pulses: Sequence[int]) -> None:
+        """Show (and plan the next motion from) the joints that the board's pulses (by channel) mean.
+
+        Each channel the board drives is taken as it is, even outside the joint limits (raw-pulse moves to
+        the end stops end there; the planner lets a motion leave such a pose, see safety.first_unsafe). A
+        channel whose output is off (0 us: limp, never started) tells nothing: its joint keeps the angle
+        assumed so far (the model's home pose before any motion).
         """
         assert self.model is not None
-        pulses = await self.links.board_pulses(timeout=1.0)
-        if pulses is None or len(pulses) != len(JOINTS) or not all(pulses):
+        if len(pulses) != len(JOINTS) or not any(pulses):
             return
-        joints = tuple(float(v) for v in servo.pulses_to_joints(self.model, pulses))
-        if self.state.moving:
-            return  # a new motion started meanwhile: it owns the picture now
-        if all(spec.contains(angle, 0.5) for spec, angle in zip(self.model.joints, joints)):
-            self.state.targets = joints
-            self.publisher.show_pose(joints, pulses)
+        board = servo.pulses_to_joints(self.model, pulses)
+        joints = tuple(float(b) if pulses[spec.channel] else float(q)
+                       for spec, b, q in zip(self.model.joints, board, self.state.joints))
+        shown = [p if p else w for p, w in zip(pulses, servo.joints_to_pulses(self.model, list(joints)))]
+        self.state.targets = joints
+        self.publisher.show_pose(joints, shown)
 
 
 def _differences(model: ArmModel | None, held: Any, sent: Any) -> str:
