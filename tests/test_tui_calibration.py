@@ -246,11 +246,15 @@ async def test_calibrating_every_joint_makes_commanded_angles_land(sim_arm_facto
             for fraction in (0.0, 0.25, 0.5, 0.75, 1.0):
                 angle = spec.min_deg + fraction * (spec.max_deg - spec.min_deg)
                 pulse = servo.angle_to_pulse(spec.servo, angle)
-                assert await engine.hold_pulse(joint, pulse), _why_refused(engine, joint, pulse)
+                assert await engine.hold_pulse(joint, pulse), _why_refused(engine, f"{joint} to {pulse} us")
                 await asyncio.to_thread(_wait_for_output, arm, spec.channel, pulse)
                 _, physical = operator.seen(joint)
                 assert abs(physical - angle) <= 1.0, f"{joint} at {angle:.1f} deg is physically {physical:.2f}"
-        assert await engine.execute("go home")  # and through the usual motion path, every joint at once
+        # Every joint's sweep ended at its upper limit, which can put the fingertip below the table limit
+        # (the limits are measured, so by a run's own margin): the joints shown are where the servos are, and
+        # "go home" leaves that pose through the usual motion path, every joint at once.
+        assert engine.state.joints == pytest.approx([spec.max_deg for spec in model.joints], abs=0.1)
+        assert await engine.execute("go home"), _why_refused(engine, "go home")
         _, pulses, degrees = await asyncio.to_thread(_wait_for_all, arm, engine)
         for joint, home in zip(JOINTS, model.home):
             physical = CENTRE_DEG[joint] + degrees[model.joint(joint).channel]
@@ -259,10 +263,10 @@ async def test_calibrating_every_joint_makes_commanded_angles_land(sim_arm_facto
         await engine.shutdown()
 
 
-def _why_refused(engine: Engine, joint: str, pulse: int) -> str:
-    """What the engine said about a raw move that did not end held: its last refusal and errors."""
+def _why_refused(engine: Engine, what: str) -> str:
+    """What the engine said about a move that did not end held: its last refusal and errors."""
     errors = [e["message"] for e in engine.state.errors[-3:]]
-    return f"{joint} to {pulse} us: refused {engine.state.last_rejection}, errors {errors}, link {engine.state.link}"
+    return f"{what}: refused {engine.state.last_rejection}, errors {errors}, link {engine.state.link}"
 
 
 def _wait_for_output(arm, channel: int, pulse: int) -> None:
