@@ -41,9 +41,9 @@ class RecordingLink:
         self.stream_handle = start_stream(self._write, source, frame_s, start_at=start_at, on_frame=on_frame)
         return self.stream_handle
 
-    def _write(self, handle, pulses, move_ms) -> bool:
+    def _write(self, handle, pulses, move_ms, at) -> float:
         self.sent.append((time.monotonic(), list(pulses), move_ms))
-        return True
+        return time.monotonic()
 
     def stop(self):
         if self.stream_handle is not None:

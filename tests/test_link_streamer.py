@@ -18,6 +18,7 @@ import pytest
 
 from console.arm import servo
 from console.arm.model import ArmModel
+from console.link.link_types import LinkState
 from console.link.serial_link import ArmLink
 from console.link.streamer import PlannedSetpoints, StreamHandle, start_stream
 from tests.helpers import wait_until_async
@@ -64,6 +65,9 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         frames_out, acks, coalesced = link.stats.frames_out, link.stats.acks, link.stats.coalesced
+        writer = link._session.writer  # the pty has a descriptor: streamed frames go through the writer process
+        assert writer is not None and writer.alive
+        writes = writer.writes
         ramp = base_ramp(50)
         seen: list[int] = []
         handle = link.stream(planned(ramp, 40), FRAME_S, on_frame=lambda frame: seen.append(frame.index))
@@ -82,6 +86,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
         assert replaced <= 5
         assert link.stats.frames_out - frames_out >= 50 - replaced
         assert link.stats.acks - acks >= 50 - replaced
+        assert writer.writes - writes >= 50 - replaced
         assert link.in_flight == 0
         frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
@@ -165,7 +170,7 @@ async def test_a_streamer_thread_that_wakes_after_the_stop_writes_nothing(sim_ar
         held = await frames_pass(link, 3, since=await link.request_status())
         wire = link.wire_pulses
         away = tuple(int(p) for p in ramp[-1])  # far from where the stop held the arm
-        assert await asyncio.to_thread(link._stream_send, handle, away, 40) is False
+        assert await asyncio.to_thread(link._stream_send, handle, away, 40, time.monotonic()) is None
         later = await frames_pass(link, 10, since=held)
         assert later.pulses == held.pulses and later.targets == held.targets  # the arm did not move
         assert link.wire_pulses == wire  # no SET_TARGETS went out
@@ -179,11 +184,11 @@ async def test_a_report_that_reaches_the_loop_after_the_cancel_says_so():
     seen = []
     three_sent = threading.Event()
 
-    def send(handle, pulses, move_ms) -> bool:
+    def send(handle, pulses, move_ms, at) -> float:
         sent.append(pulses)
         if len(sent) == 3:
             three_sent.set()
-        return True
+        return time.monotonic()
 
     handle = start_stream(send, planned(base_ramp(50), 40), FRAME_S, on_frame=seen.append)
     # The loop is held (a long render): frames go out, their reports wait in the loop's queue.
@@ -238,3 +243,29 @@ async def test_streamed_frames_survive_random_faults_with_the_usual_retries(sim_
         assert np.all(np.diff(moved, axis=0) >= 0), "a frame was applied out of order or twice"
     finally:
         proxy.close()
+
+
+async def test_a_frame_writer_that_dies_loses_the_session_not_the_arm(sim_arm_factory):
+    """The writer process is killed mid-stream (the OOM killer, a stray signal): a frame it may not have
+    written is a lost port, like a write that failed. The link reconnects with a writer of its own, says
+    again what the arm was last told, and streams through the new writer."""
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        first = link._session.writer
+        assert first is not None and first.alive
+        handle = link.stream(planned(base_ramp(150), 40), FRAME_S)
+        await wait_until_async(lambda: handle.frames_sent >= 10, 20, "10 frames of the stream sent")
+        first._proc.kill()
+        await link.wait_state(LinkState.DISCONNECTED, LinkState.CONNECTING, timeout=5)
+        await link.wait_state(LinkState.UP, timeout=10)
+        second = link._session.writer
+        assert second is not None and second is not first and second.alive and not first.alive
+        handle.cancel()
+        writes = second.writes
+        ramp = base_ramp(20)
+        again = link.stream(planned(ramp, 40), FRAME_S)
+        assert await again.wait() is True
+        assert second.writes - writes >= 15  # through the new writer (latest wins may merge a few)
+        await link.wait_idle()
+        assert list((await status_when(link)).pulses) == list(ramp[-1])

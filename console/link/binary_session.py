@@ -19,7 +19,9 @@ The rules, as docs/link.md states them for users, and where each lives here:
 - **An answer to a SEQ never sent is a protocol error** (``_unknown``): it never brings the link UP.
 - **Host writes are ordered** (``_write_new``, ``_resend``): a frame is registered and written in one critical
   section under ``write_lock``, in whichever thread writes it (the writer thread for the loop's frames, the
-  streamer's for ``send_now``, the link thread for heartbeats); a setpoint asked before the last one written
+  streamer's for ``send_now``, the link thread for heartbeats). A streamed frame is registered a few ms
+  before its deadline and put on the port by the frame writer process (console/link/frame_writer.py) while
+  the streamer holds ``write_lock``, so nothing registered after it reaches the wire before it; a setpoint asked before the last one written
   is dropped there, and a retry re-checks there that it is still the newest frame written. The loop never
   takes ``write_lock``: a stalled port blocks the writer thread, never the event loop.
 - **Retries never reorder motion** (``_on_expired``, in console/link/binary_retries.py): a motion frame whose ACK is overdue is resent with the
@@ -39,11 +41,13 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from typing import Literal
 
 import serial
 
 from console.link import protocol
 from console.link.binary_retries import Retries
+from console.link.frame_writer import FrameWriter, start_frame_writer
 from console.link.board_limits import RETRIED_NAKS, BoardLimits, LimitsRequests, wants_board_time
 from console.link.in_flight import Answer, Outstanding, SequenceNumbers
 from console.link.send_queue import STOP, QueuedTargets
@@ -83,16 +87,27 @@ class BinarySession(BoardLimits, Retries, Session):
         self._last_rx = now
         self._last_answer = now  # the board's latest answer to a frame of ours
         self._keeper_stop = threading.Event()
+        self.writer: FrameWriter | None = None  # streamed frames go through it once the session runs
         self._keeper = threading.Thread(target=self._keep_alive, name="armlink-keepalive", daemon=True)
 
     def start_threads(self) -> None:
         super().start_threads()
+        self.writer = start_frame_writer(self.port)
         self._keeper.start()
 
     async def shutdown(self) -> None:
         self._keeper_stop.set()
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            await asyncio.to_thread(self._close_writer, writer)
         self._limits.fail_all(self.lost or "the link closed")
         await super().shutdown()
+
+    def _close_writer(self, writer: FrameWriter) -> None:
+        """Not while it writes a frame (the write lock): a port that stopped draining holds it up to the
+        port's write timeout, which is why this runs in a thread and not on the loop."""
+        with self.write_lock:
+            writer.close()
 
     async def on_connect(self) -> None:
         with self.lock:
@@ -357,15 +372,18 @@ class BinarySession(BoardLimits, Retries, Session):
         with self.lock:
             return sum(1 for p in self.outstanding.values() if not p.superseded)
 
-    def send_now(self, setpoint: QueuedTargets, cancelled: Callable[[], bool]) -> bool | None:
-        """Write a streamed frame from the calling thread (the streamer's): True when it is done with.
+    def send_now(self, setpoint: QueuedTargets, cancelled: Callable[[], bool],
+                 at: float | None = None) -> float | Literal[False] | None:
+        """Write a streamed frame from the calling thread (the streamer's): the time it is done with.
 
         Registered and written in one critical section like every frame (module docstring), so no other frame
-        comes between its registration and its bytes. False, and nothing written, when ``cancelled()`` (its
-        stream was stopped): checked under the write lock, which a stop's write also holds, so the frame is
-        either ahead of the stop on the wire or not on it. None (not now, the loop takes it) when the port is
-        lost or the window of unacknowledged frames is full. True also when it was dropped (older than a
-        setpoint already written, or the board stalled): nothing is left to do with it.
+        comes between its registration and its bytes. With ``at`` (a deadline a few ms ahead) and the frame
+        writer process running, the writer puts it on the port at ``at`` while this thread holds the write
+        lock. False, and nothing written, when ``cancelled()`` (its stream was stopped): checked under the
+        write lock, which a stop's write also holds, so the frame is either ahead of the stop on the wire or
+        not on it. None (not now, the loop takes it) when the port is lost or the window of unacknowledged
+        frames is full. A time also when it was dropped (older than a setpoint already written, or the board
+        stalled): nothing is left to do with it.
         """
         link = self.link
         message = setpoint.message
@@ -378,15 +396,16 @@ class BinarySession(BoardLimits, Retries, Session):
                 if self._answer_overdue(time.monotonic()):
                     return None
             try:
-                entry = self._write_new(message, setpoint)
+                entry = self._write_new(message, setpoint, at)
             except Exception as exc:
                 self.loop.call_soon_threadsafe(self._on_lost, f"write failed: {exc}")
                 return None
+        done_at = entry.written_at if entry is not None else time.monotonic()
         if entry is not None:
-            self.queue.latency_ms.append((time.monotonic() - entry.first_sent) * 1000)
+            self.queue.latency_ms.append((done_at - entry.first_sent) * 1000)
             self._note_sent(message)
         link.kick()  # the loop's sender learns the new ACK deadline
-        return True
+        return done_at
 
     def _next_message(self, now: float) -> tuple[protocol.Message, QueuedTargets | None] | None:
         """Pick what to write next, most important first; None when nothing may go now."""
@@ -449,7 +468,8 @@ class BinarySession(BoardLimits, Retries, Session):
             self._newest_motion = self._order
         return entry
 
-    def _write_new(self, message: protocol.Message, setpoint: QueuedTargets | None) -> Outstanding | None:
+    def _write_new(self, message: protocol.Message, setpoint: QueuedTargets | None,
+                   at: float | None = None) -> Outstanding | None:
         """The critical section of a new frame: register and write it as one step; None: not written.
 
         Runs in the writer thread (frames the loop sends), the streamer's (``send_now``) or the link thread
@@ -466,9 +486,9 @@ class BinarySession(BoardLimits, Retries, Session):
                     return None
                 if setpoint is not None:  # what a reconnect says again (a streamed frame is recorded only here)
                     self.queue.record(setpoint)
-                entry = self._register(message, time.monotonic(), setpoint)
+                entry = self._register(message, max(time.monotonic(), at or 0.0), setpoint)
             try:
-                self._write_frame(entry)
+                self._write_frame(entry, at)
             except Exception:
                 with self.lock:
                     self.outstanding.pop(entry.seq, None)
@@ -478,12 +498,20 @@ class BinarySession(BoardLimits, Retries, Session):
             self._count_frame(len(entry.wire))
         return entry
 
-    def _write_frame(self, entry: Outstanding) -> None:
-        """Put a frame's bytes on the port (caller holds ``write_lock``); a stop or limp goes first (above)."""
+    def _write_frame(self, entry: Outstanding, at: float | None = None) -> None:
+        """Put a frame's bytes on the port (caller holds ``write_lock``); a stop or limp goes first (above).
+
+        A streamed frame with its deadline ``at`` goes through the frame writer process when there is one
+        (console/link/frame_writer.py); everything else is written here, now.
+        """
         if entry.message.TYPE in (protocol.MsgType.STOP, protocol.MsgType.LIMP):
             with contextlib.suppress(Exception):  # a port without an output buffer to flush
                 self.port.reset_output_buffer()
+        if at is not None and self.writer is not None:
+            entry.written_at = self.writer.write_at(entry.wire, at)
+            return
         self.port.write(entry.wire)
+        entry.written_at = time.monotonic()
 
     def _count_frame(self, nbytes: int) -> None:
         self.count_written(nbytes)

@@ -49,6 +49,7 @@ class Outstanding:
     attempts: int = 1
     grace: int = 0  # times the deadline was extended because unread input was waiting
     superseded: bool = False  # given up for a newer motion frame: not resent, still counted in flight
+    written_at: float = 0.0  # time.monotonic() when its bytes last reached the OS
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,10 @@ RECONNECT_MIN_S = 0.1
 RECONNECT_MAX_S = 2.0
 READ_TIMEOUT_S = 0.05
 RECENT_STREAMS = 256  # streams kept in ArmLink.recent_streams
+#: The streamer takes each frame this long before its deadline; the frame writer process (or, without one,
+#: the streamer thread itself) waits for the deadline. It absorbs the streamer's wait for the GIL: on a quiet
+#: host 2-4 ms at p99 behind Textual's renders (docs/engine.md).
+WRITE_LEAD_S = 0.005
 
 
 class ArmLink:
@@ -200,7 +204,7 @@ class ArmLink:
         if isinstance(source, PlannedSetpoints) and len(source) and source.pulses.shape[1] != CHANNELS:
             raise ValueError(f"setpoints must have {CHANNELS} channels, got {source.pulses.shape[1]}")
         handle = start_stream(self._stream_send, source, frame_s, start_at=start_at, on_frame=on_frame,
-                              name="armlink-stream")
+                              name="armlink-stream", lead_s=WRITE_LEAD_S)
         self._stream = handle
         self.recent_streams.append(handle)
         return handle
@@ -210,22 +214,30 @@ class ArmLink:
         if stream is not None:
             stream.cancel()
 
-    def _stream_send(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int) -> bool:
-        """In the streamer's thread, under the handle's lock; False: the stream was cancelled first.
+    def _stream_send(self, handle: StreamHandle, pulses: tuple[int, ...], move_ms: int, at: float) -> float | None:
+        """In the streamer's thread, under the handle's lock: the frame on the wire at ``at``, and when it got
+        there; None: the stream was cancelled first.
 
         The handle's lock alone does not keep a frame behind a stop: ``cancel()`` waits for it only briefly,
         and a thread descheduled after its last check would write after the stop. So the write checks
-        ``handle.cancelled`` under the port's write lock, which the stop's write takes too.
+        ``handle.cancelled`` under the port's write lock, which the stop's write takes too. The binary board's
+        frame writer process waits for ``at`` itself; without it this thread sleeps until then.
         """
-        setpoint = self.queue.streamed(pulses, move_ms)  # stamped now: its place in the wire order
         session = self._session
+        writer = session.writer if isinstance(session, BinarySession) else None
+        if writer is None:
+            handle.sleep_until(at)
+        setpoint = self.queue.streamed(pulses, move_ms)  # stamped now: its place in the wire order
         if isinstance(session, BinarySession):
-            written = session.send_now(setpoint, cancelled=lambda: handle.cancelled)
+            written = session.send_now(setpoint, cancelled=lambda: handle.cancelled,
+                                       at=at if writer is not None else None)
+            if written is False:
+                return None
             if written is not None:
                 return written
         if self._loop is not None:  # not writable now: the loop's latest-wins setpoint takes it
             self._loop.call_soon_threadsafe(self._queue_streamed, handle, setpoint)
-        return True
+        return time.monotonic()
 
     def _queue_streamed(self, handle: StreamHandle, setpoint: QueuedTargets) -> None:
         if handle.cancelled:

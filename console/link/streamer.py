@@ -3,8 +3,11 @@
 Why a thread: the console's asyncio loop also renders the TUI, and Textual's slowest renders take longer than a
 20 ms servo frame. A setpoint timed by the loop waits for the render to finish (measured: jitter p99 11-22 ms
 with the TUI up, 7.2 ms for a held jog key). This thread sleeps until frame i's deadline
-(``start_at + source.due(i)``), asks the source for the frame *then*, and hands it straight to the wire through
-the ``send`` callable its owner gives it (``ArmLink`` writes the serial frame in this very thread).
+(``start_at + source.due(i)``) less a lead (``lead_s``), asks the source for the frame *then*, and hands it to
+the wire through the ``send`` callable its owner gives it, which puts it there at the deadline. ``ArmLink``
+registers the frame in this thread and gives its bytes to a writer process of their own that waits for the
+deadline (console/link/frame_writer.py): this thread's wait for the GIL (2-4 ms at p99 behind Textual's renders
+on a quiet host) then falls inside the lead instead of on the wire.
 
 What is streamed is a ``SetpointSource``: a planned motion's precomputed pass (``PlannedSetpoints``) or a live
 source that computes each frame when it is due (a held jog key's tracker: ``console.execution``). Plans,
@@ -20,7 +23,9 @@ Rules it keeps:
   will be sent. The wait is bounded, so the ``send`` callable checks ``handle.cancelled`` once more where the
   wire's order is decided (``ArmLink`` does, under the port's write lock, and says False: not written). This
   is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame on the wire, even
-  when the streamer thread was descheduled between its check and its write.
+  when the streamer thread was descheduled between its check and its write. A frame already handed to the
+  frame writer goes out at its deadline, at most ``lead_s`` later, with the handle's lock held: ``cancel()``
+  waits for it (``lead_s`` is well inside ``CANCEL_WAIT_S``), and the stop's write waits for the port's lock.
 - The loop hears about frames afterwards (``on_frame(SentFrame)`` via ``call_soon_threadsafe``, with the
   joints, the pulses and the time each was written): reporting may lag when the loop is busy, sending does
   not. A report that reaches the loop after its stream was cancelled says so (``stream_cancelled``): by then
@@ -136,9 +141,10 @@ class PlannedSetpoints:
         return Setpoint(tuple(int(p) for p in self.pulses[index]), int(self.move_ms[index]), joints)
 
 
-#: ``send(handle, pulses_by_channel, move_ms)``: hand one setpoint to the wire; runs in the streamer's thread.
-#: False: not written, because ``handle`` was cancelled meanwhile (the stream ends, the frame is not reported).
-Send = Callable[["StreamHandle", tuple[int, ...], int], bool]
+#: ``send(handle, pulses_by_channel, move_ms, at)``: put one setpoint on the wire at ``at`` (``time.monotonic()``,
+#: ``lead_s`` after the call); runs in the streamer's thread. Returns when it was written (or handed over);
+#: None: not written, because ``handle`` was cancelled meanwhile (the stream ends, the frame is not reported).
+Send = Callable[["StreamHandle", tuple[int, ...], int, float], "float | None"]
 #: ``on_frame(frame)``: called on the event loop after a frame was sent.
 OnFrame = Callable[[SentFrame], None]
 
@@ -152,10 +158,11 @@ class StreamHandle:
     """
 
     def __init__(self, source: SetpointSource, start_at: float, frame_s: float,
-                 loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None) -> None:
+                 loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None, lead_s: float = 0.0) -> None:
         self.source = source
         self.start_at = start_at
         self.frame_s = frame_s
+        self.lead_s = lead_s  # the thread takes each frame this long before its deadline and hands it over
         self.send_times: list[float] = []
         self.deadlines: list[float] = []
         self.dues: list[float] = []
@@ -236,7 +243,7 @@ class StreamHandle:
         if due is None:
             self.exhausted = True
             return False
-        deadline = self._wait_until(self.start_at + self.shift_s + due)
+        deadline = self._wait_until(self.start_at + self.shift_s + due - self.lead_s) + self.lead_s
         if self._cancelled:
             return False
         setpoint = self.source.take(index)
@@ -246,9 +253,9 @@ class StreamHandle:
         with self.lock:
             if self._cancelled:
                 return False
-            if not send(self, setpoint.pulses, setpoint.move_ms):
+            sent_at = send(self, setpoint.pulses, setpoint.move_ms, deadline)
+            if sent_at is None:
                 return False  # cancelled while it waited for the wire: nothing went out
-            sent_at = time.monotonic()
             self.send_times.append(sent_at)
             self.deadlines.append(deadline)
             self.dues.append(due)
@@ -259,13 +266,17 @@ class StreamHandle:
         _collect_young()
         return True
 
+    def sleep_until(self, at: float) -> None:
+        """Sleep until ``at`` (``time.monotonic()``), or until the stream is cancelled."""
+        while not self._cancelled:
+            left = at - time.monotonic()
+            if left <= 0:
+                return
+            self._wake.wait(left)
+
     def _wait_until(self, deadline: float) -> float:
         """Sleep until ``deadline`` (or cancel); a frame too late shifts the rest of the schedule. The deadline."""
-        while not self._cancelled:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            self._wake.wait(left)
+        self.sleep_until(deadline)
         now = time.monotonic()
         if now - deadline > LATE_SHIFT_FRAMES * self.frame_s:
             self.shift_s += now - deadline
@@ -291,16 +302,19 @@ class StreamHandle:
 
 
 def start_stream(send: Send, source: SetpointSource, frame_s: float, *, start_at: float | None = None,
-                 on_frame: OnFrame | None = None, name: str = "setpoint-stream") -> StreamHandle:
+                 on_frame: OnFrame | None = None, name: str = "setpoint-stream", lead_s: float = 0.0) -> StreamHandle:
     """Start the thread: frame i leaves at ``start_at + source.due(i)`` (``start_at`` default: now).
 
-    Call it on the event loop that should hear ``on_frame`` (or from no loop at all: then no callbacks).
+    ``lead_s``: the thread takes each frame that long before its deadline and ``send`` waits for the deadline
+    (ArmLink's frame writer process). Call it on the event loop that should hear ``on_frame`` (or from no
+    loop at all: then no callbacks).
     """
     try:
         loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
     except RuntimeError:
         loop = None
-    handle = StreamHandle(source, time.monotonic() if start_at is None else start_at, frame_s, loop, on_frame)
+    handle = StreamHandle(source, time.monotonic() if start_at is None else start_at, frame_s, loop, on_frame,
+                          lead_s)
     threading.Thread(target=handle._run, args=(send,), name=name, daemon=True).start()
     return handle
 

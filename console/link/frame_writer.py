@@ -1,0 +1,164 @@
+"""A process of its own that puts streamed frames on the port at their deadline: a writer with no GIL to wait for.
+
+Why a process: the streamer thread (console/link/streamer.py) shares the console's interpreter lock with
+Textual's renders and with C calls that do not give it up at the switch interval. On a quiet host whose bare
+floor is 0.14-0.35 ms (p99), the thread's writes were 2.0-3.9 ms off their deadlines (docs/engine.md): the
+tail is the console's own process. This writer is a tiny interpreter that only sleeps and writes, so its
+lateness is the host's floor.
+
+How it is used: the streamer wakes ``lead_s`` before a frame's deadline, the session registers the frame (SEQ,
+ACK deadline) under its write lock as always, and ``write_at`` hands the encoded bytes with their deadline to
+this process and waits (the GIL released) until it reports the time it wrote them. The session holds its write
+lock for that wait, so the wire order is still the order in which frames were registered, and a stop written
+after it follows the frame on the wire. The port stays the console's: the writer holds a copy of its file
+descriptor, inherited at start; the console's own writes (stops, heartbeats, status polls) still go through
+pyserial, never at the same time as the writer's (the write lock).
+
+The messages on the writer's stdin are ``<d I`` (deadline as ``time.monotonic()``, length) and the bytes; on its
+stdout it answers ``<d``: the time the last byte was handed to the OS, or a negative number when the write
+failed (``-errno``). Both processes read the same clock (CLOCK_MONOTONIC is system-wide on Linux).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+log = logging.getLogger(__name__)
+
+REQUEST = struct.Struct("<dI")
+REPLY = struct.Struct("<d")
+#: How long ``write_at`` waits past a frame's deadline for the writer's answer: the port's write timeout.
+ANSWER_GRACE_S = 2.0
+#: The writer asks the kernel for the streamer's priority (where it may: see console/priority.py).
+WRITER_NICE = -10
+
+
+class WriterGone(OSError):
+    """The writer process does not answer (it died, or the pipe broke): the frame may not have been written."""
+
+
+class FrameWriter:
+    """The console's handle on the writer process of one open port."""
+
+    def __init__(self, fd: int) -> None:
+        self._proc = subprocess.Popen(
+            [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(WRITER_NICE)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd,), close_fds=True,
+        )
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._to, self._from = self._proc.stdin.fileno(), self._proc.stdout.fileno()
+        self._lock = threading.Lock()  # one frame at a time (the session's write lock already ensures it)
+        self.writes = 0
+
+    @property
+    def alive(self) -> bool:
+        return self._proc.poll() is None
+
+    def write_at(self, data: bytes, at: float) -> float:
+        """Write ``data`` to the port at ``at`` (``time.monotonic()``), at once if that has passed; the time it
+        was written. Blocks until then, without holding the GIL. Raises ``WriterGone`` or ``OSError``."""
+        with self._lock:
+            try:
+                _write_all(self._to, REQUEST.pack(at, len(data)) + data)
+                reply = _read_exactly(self._from, REPLY.size, at + ANSWER_GRACE_S)
+            except OSError as err:
+                raise WriterGone(f"the frame writer process is gone: {err}") from err
+        (written,) = REPLY.unpack(reply)
+        if written < 0:
+            raise OSError(int(-written), os.strerror(int(-written)))
+        self.writes += 1
+        return written
+
+    def close(self) -> None:
+        """End the process (its stdin closes: it exits); it holds nothing the console needs."""
+        for stream in (self._proc.stdin, self._proc.stdout):
+            try:
+                if stream is not None:
+                    stream.close()
+            except OSError:
+                pass
+        try:
+            self._proc.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+
+
+def start_frame_writer(port: object) -> FrameWriter | None:
+    """The writer for an open pyserial port, or None where there is no descriptor to share (``socket://``,
+    ``loop://``) or no process can be started: streamed frames are then written by the streamer thread."""
+    try:
+        fd = port.fileno()  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - pyserial's URL ports raise various errors here
+        return None
+    if not isinstance(fd, int) or fd < 0:
+        return None
+    try:
+        return FrameWriter(fd)
+    except OSError as err:
+        log.warning("no frame writer process (%s): streamed frames are written by the streamer thread", err)
+        return None
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read_exactly(fd: int, size: int, give_up_at: float) -> bytes:
+    import select
+
+    data = b""
+    while len(data) < size:
+        left = give_up_at - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            raise OSError("no answer in time")
+        chunk = os.read(fd, size - len(data))
+        if not chunk:
+            raise OSError("the pipe closed")
+        data += chunk
+    return data
+
+
+#: The writer itself, run by ``python -I -S -c`` so it imports nothing but what it uses (starts in ~20 ms).
+_CHILD = r"""
+import os, select, struct, sys, time
+fd, nice = int(sys.argv[1]), int(sys.argv[2])
+try:
+    os.setpriority(os.PRIO_PROCESS, 0, nice)
+except OSError:
+    pass  # no privilege: normal priority
+REQUEST, REPLY = struct.Struct("<dI"), struct.Struct("<d")
+inp, out = sys.stdin.buffer.raw, sys.stdout.buffer.raw
+def read(n):
+    data = b""
+    while len(data) < n:
+        chunk = inp.read(n - len(data))
+        if not chunk:
+            sys.exit(0)
+        data += chunk
+    return data
+while True:
+    at, size = REQUEST.unpack(read(REQUEST.size))
+    data = memoryview(read(size))
+    left = at - time.monotonic()
+    if left > 0:
+        time.sleep(left)
+    try:
+        while data:
+            try:
+                data = data[os.write(fd, data):]
+            except BlockingIOError:  # pyserial opens the port non-blocking: wait until it drains
+                select.select([], [fd], [], 1.0)
+        answer = time.monotonic()
+    except OSError as err:
+        answer = -float(err.errno or 5)
+    out.write(REPLY.pack(answer))
+"""

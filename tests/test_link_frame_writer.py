@@ -1,0 +1,86 @@
+"""The frame writer process (console/link/frame_writer.py): bytes reach the descriptor at their deadline, in
+order, and a writer that is gone is an error, never a frame silently lost. The port here is a pipe (what
+matters is the descriptor the process inherits); streaming through it to the real firmware is in
+tests/test_link_streamer.py."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import threading
+import time
+
+import pytest
+
+from console.link.frame_writer import FrameWriter, WriterGone, start_frame_writer
+
+
+@pytest.fixture
+def pipe():
+    read_end, write_end = os.pipe()
+    yield read_end, write_end
+    for fd in (read_end, write_end):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+
+
+def test_frames_leave_at_their_deadline_in_order(pipe):
+    read_end, write_end = pipe
+    writer = FrameWriter(write_end)
+    try:
+        asked = time.monotonic()
+        deadlines = [asked + 0.03 + 0.02 * i for i in range(3)]
+        written = [writer.write_at(bytes([0xA5, i]) * 4, at) for i, at in enumerate(deadlines)]
+        assert os.read(read_end, 64) == b"".join(bytes([0xA5, i]) * 4 for i in range(3))
+        assert all(w >= at for w, at in zip(written, deadlines))  # never before its deadline (one clock)
+        late = writer.write_at(b"now", asked)  # a deadline already past: written at once
+        assert late >= written[-1] and os.read(read_end, 8) == b"now"
+        assert writer.writes == 4
+    finally:
+        writer.close()
+    assert not writer.alive
+
+
+def test_a_full_port_is_waited_for_not_dropped(pipe):
+    """pyserial opens a port non-blocking: a write into a full buffer must wait for it to drain."""
+    read_end, write_end = pipe
+    fcntl.fcntl(write_end, fcntl.F_SETFL, fcntl.fcntl(write_end, fcntl.F_GETFL) | os.O_NONBLOCK)
+    filled = 0
+    try:
+        while True:
+            filled += os.write(write_end, b"x" * 4096)
+    except BlockingIOError:
+        pass
+    writer = FrameWriter(write_end)
+    try:
+        result: list[float] = []
+        thread = threading.Thread(target=lambda: result.append(writer.write_at(b"frame", time.monotonic())))
+        thread.start()
+        drained = b""
+        while not drained.endswith(b"frame"):
+            drained += os.read(read_end, 65536)
+        thread.join(10)
+        assert result and len(drained) == filled + len(b"frame")
+    finally:
+        writer.close()
+
+
+def test_a_writer_that_died_is_an_error(pipe):
+    _, write_end = pipe
+    writer = FrameWriter(write_end)
+    writer._proc.kill()
+    writer._proc.wait()
+    with pytest.raises(WriterGone):
+        writer.write_at(b"frame", time.monotonic())
+    writer.close()
+
+
+def test_ports_without_a_descriptor_have_no_writer():
+    class SocketLike:
+        def fileno(self) -> int:
+            raise OSError("no fileno on a socket:// port")
+
+    assert start_frame_writer(SocketLike()) is None
+    assert start_frame_writer(object()) is None
