@@ -9,7 +9,9 @@ wire) and measures:
   frames per second and the fraction of the host-to-board wire capacity used (goal: >= 90%);
 - round trip: one frame at a time, ACK round-trip p50/p95 (what the link panel shows on a quiet link);
 - at 115200, a 50 Hz setpoint stream for a few seconds: every setpoint must leave at once (no coalescing,
-  no backlog of unacknowledged frames).
+  no backlog of unacknowledged frames);
+- at 115200, ``stop()`` at random moments of a streamed motion: how soon the stop frame is written, and how
+  long the call holds the event loop.
 
 Not a test: it prints figures (and ratios to the goals) for docs/link.md; run it on a quiet machine.
 """
@@ -19,11 +21,14 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import random
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
 
 from benchmarks.stats import percentile  # noqa: E402
 from console.link import protocol  # noqa: E402
@@ -119,6 +124,37 @@ async def stream(link: ArmLink, hz: float, seconds: float) -> dict:
     }
 
 
+async def stops_mid_stream(link: ArmLink, count: int) -> dict:
+    """``stop()`` at a random moment of a streamed motion, ``count`` times: how long until the stop frame is
+    written (a frame waiting in the frame writer for its deadline is dropped, not waited for) and how long
+    the call itself holds the event loop."""
+    from console.link.streamer import PlannedSetpoints
+
+    ramp = np.array([[1500 + i] * 6 for i in range(1, 61)])
+    to_wire: list[float] = []
+    in_call: list[float] = []
+    dropped0 = link._session.writer.dropped if link._session.writer is not None else 0
+    for _ in range(count):
+        handle = link.stream(PlannedSetpoints.from_pulses(ramp, 0.02, 40), 0.02)
+        await asyncio.sleep(0.1 + random.random() * 0.2)
+        asked = time.monotonic()
+        link.stop()
+        in_call.append((time.monotonic() - asked) * 1000)
+        session = link._session
+        while session._stopped_at is None or session._stopped_at < asked:
+            await asyncio.sleep(0.0005)
+        to_wire.append((session._stopped_at - asked) * 1000)
+        await handle.wait()
+        await link.wait_idle()
+    writer = link._session.writer
+    return {
+        "stops": count,
+        "to_wire_p50_ms": percentile(to_wire, 0.5), "to_wire_max_ms": max(to_wire),
+        "in_call_p50_ms": percentile(in_call, 0.5), "in_call_max_ms": max(in_call),
+        "dropped_in_writer": (writer.dropped - dropped0) if writer is not None else None,
+    }
+
+
 async def run(seconds: float) -> dict:
     results: dict = {}
     for baud in (9600, 115200):
@@ -132,6 +168,7 @@ async def run(seconds: float) -> dict:
                 }
                 if baud == 115200:
                     results[baud]["stream_50hz"] = await stream(link, 50, max(seconds, 5.0))
+                    results[baud]["stop_mid_stream"] = await stops_mid_stream(link, 30)
                 results[baud]["stats"] = link.stats.to_dict()
             finally:
                 await link.close()
@@ -163,6 +200,13 @@ def report(results: dict) -> None:
                 f" max backlog {s['max_backlog_frames']} frame(s), send latency p50"
                 f" {s['send_latency_p50_ms']:.2f} ms / max {s['send_latency_max_ms']:.2f} ms"
                 f" (timer lateness p95 {s['timer_lateness_p95_ms']:.2f} ms)"
+            )
+        if "stop_mid_stream" in r:
+            s = r["stop_mid_stream"]
+            print(
+                f"  stop mid-stream ({s['stops']} stops): stop() -> stop frame written p50 {s['to_wire_p50_ms']:.2f} ms,"
+                f" max {s['to_wire_max_ms']:.2f} ms; stop() itself holds the loop p50 {s['in_call_p50_ms']:.2f} ms,"
+                f" max {s['in_call_max_ms']:.2f} ms; frames dropped in the writer {s['dropped_in_writer']}"
             )
 
 

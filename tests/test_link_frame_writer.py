@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from console.link.frame_writer import FrameWriter, WriterGone, start_frame_writer
+from console.link.frame_writer import CANCEL, FrameDropped, FrameWriter, WriterGone, start_frame_writer
+from tests.helpers import wait_until
 
 
 @pytest.fixture
@@ -84,3 +85,42 @@ def test_ports_without_a_descriptor_have_no_writer():
 
     assert start_frame_writer(SocketLike()) is None
     assert start_frame_writer(object()) is None
+
+
+def test_a_cancelled_frame_is_dropped_before_its_deadline(pipe):
+    read_end, write_end = pipe
+    os.set_blocking(read_end, False)
+    writer = FrameWriter(write_end)
+    try:
+        outcome: list[object] = []
+
+        def hand_over() -> None:
+            try:
+                outcome.append(writer.write_at(b"late", time.monotonic() + 30.0))
+            except FrameDropped as dropped:
+                outcome.append(dropped)
+
+        thread = threading.Thread(target=hand_over)
+        thread.start()
+        wait_until(lambda: writer._pending, 10, "the frame handed over")
+        writer.cancel_pending()  # a stop: from another thread, long before the deadline
+        thread.join(10)
+        assert outcome and isinstance(outcome[0], FrameDropped) and writer.dropped == 1
+        with pytest.raises(BlockingIOError):
+            os.read(read_end, 16)  # nothing of it reached the port
+        # a cancel that came while the frame was being handed over: write_at asks cancelled() once it is
+        with pytest.raises(FrameDropped):
+            writer.write_at(b"also", time.monotonic() + 30.0, cancelled=lambda: True)
+        # a cancel for a frame already gone never drops a later one
+        os.write(writer._cancel, CANCEL.pack(1))
+        assert writer.write_at(b"next", time.monotonic()) > 0
+        wait_until(lambda: _readable(read_end), 10, "the next frame on the port")
+        assert os.read(read_end, 16) == b"next" and writer.writes == 1
+    finally:
+        writer.close()
+
+
+def _readable(fd: int) -> bool:
+    import select
+
+    return bool(select.select([fd], [], [], 0)[0])

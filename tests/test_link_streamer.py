@@ -19,6 +19,7 @@ import pytest
 from console.arm import servo
 from console.arm.model import ArmModel
 from console.link.link_types import LinkState
+from console.link import serial_link
 from console.link.serial_link import ArmLink
 from console.link.streamer import PlannedSetpoints, StreamHandle, start_stream
 from tests.helpers import wait_until_async
@@ -269,3 +270,27 @@ async def test_a_frame_writer_that_dies_loses_the_session_not_the_arm(sim_arm_fa
         assert second.writes - writes >= 15  # through the new writer (latest wins may merge a few)
         await link.wait_idle()
         assert list((await status_when(link)).pulses) == list(ramp[-1])
+
+
+async def test_a_stop_drops_the_frame_waiting_in_the_writer(sim_arm_factory, monkeypatch):
+    """A frame handed to the writer waits there for its deadline (10 ms; 0.5 s here, so the test can stop in
+    that window every time). A stop then drops it: the stop is not held up behind it, the frame is taken
+    back out of the frames awaiting an ACK (no retry, no timeout for a frame that never left), and the
+    firmware never applies it."""
+    monkeypatch.setattr(serial_link, "WRITE_LEAD_S", 0.5)
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        writer = link._session.writer
+        retries, timeouts = link.stats.retries, link.stats.timeouts
+        ramp = base_ramp(40, step_us=10)
+        handle = link.stream(planned(ramp, 40), FRAME_S)
+        await wait_until_async(lambda: writer._pending, 10, "the first frame waiting in the writer")
+        link.stop()
+        assert await handle.wait() is False and handle.frames_sent == 0
+        await link.wait_idle()
+        assert writer.dropped == 1 and link.in_flight == 0
+        home = servo.joints_to_pulses(MODEL, MODEL.home)
+        status = await status_when(link)
+        assert list(status.pulses) == home and list(status.targets) == home  # the frame never applied
+        assert (link.stats.retries, link.stats.timeouts) == (retries, timeouts)

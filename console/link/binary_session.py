@@ -47,7 +47,7 @@ import serial
 
 from console.link import protocol
 from console.link.binary_retries import Retries
-from console.link.frame_writer import FrameWriter, start_frame_writer
+from console.link.frame_writer import FrameDropped, FrameWriter, start_frame_writer
 from console.link.board_limits import RETRIED_NAKS, BoardLimits, LimitsRequests, wants_board_time
 from console.link.in_flight import Answer, Outstanding, SequenceNumbers
 from console.link.send_queue import STOP, QueuedTargets
@@ -396,7 +396,9 @@ class BinarySession(BoardLimits, Retries, Session):
                 if self._answer_overdue(time.monotonic()):
                     return None
             try:
-                entry = self._write_new(message, setpoint, at)
+                entry = self._write_new(message, setpoint, at, cancelled)
+            except FrameDropped:
+                return False  # stopped while it waited for its deadline: unregistered, nothing left
             except Exception as exc:
                 self.loop.call_soon_threadsafe(self._on_lost, f"write failed: {exc}")
                 return None
@@ -469,12 +471,13 @@ class BinarySession(BoardLimits, Retries, Session):
         return entry
 
     def _write_new(self, message: protocol.Message, setpoint: QueuedTargets | None,
-                   at: float | None = None) -> Outstanding | None:
+                   at: float | None = None, cancelled: Callable[[], bool] | None = None) -> Outstanding | None:
         """The critical section of a new frame: register and write it as one step; None: not written.
 
         Runs in the writer thread (frames the loop sends), the streamer's (``send_now``) or the link thread
         (heartbeats), never on the loop. A setpoint older than one already written, or asked while the board
-        is stalled, is dropped. Raises when the port fails (the frame is then unregistered).
+        is stalled, is dropped. Raises when the port fails, or ``FrameDropped`` when a streamed frame was
+        cancelled before its deadline (either way the frame is then unregistered).
         """
         with self.write_lock:
             with self.lock:
@@ -488,7 +491,7 @@ class BinarySession(BoardLimits, Retries, Session):
                     self.queue.record(setpoint)
                 entry = self._register(message, max(time.monotonic(), at or 0.0), setpoint)
             try:
-                self._write_frame(entry, at)
+                self._write_frame(entry, at, cancelled)
             except Exception:
                 with self.lock:
                     self.outstanding.pop(entry.seq, None)
@@ -498,17 +501,19 @@ class BinarySession(BoardLimits, Retries, Session):
             self._count_frame(len(entry.wire))
         return entry
 
-    def _write_frame(self, entry: Outstanding, at: float | None = None) -> None:
+    def _write_frame(self, entry: Outstanding, at: float | None = None,
+                     cancelled: Callable[[], bool] | None = None) -> None:
         """Put a frame's bytes on the port (caller holds ``write_lock``); a stop or limp goes first (above).
 
         A streamed frame with its deadline ``at`` goes through the frame writer process when there is one
-        (console/link/frame_writer.py); everything else is written here, now.
+        (console/link/frame_writer.py), which drops it if ``cancelled()`` or a stop's ``cancel_pending()``
+        says so before the deadline; everything else is written here, now.
         """
         if entry.message.TYPE in (protocol.MsgType.STOP, protocol.MsgType.LIMP):
             with contextlib.suppress(Exception):  # a port without an output buffer to flush
                 self.port.reset_output_buffer()
         if at is not None and self.writer is not None:
-            entry.written_at = self.writer.write_at(entry.wire, at)
+            entry.written_at = self.writer.write_at(entry.wire, at, cancelled or (lambda: False))
             return
         self.port.write(entry.wire)
         entry.written_at = time.monotonic()

@@ -14,9 +14,15 @@ after it follows the frame on the wire. The port stays the console's: the writer
 descriptor, inherited at start; the console's own writes (stops, heartbeats, status polls) still go through
 pyserial, never at the same time as the writer's (the write lock).
 
-The messages on the writer's stdin are ``<d I`` (deadline as ``time.monotonic()``, length) and the bytes; on its
-stdout it answers ``<d``: the time the last byte was handed to the OS, or a negative number when the write
-failed (``-errno``). Both processes read the same clock (CLOCK_MONOTONIC is system-wide on Linux).
+A stop must not wait behind a frame that is only waiting for its deadline: ``cancel(frame)`` (any thread) tells
+the writer, on a pipe of its own, to drop that frame if it has not written it yet. ``write_at`` then raises
+``FrameDropped`` and the session unregisters the frame, so the stop goes out at once and no ACK is awaited for
+a frame that never left. Each frame has an id, so a cancel that arrives too late never drops a later frame.
+
+The messages on the writer's stdin are ``<Q d I`` (frame id, deadline as ``time.monotonic()``, length) and the
+bytes; on the cancel pipe ``<Q`` (a frame id); on its stdout it answers ``<d B``: the time the last byte was
+handed to the OS and WRITTEN, or DROPPED, or FAILED with the errno in place of the time. Both processes read
+the same clock (CLOCK_MONOTONIC is system-wide on Linux).
 """
 
 from __future__ import annotations
@@ -28,15 +34,22 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 log = logging.getLogger(__name__)
 
-REQUEST = struct.Struct("<dI")
-REPLY = struct.Struct("<d")
+REQUEST = struct.Struct("<QdI")
+CANCEL = struct.Struct("<Q")
+REPLY = struct.Struct("<dB")
+WRITTEN, DROPPED, FAILED = 0, 1, 2
 #: How long ``write_at`` waits past a frame's deadline for the writer's answer: the port's write timeout.
 ANSWER_GRACE_S = 2.0
 #: The writer asks the kernel for the streamer's priority (where it may: see console/priority.py).
 WRITER_NICE = -10
+
+
+class FrameDropped(Exception):
+    """The frame was cancelled before its deadline: nothing of it reached the port."""
 
 
 class WriterGone(OSError):
@@ -47,36 +60,73 @@ class FrameWriter:
     """The console's handle on the writer process of one open port."""
 
     def __init__(self, fd: int) -> None:
-        self._proc = subprocess.Popen(
-            [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(WRITER_NICE)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd,), close_fds=True,
-        )
+        cancel_read, self._cancel = os.pipe()
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(cancel_read), str(WRITER_NICE)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd, cancel_read), close_fds=True,
+            )
+        finally:
+            os.close(cancel_read)
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._to, self._from = self._proc.stdin.fileno(), self._proc.stdout.fileno()
         self._lock = threading.Lock()  # one frame at a time (the session's write lock already ensures it)
+        self._pending_lock = threading.Lock()
+        self._pending = 0  # id of the frame handed over and not answered yet (0: none)
+        self._ids = 0
         self.writes = 0
+        self.dropped = 0
 
     @property
     def alive(self) -> bool:
         return self._proc.poll() is None
 
-    def write_at(self, data: bytes, at: float) -> float:
+    def write_at(self, data: bytes, at: float, cancelled: Callable[[], bool] = lambda: False) -> float:
         """Write ``data`` to the port at ``at`` (``time.monotonic()``), at once if that has passed; the time it
-        was written. Blocks until then, without holding the GIL. Raises ``WriterGone`` or ``OSError``."""
+        was written. Blocks until then, without holding the GIL.
+
+        Raises ``FrameDropped`` when ``cancel_pending()`` came first, or ``cancelled()`` is true once the frame
+        is handed over (a cancel that came while it was being handed over), ``WriterGone`` or ``OSError``.
+        """
         with self._lock:
+            self._ids += 1
+            frame = self._ids
             try:
-                _write_all(self._to, REQUEST.pack(at, len(data)) + data)
+                with self._pending_lock:
+                    self._pending = frame
+                _write_all(self._to, REQUEST.pack(frame, at, len(data)) + data)
+                if cancelled():
+                    self.cancel_pending()
                 reply = _read_exactly(self._from, REPLY.size, at + ANSWER_GRACE_S)
             except OSError as err:
                 raise WriterGone(f"the frame writer process is gone: {err}") from err
-        (written,) = REPLY.unpack(reply)
-        if written < 0:
-            raise OSError(int(-written), os.strerror(int(-written)))
+            finally:
+                with self._pending_lock:
+                    self._pending = 0
+        value, outcome = REPLY.unpack(reply)
+        if outcome == DROPPED:
+            self.dropped += 1
+            raise FrameDropped("cancelled before its deadline")
+        if outcome == FAILED:
+            raise OSError(int(value), os.strerror(int(value)))
         self.writes += 1
-        return written
+        return value
+
+    def cancel_pending(self) -> None:
+        """Drop the frame handed over, if it has not been written yet (any thread; returns at once)."""
+        with self._pending_lock:
+            if self._pending:
+                try:
+                    os.write(self._cancel, CANCEL.pack(self._pending))
+                except OSError:
+                    pass  # the writer is gone: write_at says so
 
     def close(self) -> None:
         """End the process (its stdin closes: it exits); it holds nothing the console needs."""
+        try:
+            os.close(self._cancel)
+        except OSError:
+            pass
         for stream in (self._proc.stdin, self._proc.stdout):
             try:
                 if stream is not None:
@@ -130,12 +180,13 @@ def _read_exactly(fd: int, size: int, give_up_at: float) -> bytes:
 #: The writer itself, run by ``python -I -S -c`` so it imports nothing but what it uses (starts in ~20 ms).
 _CHILD = r"""
 import os, select, struct, sys, time
-fd, nice = int(sys.argv[1]), int(sys.argv[2])
+fd, cancels, nice = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 try:
     os.setpriority(os.PRIO_PROCESS, 0, nice)
 except OSError:
     pass  # no privilege: normal priority
-REQUEST, REPLY = struct.Struct("<dI"), struct.Struct("<d")
+REQUEST, CANCEL, REPLY = struct.Struct("<QdI"), struct.Struct("<Q"), struct.Struct("<dB")
+WRITTEN, DROPPED, FAILED = 0, 1, 2
 inp, out = sys.stdin.buffer.raw, sys.stdout.buffer.raw
 def read(n):
     data = b""
@@ -145,20 +196,30 @@ def read(n):
             sys.exit(0)
         data += chunk
     return data
+def cancelled(frame):
+    ids = os.read(cancels, 4096)
+    return any(CANCEL.unpack_from(ids, i)[0] == frame for i in range(0, len(ids) - 7, CANCEL.size))
+def wait(frame, at):
+    while True:
+        left = at - time.monotonic()
+        ready = select.select([cancels], [], [], max(0.0, left))[0]
+        if ready and cancelled(frame):
+            return False
+        if left <= 0 or not ready and time.monotonic() >= at:
+            return True
 while True:
-    at, size = REQUEST.unpack(read(REQUEST.size))
+    frame, at, size = REQUEST.unpack(read(REQUEST.size))
     data = memoryview(read(size))
-    left = at - time.monotonic()
-    if left > 0:
-        time.sleep(left)
+    if not wait(frame, at):
+        out.write(REPLY.pack(0.0, DROPPED))
+        continue
     try:
         while data:
             try:
                 data = data[os.write(fd, data):]
             except BlockingIOError:  # pyserial opens the port non-blocking: wait until it drains
                 select.select([], [fd], [], 1.0)
-        answer = time.monotonic()
+        out.write(REPLY.pack(time.monotonic(), WRITTEN))
     except OSError as err:
-        answer = -float(err.errno or 5)
-    out.write(REPLY.pack(answer))
+        out.write(REPLY.pack(float(err.errno or 5), FAILED))
 """

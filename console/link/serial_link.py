@@ -69,7 +69,7 @@ RECENT_STREAMS = 256  # streams kept in ArmLink.recent_streams
 #: The streamer takes each frame this long before its deadline; the frame writer process (or, without one,
 #: the streamer thread itself) waits for the deadline. It absorbs the streamer's wait for the GIL: on a quiet
 #: host 2-4 ms at p99 behind Textual's renders (docs/engine.md).
-WRITE_LEAD_S = 0.005
+WRITE_LEAD_S = 0.010
 
 
 class ArmLink:
@@ -204,10 +204,17 @@ class ArmLink:
         if isinstance(source, PlannedSetpoints) and len(source) and source.pulses.shape[1] != CHANNELS:
             raise ValueError(f"setpoints must have {CHANNELS} channels, got {source.pulses.shape[1]}")
         handle = start_stream(self._stream_send, source, frame_s, start_at=start_at, on_frame=on_frame,
-                              name="armlink-stream", lead_s=WRITE_LEAD_S)
+                              name="armlink-stream", lead_s=WRITE_LEAD_S, on_cancel=self._drop_handed_over)
         self._stream = handle
         self.recent_streams.append(handle)
         return handle
+
+    def _drop_handed_over(self) -> None:
+        """A cancelled stream's frame that waits in the frame writer for its deadline does not go out."""
+        session = self._session
+        writer = session.writer if isinstance(session, BinarySession) else None
+        if writer is not None:
+            writer.cancel_pending()
 
     def _cancel_stream(self) -> None:
         stream, self._stream = self._stream, None

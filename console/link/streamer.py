@@ -24,8 +24,7 @@ Rules it keeps:
   wire's order is decided (``ArmLink`` does, under the port's write lock, and says False: not written). This
   is what lets ``ArmLink.stop()`` promise that its stop frame follows every streamed frame on the wire, even
   when the streamer thread was descheduled between its check and its write. A frame already handed to the
-  frame writer goes out at its deadline, at most ``lead_s`` later, with the handle's lock held: ``cancel()``
-  waits for it (``lead_s`` is well inside ``CANCEL_WAIT_S``), and the stop's write waits for the port's lock.
+  frame writer and waiting for its deadline is dropped (``on_cancel``), so a stop never waits the lead out.
 - The loop hears about frames afterwards (``on_frame(SentFrame)`` via ``call_soon_threadsafe``, with the
   joints, the pulses and the time each was written): reporting may lag when the loop is busy, sending does
   not. A report that reaches the loop after its stream was cancelled says so (``stream_cancelled``): by then
@@ -158,11 +157,13 @@ class StreamHandle:
     """
 
     def __init__(self, source: SetpointSource, start_at: float, frame_s: float,
-                 loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None, lead_s: float = 0.0) -> None:
+                 loop: asyncio.AbstractEventLoop | None, on_frame: OnFrame | None, lead_s: float = 0.0,
+                 on_cancel: Callable[[], None] | None = None) -> None:
         self.source = source
         self.start_at = start_at
         self.frame_s = frame_s
         self.lead_s = lead_s  # the thread takes each frame this long before its deadline and hands it over
+        self._on_cancel = on_cancel  # drops a frame handed over and still waiting for its deadline
         self.send_times: list[float] = []
         self.deadlines: list[float] = []
         self.dues: list[float] = []
@@ -208,6 +209,8 @@ class StreamHandle:
         """
         self._cancelled = True  # checked under the lock before every send
         self._wake.set()
+        if self._on_cancel is not None:
+            self._on_cancel()  # a frame handed over for its deadline is dropped, not waited for
         if self.lock.acquire(timeout=CANCEL_WAIT_S):
             self.lock.release()
 
@@ -302,19 +305,20 @@ class StreamHandle:
 
 
 def start_stream(send: Send, source: SetpointSource, frame_s: float, *, start_at: float | None = None,
-                 on_frame: OnFrame | None = None, name: str = "setpoint-stream", lead_s: float = 0.0) -> StreamHandle:
+                 on_frame: OnFrame | None = None, name: str = "setpoint-stream", lead_s: float = 0.0,
+                 on_cancel: Callable[[], None] | None = None) -> StreamHandle:
     """Start the thread: frame i leaves at ``start_at + source.due(i)`` (``start_at`` default: now).
 
     ``lead_s``: the thread takes each frame that long before its deadline and ``send`` waits for the deadline
-    (ArmLink's frame writer process). Call it on the event loop that should hear ``on_frame`` (or from no
-    loop at all: then no callbacks).
+    (ArmLink's frame writer process); ``on_cancel`` runs in ``cancel()`` to drop a frame ``send`` is waiting
+    with. Call it on the event loop that should hear ``on_frame`` (or from no loop at all: then no callbacks).
     """
     try:
         loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
     except RuntimeError:
         loop = None
     handle = StreamHandle(source, time.monotonic() if start_at is None else start_at, frame_s, loop, on_frame,
-                          lead_s)
+                          lead_s, on_cancel)
     threading.Thread(target=handle._run, args=(send,), name=name, daemon=True).start()
     return handle
 
