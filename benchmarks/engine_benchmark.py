@@ -114,6 +114,24 @@ def pulse_microphone(folder: Path, noise: Path):
                     proc.kill()
 
 
+#: id(stream handle) -> [(when the streamer handed frame i to the link, frame i's deadline)], once
+#: ``log_handovers()`` has wrapped ``ArmLink._stream_send``: tells a late streamer from a late writer.
+HANDOVERS: dict[int, list[tuple[float, float]]] = {}
+
+
+def log_handovers() -> None:
+    """Record when each streamed frame reaches ``ArmLink._stream_send`` (before the engine starts)."""
+    from console.link.serial_link import ArmLink
+
+    original = ArmLink._stream_send
+
+    def logged(self, handle, pulses, move_ms, at):
+        HANDOVERS.setdefault(id(handle), []).append((time.monotonic(), at))
+        return original(self, handle, pulses, move_ms, at)
+
+    ArmLink._stream_send = logged
+
+
 class WireClock:
     """Write times of the frames the link's streamer thread sent, one segment per stream (per plan pass).
 
@@ -146,6 +164,21 @@ class WireClock:
 
     def lateness_ms(self) -> list[float]:
         return [(s - d) * 1000.0 for h in self.handles for s, d in zip(h.send_times, h.deadlines)]
+
+    def late_causes(self, threshold_ms: float = 1.0) -> tuple[int, int] | None:
+        """(frames written more than ``threshold_ms`` late, how many of them the streamer handed over only
+        after their deadline); None without ``log_handovers``."""
+        if not HANDOVERS:
+            return None
+        late = streamer_late = 0
+        for h in self.handles:
+            handed = HANDOVERS.get(id(h), [])
+            for i, (sent, deadline) in enumerate(zip(h.send_times, h.deadlines)):
+                if (sent - deadline) * 1000.0 > threshold_ms:
+                    late += 1
+                    if i < len(handed) and handed[i][0] >= handed[i][1]:
+                        streamer_late += 1
+        return late, streamer_late
 
 
 def console_pids(engine: Engine) -> list[int]:
@@ -247,6 +280,10 @@ async def stream_phase(engine: Engine, seconds: float) -> tuple[WireClock, WireC
 
 def report_planned(label: str, clock: WireClock) -> None:
     report_jitter(f"{label} (at the wire)", clock)
+    causes = clock.late_causes()
+    if causes is not None:
+        print(f"  {'':<34} written > 1 ms late: {causes[0]} frames, {causes[1]} of them handed over after "
+              f"their deadline (the streamer woke late), the rest late in the writer")
     if clock.handles:
         late = clock.lateness_ms()
         print(f"  {'':<34} lateness after deadline p50 {percentile(late, 0.5):5.2f} ms  "

@@ -39,6 +39,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from benchmarks.engine_benchmark import (  # noqa: E402
+    log_handovers,
     measure_cpu,
     planned_phase,
     report_jitter,
@@ -86,6 +87,7 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None
         os.environ["XDG_CONFIG_HOME"] = os.environ["XDG_DATA_HOME"] = tmp  # no user themes or poses
         config.poses.file = str(Path(tmp) / "poses.toml")
         noise = room_noise_wav(Path(tmp) / "room.wav", seconds * 4 + 10)
+        log_handovers()
         engine = Engine(config, listen="off", interactive=False)
         app = MeasuredApp(engine, demo=False, refresh_hz=refresh_hz)
         async with app.run_test(size=size) as pilot:
