@@ -14,7 +14,7 @@ import pytest
 
 from console.voice import intents, recognizers
 from console.voice.interpreter import STOP_INTENTS
-from console.voice.recognizers.pocketsphinx_backend import STOP_HOLD_S
+from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_HOLD_S
 from console.voice.recognizers.stop_guard import StopGuard
 from tests.fixtures.audio import read_clip
 from tests.helpers import require_tool
@@ -66,8 +66,9 @@ def test_no_stop_word_is_a_command_word(grammar):
 
 # ---------------------------------------------------------------------- the guard (pure)
 
-def _guard() -> StopGuard:
-    return StopGuard(lambda text: intents.stop_word(text), agree_hold=0.03, alone_hold=0.6)
+def _guard(plain_stop_hold: float | None = None) -> StopGuard:
+    return StopGuard(lambda text: intents.stop_word(text), agree_hold=0.03, alone_hold=0.6,
+                     plain_stop_hold=plain_stop_hold)
 
 
 def test_a_stop_word_one_decoder_passes_through_does_not_act():
@@ -94,6 +95,21 @@ def test_a_stop_both_decoders_hear_acts_after_two_frames_and_an_emergency_still_
     assert guard.reported is None
 
 
+def test_a_plain_stop_must_be_carried_together_longer_than_an_emergency_stop():
+    """"start recording" (flite rms with a profile): both decoders carried "stop" for 60 ms during "sta-"."""
+    guard = _guard(plain_stop_hold=0.09)
+    for t in (1.02, 1.05, 1.08):
+        assert guard.observe({"grammar": "stop", "ngram": "stop"}, t) is None
+    assert guard.withholds("stop")
+    assert guard.observe({"grammar": None, "ngram": None}, 1.11) is None  # "start": gone, nothing acted
+    for t in (1.20, 1.23, 1.26):
+        assert guard.observe({"grammar": "stop", "ngram": "stop"}, t) is None
+    assert guard.observe({"grammar": "stop", "ngram": "stop"}, 1.29) == "grammar"  # said: it stays
+    guard.start()
+    assert guard.observe({"grammar": "emergency_stop", "ngram": "emergency_stop"}, 2.00) is None
+    assert guard.observe({"grammar": "emergency_stop", "ngram": "emergency_stop"}, 2.03) == "grammar"
+
+
 def test_one_decoder_alone_acts_after_the_long_hold_and_any_at_the_end_of_the_utterance():
     guard = _guard()
     assert guard.observe({"grammar": "emergency_stop", "ngram": None}, 1.0) is None
@@ -111,6 +127,16 @@ def test_a_command_that_sounds_like_a_stop_is_not_a_stop(clips, recognizer, gram
     require_tool("espeak-ng")
     events = decode(recognizer, grammar, clips.clip(sentence, voice))
     assert not stops_of(events), [e.to_json() for e in events if e.type != "partial"]
+
+
+def test_start_recording_is_no_stop_because_a_plain_stop_is_held_longer(clips, recognizer, grammar):
+    """flite awb's "start recording sequence one": both decoders hear "stop" for a moment in "start". With the
+    emergency words' hold that was a stop; with the plain stop's it is none, and it is the hold that decides."""
+    assert PLAIN_STOP_HOLD_S > STOP_HOLD_S
+    path = clips.clip("start recording sequence one", "flite:awb")
+    assert not stops_of(decode(recognizer, grammar, path))
+    hasty = recognizers.create("pocketsphinx", grammar, plain_stop_hold=STOP_HOLD_S)
+    assert [e.name for e in stops_of(decode(hasty, grammar, path))] == ["stop"]
 
 
 def test_hold_it_is_the_hold_command_not_a_stop(clips, recognizer, grammar):
@@ -147,7 +173,8 @@ def test_the_guard_is_what_keeps_an_unconfirmed_stop_from_the_interpreter(clips,
     """The holds must be able to fail: with holds longer than any word, "stop" acts only when the utterance ends
     (from its last hypothesis), and no partial showed the interpreter the stop word before that."""
     assert 0 < STOP_HOLD_S < STOP_LATENCY_S
-    patient = recognizers.create("pocketsphinx", grammar, stop_hold=60.0, stop_hold_alone=60.0)
+    patient = recognizers.create("pocketsphinx", grammar, stop_hold=60.0, stop_hold_alone=60.0,
+                                 plain_stop_hold=60.0)
     path = clips.clip("stop", "flite:slt")
     events = decode(patient, grammar, path)
     final = next(e for e in events if e.type == "final")

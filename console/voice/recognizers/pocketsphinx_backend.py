@@ -20,12 +20,12 @@ loop's (tuned on the benchmark corpus, see docs/voice.md); a command
 with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
 else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
 (``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
-decoded before. Stop words are different: they act from partials, before
-the utterance ends, reported as a partial once ``StopGuard`` (stop_guard.py) lets them: when both word
-decoders have carried the stop for ``STOP_HOLD_S``, one alone for ``STOP_HOLD_ALONE_S``, or the utterance
-ends with it; a safety word must not depend on one fragile path, but a stop word one decoder only passes
-through ("start recording" as "stop it") is no stop. Until then a grammar partial with the stop word is held
-back (the interpreter acts on any stop word it is shown). From the n-gram decoder only when its whole
+decoded before. Stop words are different: they act from partials, before the utterance ends, reported as
+a partial once ``StopGuard`` (stop_guard.py) lets them: when both word decoders have carried the stop for
+``STOP_HOLD_S`` (a plain "stop" ``PLAIN_STOP_HOLD_S``), one alone for ``STOP_HOLD_ALONE_S``, or the
+utterance ends with it; a safety word must not depend on one fragile path, but a stop word one decoder only
+passes through ("start recording" as "stop it") is no stop. Until then a grammar partial with the stop word
+is held back (the interpreter acts on any stop word it is shown). From the n-gram decoder only when its whole
 hypothesis is a stop command (it wandered through "stop" inside other sentences: 6 of 9 false stops).
 """
 
@@ -51,6 +51,15 @@ GRAMMAR, NGRAM, PHONES = "grammar", "ngram", "phones"
 STOP_HOLD_S = 0.03
 """A stop acts from a partial once both word decoders have carried it this long (``StopGuard``): two 30 ms
 frames. On the stop benchmark this removed every false stop left after "halt" went, for about 30 ms."""
+
+PLAIN_STOP_HOLD_S = 0.09
+"""... but a plain "stop" (not an emergency stop) must be carried by both for three frames: it begins like
+"start", and both decoders carried "stop" for 60 ms in the vowel of "start recording" (flite rms and espeak
+en-gb-scotland with a profile, flite awb without). On the stop benchmark (7 voices, 66 command and 12 stop
+clips each, with and without a profile) this removed the last clean false stops from partials and lost no
+stop that was said, clean or at 20 dB, for 14 ms more latency (p95). The emergency words keep
+``STOP_HOLD_S``: held as long, "abort abort" was missed at 20 dB on four voices. Figures: docs/voice.md,
+"Stop hold per word"."""
 
 STOP_HOLD_ALONE_S = 0.6
 """... or once one word decoder alone has carried it this long (the n-gram missed "please e stop"). The longest
@@ -214,7 +223,7 @@ class PocketsphinxRecognizer:
                  decoder_options: dict[str, Any] | None = None, cmn_prior: str | None = CMN_PRIOR,
                  fresh_features: bool = True, profile: str | None = None,
                  profiles_root: str | None = None, stop_hold: float = STOP_HOLD_S,
-                 stop_hold_alone: float = STOP_HOLD_ALONE_S,
+                 stop_hold_alone: float = STOP_HOLD_ALONE_S, plain_stop_hold: float | None = PLAIN_STOP_HOLD_S,
                  max_sound_disagreement: float | None = MAX_SOUND_DISAGREEMENT) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
@@ -241,7 +250,7 @@ class PocketsphinxRecognizer:
             self._build_with_profile(grammar, sentences, model_path, dictionary, tmp, profile, profiles_root)
 
         self._stop_word = _stop_word_detector(grammar)
-        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone)
+        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone, plain_stop_hold)
         self._parse = _intent_parser(grammar)
         self._frames = 0
         self._last_partial = ""

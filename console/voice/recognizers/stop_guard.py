@@ -7,7 +7,9 @@ Acting on the first partial that held a stop word made 1-5 of 24 commands of a n
 12). A word the speaker said is heard by both word decoders (the grammar and the n-gram) and stays; a passing
 guess is usually one decoder's. So a stop acts once both have carried it for a moment, or one alone for much
 longer, or when the utterance ends with it (``StopGuard.observe``; figures: docs/voice.md, "Stop acts from
-partials").
+partials"). A plain stop must be carried together a little longer than an emergency stop
+(``plain_stop_hold``): "stop" begins like "start" and "status", and a longer hold on the emergency words cost
+stops said in noise.
 
 The guard keeps no audio, only when each source's current stop-word streak began; one guard per utterance
 stream, ``start()`` at every utterance.
@@ -33,10 +35,12 @@ class StopGuard:
     """Per source (a decoder's name): the stop word of its hypothesis and since when it has been there; and
     the rule that turns those streaks into a stop that acts (``observe``)."""
 
-    def __init__(self, stop_word: Callable[[str], str | None], agree_hold: float, alone_hold: float) -> None:
+    def __init__(self, stop_word: Callable[[str], str | None], agree_hold: float, alone_hold: float,
+                 plain_stop_hold: float | None = None) -> None:
         self.stop_word = stop_word
         self.agree_hold = float(agree_hold)
         self.alone_hold = float(alone_hold)
+        self.plain_stop_hold = self.agree_hold if plain_stop_hold is None else float(plain_stop_hold)
         self._since: dict[str, tuple[str, float]] = {}
         self.reported: str | None = None  # the strongest stop reported in this utterance
 
@@ -49,23 +53,29 @@ class StopGuard:
         """Record each source's stop word now (None: its hypothesis carries none); return the source whose stop
         acts now, if any, and remember it as reported.
 
-        A stop acts when every source has carried it for ``agree_hold`` (two decoders that search differently
-        rarely pass through a stop word together), or one source alone for ``alone_hold`` (so a stop one
-        decoder never hears still acts from a partial), or the utterance ends with it (``final``). Only a
-        stop stronger than the one already reported counts: an emergency stop after a plain stop escalates.
+        A stop acts when every source has carried it for ``agree_hold`` (``plain_stop_hold`` for a plain stop;
+        two decoders that search differently rarely pass through a stop word together), or one source alone
+        for ``alone_hold`` (so a stop one decoder never hears still acts from a partial), or the utterance ends
+        with it (``final``). Only a stop stronger than the one already reported counts: an emergency stop
+        after a plain stop escalates.
         """
         held = {source: self._held(source, word, audio_time) for source, word in words.items()}
         live = {source: held[source] for source, word in words.items() if word is not None and stronger(word, self.reported)}
         if not live:
             return None
         acting = next(iter(live)) if final else None
-        if acting is None and len(live) == len(words) and min(live.values()) >= self.agree_hold - 1e-9:
+        if acting is None and len(live) == len(words) and all(
+                h >= self._agree_hold(words[source]) - 1e-9 for source, h in live.items()):
             acting = next(iter(live))
         if acting is None:
             acting = next((source for source, h in live.items() if h >= self.alone_hold - 1e-9), None)
         if acting is not None:
             self.reported = words[acting]
         return acting
+
+    def _agree_hold(self, word: str) -> float:
+        """How long both sources must carry this stop (the first of ``STOP_STRENGTH`` is the plain stop)."""
+        return self.plain_stop_hold if word == STOP_STRENGTH[0] else self.agree_hold
 
     def _held(self, source: str, word: str | None, audio_time: float) -> float:
         """How long ``source`` has carried ``word`` without a break (0 when it carries none, or just began)."""
