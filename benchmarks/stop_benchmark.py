@@ -146,13 +146,13 @@ def decode_all(voice: str, clips: list[Clip], profile: str | None, root: str | N
     return out
 
 
-def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float) -> dict:
+def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float, plain_hold: float) -> dict:
     """The stop decision of a recorded trace again, through the recognizer's own ``StopGuard`` with other holds:
     decoding does not depend on the stop rule, so one decoding run scores every rule. Latency: audio time only."""
     from console.voice import intents
     from console.voice.recognizers.stop_guard import StopGuard
 
-    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold)
+    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold, plain_hold)
     for audio_time, _, grammar_text, ngram_text, results in decoded["trace"]:
         final = any(kind == "final" for kind, *_ in results)
         words = {"grammar": intents.stop_word(grammar_text, grammar) if grammar_text else None,
@@ -250,13 +250,15 @@ def rescore(args, grammar) -> int:
     import pickle
 
     from console.voice import intents
-    from console.voice.recognizers.pocketsphinx_backend import STOP_HOLD_ALONE_S, STOP_HOLD_S
+    from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_HOLD_ALONE_S, STOP_HOLD_S
 
     agree = STOP_HOLD_S if args.stop_hold is None else args.stop_hold
     alone = STOP_HOLD_ALONE_S if args.stop_hold_alone is None else args.stop_hold_alone
+    plain = PLAIN_STOP_HOLD_S if args.plain_stop_hold is None else args.plain_stop_hold
     with open(args.rescore, "rb") as dump:
         runs = pickle.load(dump)
-    print(f"rescored {args.rescore}: stop_hold {agree} s, stop_hold_alone {alone} s (latency: audio time only)")
+    print(f"rescored {args.rescore}: stop_hold {agree} s (plain stop {plain} s), stop_hold_alone {alone} s "
+          "(latency: audio time only)")
     print(HEADER)
     rows, latencies = [], []
     for voice, profile, clips, decoded in runs:
@@ -267,7 +269,7 @@ def rescore(args, grammar) -> int:
                 if c.says_stop or isinstance(intents.parse(c.text, grammar), intents.Intent)]
         clips, decoded = [clips[i] for i in kept], [decoded[i] for i in kept]
         for clip, d in zip(clips, decoded):
-            r = replay(d, grammar, agree, alone)
+            r = replay(d, grammar, agree, alone, plain)
             if r["latency"] is not None:
                 r["latency"] = r["latency"] - clip.speech_end if r["stopped"].startswith("partial") else None
             again.append(r)
@@ -288,11 +290,16 @@ def main() -> int:
     parser.add_argument("--no-profile", action="store_true", help="only the base model (no enrollment)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--stop-hold", type=float, default=None, help="pocketsphinx stop_hold (s) to try")
+    parser.add_argument("--plain-stop-hold", type=float, default=None, help="--rescore: the hold of a plain stop "
+                        "(default: the recognizer's)")
     parser.add_argument("--stop-hold-alone", type=float, default=None, help="pocketsphinx stop_hold_alone (s)")
     parser.add_argument("--rescore", metavar="FILE", help="score a --dump file again through StopGuard with the "
                         "holds given (default: the recognizer's), without decoding")
     parser.add_argument("--grammar", metavar="TOML", help="--rescore with this grammar's stop words instead (e.g. "
-                        "an older commands.toml); --stop-hold 0 --stop-hold-alone 0 is the rule before issue 12")
+                        "an older commands.toml); --stop-hold 0 --plain-stop-hold 0 --stop-hold-alone 0 is the rule "
+                        "before issue 12")
+    parser.add_argument("--profiles-root", metavar="DIR", help="use the profiles DIR/<voice> already built (e.g. the "
+                        "enrollment benchmark's ~/.cache/armconsole/bench-profiles) instead of enrolling again")
     parser.add_argument("--dump", metavar="FILE", help="pickle the clips and per-block traces, for analysis")
     parser.add_argument("--verbose", action="store_true", help="list every false stop and missed stop")
     args = parser.parse_args()
@@ -317,9 +324,15 @@ def main() -> int:
         futures = {pool.submit(decode_all, v, clips[v], None, None, args.stop_hold): (v, None) for v in args.voices}
         if not args.no_profile:  # enroll while the base model decodes
             for voice in args.voices:
-                name, seconds = enroll(voice, maker, grammar, root)
-                print(f"{voice}: enrolled in {seconds:.1f} s", flush=True)
-                futures[pool.submit(decode_all, voice, clips[voice], name, str(root / "voices"),
+                if args.profiles_root:
+                    from benchmarks.voice_enroll_benchmark import profile_name
+
+                    name, voices_root = profile_name(voice), args.profiles_root
+                else:
+                    name, seconds = enroll(voice, maker, grammar, root)
+                    voices_root = str(root / "voices")
+                    print(f"{voice}: enrolled in {seconds:.1f} s", flush=True)
+                futures[pool.submit(decode_all, voice, clips[voice], name, voices_root,
                                     args.stop_hold)] = (voice, name)
         for future in as_completed(futures):
             voice, profile = futures[future]
