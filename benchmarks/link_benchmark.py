@@ -133,20 +133,19 @@ async def stops_mid_stream(link: ArmLink, count: int) -> dict:
     ramp = np.array([[1500 + i] * 6 for i in range(1, 61)])
     to_wire: list[float] = []
     in_call: list[float] = []
-    dropped0 = link._session.writer.dropped if link._session.writer is not None else 0
+    dropped0 = link.frame_writer.dropped if link.frame_writer is not None else 0
     for _ in range(count):
         handle = link.stream(PlannedSetpoints.from_pulses(ramp, 0.02, 40), 0.02)
         await asyncio.sleep(0.1 + random.random() * 0.2)
         asked = time.monotonic()
         link.stop()
         in_call.append((time.monotonic() - asked) * 1000)
-        session = link._session
-        while session._stopped_at is None or session._stopped_at < asked:
+        while link.stats.stop_written_at is None or link.stats.stop_written_at < asked:
             await asyncio.sleep(0.0005)
-        to_wire.append((session._stopped_at - asked) * 1000)
+        to_wire.append((link.stats.stop_written_at - asked) * 1000)
         await handle.wait()
         await link.wait_idle()
-    writer = link._session.writer
+    writer = link.frame_writer
     return {
         "stops": count,
         "to_wire_p50_ms": percentile(to_wire, 0.5), "to_wire_max_ms": max(to_wire),

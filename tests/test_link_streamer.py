@@ -66,7 +66,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         frames_out, acks, coalesced = link.stats.frames_out, link.stats.acks, link.stats.coalesced
-        writer = link._session.writer  # the pty has a descriptor: streamed frames go through the writer process
+        writer = link.frame_writer  # the pty has a descriptor: streamed frames go through the writer process
         assert writer is not None and writer.alive
         writes = writer.writes
         ramp = base_ramp(50)
@@ -253,14 +253,14 @@ async def test_a_frame_writer_that_dies_loses_the_session_not_the_arm(sim_arm_fa
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
-        first = link._session.writer
+        first = link.frame_writer
         assert first is not None and first.alive
         handle = link.stream(planned(base_ramp(150), 40), FRAME_S)
         await wait_until_async(lambda: handle.frames_sent >= 10, 20, "10 frames of the stream sent")
         first._proc.kill()
         await link.wait_state(LinkState.DISCONNECTED, LinkState.CONNECTING, timeout=5)
         await link.wait_state(LinkState.UP, timeout=10)
-        second = link._session.writer
+        second = link.frame_writer
         assert second is not None and second is not first and second.alive and not first.alive
         handle.cancel()
         writes = second.writes
@@ -281,15 +281,17 @@ async def test_a_stop_drops_the_frame_waiting_in_the_writer(sim_arm_factory, mon
     arm = sim_arm_factory()
     async with running_link(arm.path) as link:
         await power_up_at_home(link, arm)
-        writer = link._session.writer
+        writer = link.frame_writer
         retries, timeouts = link.stats.retries, link.stats.timeouts
         ramp = base_ramp(40, step_us=10)
         handle = link.stream(planned(ramp, 40), FRAME_S)
         await wait_until_async(lambda: writer._pending, 10, "the first frame waiting in the writer")
+        asked = time.monotonic()
         link.stop()
         assert await handle.wait() is False and handle.frames_sent == 0
         await link.wait_idle()
         assert writer.dropped == 1 and link.in_flight == 0
+        assert link.stats.stop_written_at is not None and link.stats.stop_written_at >= asked
         home = servo.joints_to_pulses(MODEL, MODEL.home)
         status = await status_when(link)
         assert list(status.pulses) == home and list(status.targets) == home  # the frame never applied

@@ -545,7 +545,7 @@ class BinarySession(BoardLimits, Retries, Session):
             link.wire_pulses = [0] * CHANNELS
             self._stopped_at = None
         elif isinstance(message, protocol.Stop):
-            self._stopped_at = time.monotonic()
+            self._stopped_at = link.stats.stop_written_at = time.monotonic()
             self.want_status = True  # learn where the arm stopped
 
     def _input_waiting(self) -> bool:

@@ -56,6 +56,8 @@ class LinkStats:
     stalls: int = 0  # times the board fell silent with frames unanswered (motion stopped each time)
     discarded: int = 0  # setpoints asked while the board was stalled: never sent
     reconnects: int = 0
+    #: When the last stop left for the wire (``time.monotonic()``): what "stop -> wire" is measured against.
+    stop_written_at: float | None = None
     rtt_last_ms: float | None = None
     rtt_history: deque[float] = field(default_factory=lambda: deque(maxlen=RTT_HISTORY))
     #: The last ``RTT_WINDOW`` round trips (ms), behind the percentiles (benchmarks read them too).

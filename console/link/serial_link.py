@@ -49,6 +49,7 @@ from console.errors import UserError
 from console.link import protocol
 from console.link.binary_session import BinarySession, SequenceNumbers
 from console.link.board_limits import NoBoardLimits
+from console.link.frame_writer import FrameWriter
 from console.link.link_types import LinkEvent, LinkState, LinkStats, Ssc32Status, port_error
 from console.link.port_lock import PortLock
 from console.link.send_queue import QueuedTargets, SendQueue
@@ -281,6 +282,12 @@ class ArmLink:
     def in_flight(self) -> int:
         """Frames written whose answer is awaited (binary board; superseded frames are not awaited)."""
         return self._session.awaited if isinstance(self._session, BinarySession) else 0
+
+    @property
+    def frame_writer(self) -> FrameWriter | None:
+        """The process that writes streamed frames at their deadlines (binary board on a port with a
+        descriptor, while a session runs); None otherwise. Benchmarks and tests read its counters."""
+        return self._session.writer if isinstance(self._session, BinarySession) else None
 
     @property
     def stalled(self) -> bool:

@@ -147,6 +147,8 @@ class Ssc32Session(Session):
                 self.queue.put_back_urgent(kind)
                 return False
             self.stats.frames_out += 1
+            if kind == STOP:
+                self.stats.stop_written_at = time.monotonic()
             if kind == LIMP:
                 self.link.wire_pulses = [0] * CHANNELS
             self._confirming = False
