@@ -10,6 +10,8 @@ bounds are generous on purpose (a shared, loaded machine): this is a behavioural
 from __future__ import annotations
 
 import asyncio
+import os
+import signal
 import threading
 import time
 
@@ -66,6 +68,7 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
     async with running_link(arm.path) as link:
         skip = await power_up_at_home(link, arm)
         frames_out, acks, coalesced = link.stats.frames_out, link.stats.acks, link.stats.coalesced
+        fallbacks = link.stats.stream_fallbacks
         writer = link.frame_writer  # the pty has a descriptor: streamed frames go through the writer process
         assert writer is not None and writer.alive
         writes = writer.writes
@@ -81,13 +84,15 @@ async def test_a_streamed_trajectory_arrives_frame_by_frame(sim_arm_factory):
         status = await status_when(link)
         assert list(status.pulses) == list(ramp[-1])
         # Framed, acknowledged frames like any other: one frame out per setpoint, each ACKed. Except where the
-        # board was late to answer (a busy machine): then the next setpoint replaces one not yet written
-        # (latest wins, never a backlog). Load run F.2 saw 49 ACKs and one timeout.
+        # board was late to answer (a busy machine): then the frame is the loop's to write (a fallback), and
+        # the next setpoint may replace it before it is written (latest wins, never a backlog). Load run F.2
+        # saw 49 ACKs and one timeout; a run with the simulated board at a low priority, 2 fallbacks.
         replaced = link.stats.coalesced - coalesced
         assert replaced <= 5
         assert link.stats.frames_out - frames_out >= 50 - replaced
         assert link.stats.acks - acks >= 50 - replaced
-        assert writer.writes - writes >= 50 - replaced
+        through_loop = link.stats.stream_fallbacks - fallbacks
+        assert through_loop <= 5 and writer.writes - writes >= 50 - replaced - through_loop
         assert link.in_flight == 0
         frames, pulses = trace(await trace_shows(arm, status.pulses), skip)
     base = by_joint(pulses)[:, 0]
@@ -270,6 +275,25 @@ async def test_a_frame_writer_that_dies_loses_the_session_not_the_arm(sim_arm_fa
         assert second.writes - writes >= 15  # through the new writer (latest wins may merge a few)
         await link.wait_idle()
         assert list((await status_when(link)).pulses) == list(ramp[-1])
+
+
+async def test_frames_a_silent_board_has_no_room_for_are_left_to_the_loop_and_counted(sim_arm_factory):
+    """The board stops answering mid-stream (frozen here): once its answers are overdue the streamer thread
+    does not write on into the silence; each frame goes to the loop's latest-wins setpoint instead, and
+    ``stream_fallbacks`` counts it (what the frame-by-frame test allows for on a busy machine)."""
+    arm = sim_arm_factory()
+    async with running_link(arm.path) as link:
+        await power_up_at_home(link, arm)
+        before = link.stats.stream_fallbacks
+        handle = link.stream(planned(base_ramp(150), 40), FRAME_S)
+        await wait_until_async(lambda: handle.frames_sent >= 5, 20, "the stream under way")
+        os.kill(arm.process.pid, signal.SIGSTOP)
+        try:
+            await wait_until_async(lambda: link.stats.stream_fallbacks > before, 10, "a frame left to the loop")
+        finally:
+            os.kill(arm.process.pid, signal.SIGCONT)
+        handle.cancel()
+        await handle.wait()
 
 
 async def test_a_stop_drops_the_frame_waiting_in_the_writer(sim_arm_factory, monkeypatch):

@@ -55,6 +55,7 @@ class LinkStats:
     protocol_errors: int = 0  # answers naming a SEQ that was never sent
     stalls: int = 0  # times the board fell silent with frames unanswered (motion stopped each time)
     discarded: int = 0  # setpoints asked while the board was stalled: never sent
+    stream_fallbacks: int = 0  # streamed frames the loop wrote: the board was slow to answer (window full)
     reconnects: int = 0
     #: When the last stop left for the wire (``time.monotonic()``): what "stop -> wire" is measured against.
     stop_written_at: float | None = None

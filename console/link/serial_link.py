@@ -244,6 +244,9 @@ class ArmLink:
             if written is not None:
                 return written
         if self._loop is not None:  # not writable now: the loop's latest-wins setpoint takes it
+            if session is not None:
+                with session.lock:
+                    self.stats.stream_fallbacks += 1
             self._loop.call_soon_threadsafe(self._queue_streamed, handle, setpoint)
         return time.monotonic()
 
