@@ -95,7 +95,7 @@ class LinkStats:
             for name in (
                 "bytes_out", "bytes_in", "frames_out", "frames_in", "acks", "naks", "retries", "timeouts",
                 "superseded", "coalesced", "crc_errors", "decode_errors", "noise_bytes", "late_acks",
-                "late_replies", "protocol_errors", "stalls", "discarded", "reconnects",
+                "late_replies", "protocol_errors", "stalls", "discarded", "stream_fallbacks", "reconnects",
             )
         }
         out["rtt_last_ms"] = _round(self.rtt_last_ms)
