@@ -235,10 +235,12 @@ class Policy:
     amounts: bool = False
     verdict: bool = False
     max_sound: float | None = None  # words that differ but sound alike pass (``heard_alike``); None: off
+    commands: bool = False  # a second opinion that is another command refuses (``command_disagreement``)
 
     def accepts(self, final: dict, parse_same) -> bool:
-        from console.voice.recognizers.pocketsphinx_backend import (amount_disagreement, heard_alike,
-                                                                     sound_disagreement, word_error_rate)
+        from console.voice.recognizers.pocketsphinx_backend import (amount_disagreement, command_disagreement,
+                                                                     heard_alike, sound_disagreement,
+                                                                     word_error_rate)
 
         d = final["details"]
         if not final["text"]:
@@ -251,10 +253,20 @@ class Policy:
                 and not (self.max_sound is not None
                          and heard_alike(other, sound_disagreement(final["text"], other), _parse, self.max_sound))):
             return False
+        if self.commands and self.max_dis is not None and command_disagreement(final["text"], other, _parse):
+            return False
         if self.amounts and self.max_dis is not None and amount_disagreement(final["text"], other, _parse):
             return False
         gap = d.get("phone_gap")
         return not (self.max_gap is not None and gap is not None and gap > self.max_gap)
+
+
+def product_policy() -> Policy:
+    """The recognizer's own rules with its default limits: what a rescore must give to match a live run."""
+    from console.voice.recognizers import pocketsphinx_backend as ps
+
+    return Policy(ps.DEFAULT_MAX_DISAGREEMENT, ps.DEFAULT_MAX_PHONE_GAP, True, max_sound=ps.MAX_SOUND_DISAGREEMENT,
+                  commands=True)
 
 
 MOTION_INTENTS = frozenset({"jog", "move", "move_to", "gripper", "goto_pose", "action", "play_sequence", "resume"})
@@ -464,7 +476,6 @@ def main() -> int:
             ["flite:slt", "espeak:en-us"], [1.0], 30, 20, 2)
 
     from console.voice import grammar as grammar_module
-    from console.voice.recognizers import pocketsphinx_backend
 
     g = grammar_module.load_grammar()
     if args.rescore:
@@ -472,9 +483,7 @@ def main() -> int:
 
         with open(args.rescore, "rb") as dump:
             clips, outputs = pickle.load(dump)
-        report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True,
-                                                         max_sound=pocketsphinx_backend.MAX_SOUND_DISAGREEMENT))
+        report("pocketsphinx", clips, outputs, g, product_policy())
         tradeoff(clips, outputs, g)
         return 0
     clips = build_corpus(args, g)
@@ -493,9 +502,7 @@ def main() -> int:
 
             with open(args.dump, "wb") as out:
                 pickle.dump((clips, outputs), out)
-        report("pocketsphinx", clips, outputs, g, Policy(pocketsphinx_backend.DEFAULT_MAX_DISAGREEMENT,
-                                                         pocketsphinx_backend.DEFAULT_MAX_PHONE_GAP, True,
-                                                         max_sound=pocketsphinx_backend.MAX_SOUND_DISAGREEMENT))
+        report("pocketsphinx", clips, outputs, g, product_policy())
         tradeoff(clips, outputs, g)
     if args.backend in ("vosk", "all"):
         if not args.model:

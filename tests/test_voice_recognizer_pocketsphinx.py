@@ -300,6 +300,24 @@ def test_an_amount_the_second_opinion_heard_differently_is_rejected_naming_both_
     assert amount_disagreement("open the gripper", "open a gripper", intents.parse) is None
 
 
+def test_a_second_opinion_that_is_another_command_refuses_the_final_however_close_the_words(recognizer):
+    """flite slt at 20 dB with a profile: the grammar heard "play the sequence thirteen", the n-gram "... routine".
+    One word in four differs, within the word error rate's limit, and the arm would have played the wrong
+    sequence. Close words of another command, or of the same command, are judged as before."""
+    from console.voice import intents
+    from console.voice.recognizers.pocketsphinx_backend import command_disagreement
+
+    reason = command_disagreement("play the sequence thirteen", "play the sequence routine", intents.parse)
+    assert reason is not None and "'thirteen' or 'routine'" in reason
+    assert command_disagreement("open the gripper", "open a gripper", intents.parse) is None  # the same intent
+    assert command_disagreement("turn the base right forty five degrees", "to the base right forty five degrees",
+                                intents.parse) is None  # the n-gram's words are no command
+    assert command_disagreement("go home", "", intents.parse) is None  # left to the agreement check
+    details = {"ngram_text": "play the sequence routine", "phone_gap": 0.0}
+    assert recognizer._rejection("play the sequence thirteen", details) == reason  # the recognizer applies it
+    assert recognizer._rejection("play the sequence routine", dict(details)) is None
+
+
 AMOUNT_CLIPS = [  # espeak-ng en-us at 140 words/min: the acceptance check's voice (F1)
     ("raise the shoulder fifteen degrees", ("jog", {"joint": "shoulder", "direction": "up", "degrees": 15})),
     ("lower the elbow twenty degrees", ("jog", {"joint": "elbow", "direction": "down", "degrees": 20})),

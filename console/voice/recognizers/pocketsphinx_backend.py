@@ -14,10 +14,11 @@ time and the three together use about 60 MB):
 - the **phone loop** decoder (free phone recognition) scores the audio with no word constraints at all; how
   much worse the grammar's best path scores per frame is a measure of how badly the audio fits any command.
 
-A final is accepted when the two word decoders agree on the intent (or their words differ only in spelling
-the same sounds: ``heard_alike``) and the grammar's score per frame is within ``max_phone_gap`` of the phone
-loop's (tuned on the benchmark corpus, see docs/voice.md); a command
-with an amount also needs the n-gram to have heard the same amount (``amount_disagreement``). Anything
+A final is accepted when the two word decoders agree on the intent (their words are close, or differ only in
+spelling the same sounds: ``heard_alike``; and where the n-gram's words are a command, it is the same one:
+``command_disagreement``) and the grammar's score per frame is within ``max_phone_gap`` of the phone loop's
+(tuned on the benchmark corpus, see docs/voice.md); a command with an amount also needs the n-gram to have
+heard the same amount (``amount_disagreement``). Anything
 else comes back as a final with ``rejected`` set. Every utterance starts from the same cepstral mean
 (``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
 decoded before. Stop words are different: they act from partials, before the utterance ends, reported as
@@ -449,6 +450,9 @@ class PocketsphinxRecognizer:
                 sound = details["sound_disagreement"] = sound_disagreement(text, other)
                 if not heard_alike(other, sound, self._parse, self.max_sound_disagreement):
                     return f"unsure: the second opinion heard {other!r}" if other else "unsure: no second opinion"
+            other_command = command_disagreement(text, other, self._parse)
+            if other_command is not None:
+                return other_command
             amount = amount_disagreement(text, other, self._parse)
             if amount is not None:
                 return amount
@@ -496,6 +500,21 @@ def heard_alike(other: str, sound: float, parse, max_sound: float | None) -> boo
     if max_sound is None or sound > max_sound or not other or parse is None:
         return False
     return getattr(parse(other), "name", None) is None
+
+
+def command_disagreement(text: str, other: str, parse) -> str | None:
+    """Why ``text`` must not be acted on although its wording is close to the second opinion ``other``: the
+    second opinion is a command too, and another one. The word error rate lets one word in three differ, and
+    that one word can be the whole command: flite slt at 20 dB, with a profile, "play the sequence routine" came
+    out as "... thirteen" from the grammar and "... routine" from the n-gram, and the arm would have played the
+    wrong sequence. Two decoders that each heard a different command have not agreed. The reason names both
+    readings so the user knows what to repeat. None: no objection."""
+    if parse is None or not other or text == other:
+        return None
+    if getattr(parse(other), "name", None) is None or _same_command(text, other, parse):
+        return None
+    ours, theirs = _differing_words(text, other)
+    return f"unsure: did you say {ours!r} or {theirs!r}? (heard {text!r} and {other!r})"
 
 
 def amount_disagreement(text: str, other: str, parse) -> str | None:
