@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from console.link.frame_writer import CANCEL, FrameDropped, FrameWriter, WriterGone, start_frame_writer
+from console.link.frame_writer import (CANCEL, REQUEST, FrameDropped, FrameWriter, WriterGone,
+                                       start_frame_writer)
 from tests.helpers import wait_until
 
 
@@ -124,3 +125,17 @@ def _readable(fd: int) -> bool:
     import select
 
     return bool(select.select([fd], [], [], 0)[0])
+
+
+def test_a_writer_whose_console_stopped_listening_exits_quietly(pipe, capfd):
+    """The console gave up on a frame and closed its end of the answers (a port that did not drain within the
+    answer's grace, then the session closed the writer): the writer still puts the frame on the port, finds
+    nobody to answer and must end without a traceback, which would land in the operator's terminal. Seen in a
+    loaded run of the acceptance tests. The request goes in by hand: no console thread is left waiting."""
+    read_end, write_end = pipe
+    writer = FrameWriter(write_end)
+    os.write(writer._to, REQUEST.pack(1, time.monotonic() + 0.2, 5) + b"frame")
+    os.close(writer._from)
+    assert writer._proc.wait(timeout=5) == 0
+    assert os.read(read_end, 16) == b"frame"  # written at its deadline all the same
+    assert "Traceback" not in capfd.readouterr().err

@@ -188,6 +188,11 @@ except OSError:
 REQUEST, CANCEL, REPLY = struct.Struct("<QdI"), struct.Struct("<Q"), struct.Struct("<dB")
 WRITTEN, DROPPED, FAILED = 0, 1, 2
 inp, out = sys.stdin.buffer.raw, sys.stdout.buffer.raw
+def answer(value, outcome):
+    try:
+        out.write(REPLY.pack(value, outcome))
+    except BrokenPipeError:
+        sys.exit(0)  # the console closed our pipes (it gave up on this frame, or shut down): we are done
 def read(n):
     data = b""
     while len(data) < n:
@@ -211,7 +216,7 @@ while True:
     frame, at, size = REQUEST.unpack(read(REQUEST.size))
     data = memoryview(read(size))
     if not wait(frame, at):
-        out.write(REPLY.pack(0.0, DROPPED))
+        answer(0.0, DROPPED)
         continue
     try:
         while data:
@@ -219,7 +224,7 @@ while True:
                 data = data[os.write(fd, data):]
             except BlockingIOError:  # pyserial opens the port non-blocking: wait until it drains
                 select.select([], [fd], [], 1.0)
-        out.write(REPLY.pack(time.monotonic(), WRITTEN))
+        answer(time.monotonic(), WRITTEN)
     except OSError as err:
-        out.write(REPLY.pack(float(err.errno or 5), FAILED))
+        answer(float(err.errno or 5), FAILED)
 """
