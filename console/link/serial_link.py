@@ -212,8 +212,7 @@ class ArmLink:
 
     def _drop_handed_over(self) -> None:
         """A cancelled stream's frame that waits in the frame writer for its deadline does not go out."""
-        session = self._session
-        writer = session.writer if isinstance(session, BinarySession) else None
+        writer = self.frame_writer
         if writer is not None:
             writer.cancel_pending()
 
