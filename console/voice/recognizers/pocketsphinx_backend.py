@@ -513,8 +513,7 @@ def command_disagreement(text: str, other: str, parse) -> str | None:
         return None
     if getattr(parse(other), "name", None) is None or _same_command(text, other, parse):
         return None
-    ours, theirs = _differing_words(text, other)
-    return f"unsure: did you say {ours!r} or {theirs!r}? (heard {text!r} and {other!r})"
+    return _both_readings(text, other)
 
 
 def amount_disagreement(text: str, other: str, parse) -> str | None:
@@ -529,9 +528,14 @@ def amount_disagreement(text: str, other: str, parse) -> str | None:
         return None
     if not other:
         return "unsure of the amount: no second opinion"
-    ours, theirs = _differing_words(text, other)
-    if getattr(parse(other), "name", None) is None and not _amount_words(ours + " " + theirs):
+    if getattr(parse(other), "name", None) is None and not _amount_words(" ".join(_differing_words(text, other))):
         return None  # "turn" heard as "to": the words around the amount differ, the amount does not
+    return _both_readings(text, other)
+
+
+def _both_readings(text: str, other: str) -> str:
+    """The refusal that names where the two readings part, so the user knows what to say again."""
+    ours, theirs = _differing_words(text, other)
     return f"unsure: did you say {ours!r} or {theirs!r}? (heard {text!r} and {other!r})"
 
 
