@@ -2,14 +2,15 @@
 
 tui_benchmark runs this beside the console while it measures the streamer thread, for as long. The probe
 shares nothing with the console (no GIL, no event loop, no renders): it sleeps to each deadline, writes a
-frame's worth of bytes to /dev/null and notes the time, at the streamer's nice -10 where the kernel allows
-it. Its jitter is what the machine itself gives a process that does nothing else at that moment, so
+frame's worth of bytes to /dev/null and notes the time, with the frame writer's scheduling (SCHED_FIFO, or
+else nice -10) where the kernel allows it. Its jitter is what the machine itself gives a process that does
+nothing else at that moment, so
 
 * the streamer's p99 well above the probe's is the console's own doing (the GIL, a render, a collection),
   and a sender process of its own (issue 10) could win back the difference;
 * the streamer's p99 near the probe's is the host's: no design inside the console can go below it.
 
-    python benchmarks/deadline_probe.py [SECONDS]    # prints one JSON line: n, p50, p99, max (ms), niced
+    python benchmarks/deadline_probe.py [SECONDS]    # one JSON line: n, p50, p99, max (ms), niced, realtime
 
 Without SECONDS it runs until SIGTERM (tui_benchmark stops it when its stream phase ends).
 """
@@ -33,9 +34,9 @@ PERIOD_S = 0.02
 FRAME_BYTES = 20  # a binary setpoint frame for six servos is about this long
 
 
-def probe(seconds: float | None) -> tuple[list[float], bool]:
+def probe(seconds: float | None) -> tuple[list[float], bool, bool]:
     """Deviation of each interval between two writes from 20 ms, in ms (``seconds`` None: until SIGTERM),
-    and whether the probe got the streamer's priority."""
+    whether the probe got the streamer's nice value and whether it got the writer's real-time scheduling."""
     stopped = False
 
     def stop(_signum: int, _frame: object) -> None:
@@ -43,8 +44,9 @@ def probe(seconds: float | None) -> tuple[list[float], bool]:
         stopped = True
 
     signal.signal(signal.SIGTERM, stop)
-    # False when not permitted: then neither is it for the streamer thread, so the comparison still holds
-    niced = priority.raise_thread_priority(priority.STREAMER_NICE)
+    # False when not permitted: then neither is it for the frame writer, so the comparison still holds
+    realtime = priority.enter_realtime()
+    niced = realtime or priority.raise_thread_priority(priority.STREAMER_NICE)
     sink = os.open(os.devnull, os.O_WRONLY)
     frame = b"\x00" * FRAME_BYTES
     start = time.monotonic() + PERIOD_S
@@ -59,12 +61,12 @@ def probe(seconds: float | None) -> tuple[list[float], bool]:
         os.write(sink, frame)
         written.append(time.monotonic())
     os.close(sink)
-    return [abs(b - a - PERIOD_S) * 1000.0 for a, b in zip(written, written[1:])], niced
+    return [abs(b - a - PERIOD_S) * 1000.0 for a, b in zip(written, written[1:])], niced, realtime
 
 
-def summary(jitter_ms: list[float], niced: bool) -> dict[str, float | int | bool]:
+def summary(jitter_ms: list[float], niced: bool, realtime: bool) -> dict[str, float | int | bool]:
     return {"n": len(jitter_ms), "p50": percentile(jitter_ms, 0.5), "p99": percentile(jitter_ms, 0.99),
-            "max": max(jitter_ms, default=float("nan")), "niced": niced}
+            "max": max(jitter_ms, default=float("nan")), "niced": niced, "realtime": realtime}
 
 
 if __name__ == "__main__":

@@ -7,13 +7,16 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import threading
 import time
 
 import pytest
 
-from console.link.frame_writer import (CANCEL, REQUEST, FrameDropped, FrameWriter, WriterGone,
-                                       start_frame_writer)
+from console.link.frame_writer import (CANCEL, REQUEST, WRITER_NICE, WRITER_RT_PRIORITY, FrameDropped,
+                                       FrameWriter, WriterGone, start_frame_writer)
+from console.priority import RT_SPIN_LIMIT_US
+from tests.test_priority import permitted
 from tests.helpers import wait_until
 
 
@@ -139,3 +142,28 @@ def test_a_writer_whose_console_stopped_listening_exits_quietly(pipe, capfd):
     assert writer._proc.wait(timeout=5) == 0
     assert os.read(read_end, 16) == b"frame"  # written at its deadline all the same
     assert "Traceback" not in capfd.readouterr().err
+
+
+def scheduling_of(pid: int) -> tuple[int, int]:
+    """The policy (field 41) and nice value (field 19) of /proc/PID/stat."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return int(fields[38]), int(fields[16])
+
+
+def test_the_writer_runs_real_time_where_permitted_and_bounded_by_a_spin_limit(pipe):
+    """SCHED_FIFO where the kernel allows it (root in CI), else the streamer's nice value, else normal; in every
+    case under RLIMIT_RTTIME, so a writer that ever spun would be ended by the kernel, not starve the host."""
+    _, write_end = pipe
+    may_be_realtime = permitted()  # CAP_SYS_NICE lets a task lower its nice value and enter SCHED_FIFO alike
+    writer = FrameWriter(write_end)
+    try:
+        writer.write_at(b"x", time.monotonic())  # answered: the writer has set itself up
+        policy, nice = scheduling_of(writer.pid)
+        if may_be_realtime:
+            assert policy == os.SCHED_FIFO and os.sched_getparam(writer.pid).sched_priority == WRITER_RT_PRIORITY
+        else:
+            assert policy == os.SCHED_OTHER and nice in (WRITER_NICE, os.getpriority(os.PRIO_PROCESS, 0))
+        limits = open(f"/proc/{writer.pid}/limits").read()
+        assert re.search(rf"Max realtime timeout\s+{RT_SPIN_LIMIT_US}\s+{RT_SPIN_LIMIT_US}\s+us", limits)
+    finally:
+        writer.close()

@@ -11,6 +11,9 @@ instead.
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 import threading
 
 from console import priority
@@ -55,3 +58,10 @@ def test_the_recognizer_process_decodes_at_the_decoders_priority() -> None:
         assert nice_of(pid, pid) == (priority.DECODER_NICE if permitted() else nice_of(threading.get_native_id()))
     finally:
         process.close()
+
+
+def test_a_real_time_process_that_never_sleeps_is_ended_by_the_kernel() -> None:
+    """The frame writer's safety belt: a SCHED_FIFO task that spins (a bug) must not hold a core for ever."""
+    spin = "import sys\nfrom console import priority\nif not priority.enter_realtime(): sys.exit(3)\nwhile True: pass"
+    ended = subprocess.run([sys.executable, "-c", spin], timeout=60)
+    assert ended.returncode == (-signal.SIGKILL if permitted() else 3)  # soft limit = hard limit: SIGKILL

@@ -4,7 +4,9 @@ Why a process: the streamer thread (console/link/streamer.py) shares the console
 Textual's renders and with C calls that do not give it up at the switch interval. On a quiet host whose bare
 floor is 0.14-0.35 ms (p99), the thread's writes were 2.0-3.9 ms off their deadlines (docs/engine.md): the
 tail is the console's own process. This writer is a tiny interpreter that only sleeps and writes, so its
-lateness is the host's floor.
+lateness is the host's floor. Where the kernel permits it (root, or an RLIMIT_RTPRIO), the writer runs
+SCHED_FIFO, so that floor is a real-time task's, not a nice one's (console/priority.py says why and how it is
+kept from ever starving the machine).
 
 How it is used: the streamer wakes ``lead_s`` before a frame's deadline, the session registers the frame (SEQ,
 ACK deadline) under its write lock as always, and ``write_at`` hands the encoded bytes with their deadline to
@@ -36,6 +38,8 @@ import threading
 import time
 from collections.abc import Callable
 
+from console import priority
+
 log = logging.getLogger(__name__)
 
 REQUEST = struct.Struct("<QdI")
@@ -44,8 +48,10 @@ REPLY = struct.Struct("<dB")
 WRITTEN, DROPPED, FAILED = 0, 1, 2
 #: How long ``write_at`` waits past a frame's deadline for the writer's answer: the port's write timeout.
 ANSWER_GRACE_S = 2.0
-#: The writer asks the kernel for the streamer's priority (where it may: see console/priority.py).
-WRITER_NICE = -10
+#: The writer asks the kernel for real-time scheduling, or else the streamer's nice value (where it may: see
+#: console/priority.py, which says why this one process and no thread of the console's).
+WRITER_RT_PRIORITY = priority.WRITER_RT_PRIORITY
+WRITER_NICE = priority.STREAMER_NICE
 
 
 class FrameDropped(Exception):
@@ -63,7 +69,8 @@ class FrameWriter:
         cancel_read, self._cancel = os.pipe()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(cancel_read), str(WRITER_NICE)],
+                [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(cancel_read), str(WRITER_RT_PRIORITY),
+                 str(priority.RT_SPIN_LIMIT_US), str(WRITER_NICE)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd, cancel_read), close_fds=True,
             )
         finally:
@@ -76,6 +83,11 @@ class FrameWriter:
         self._ids = 0
         self.writes = 0
         self.dropped = 0
+
+    @property
+    def pid(self) -> int:
+        """The writer's process id (to read its scheduling from /proc, or find it in ``ps``)."""
+        return self._proc.pid
 
     @property
     def alive(self) -> bool:
@@ -180,11 +192,16 @@ def _read_exactly(fd: int, size: int, give_up_at: float) -> bytes:
 #: The writer itself, run by ``python -I -S -c`` so it imports nothing but what it uses (starts in ~20 ms).
 _CHILD = r"""
 import os, select, struct, sys, time
-fd, cancels, nice = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-try:
-    os.setpriority(os.PRIO_PROCESS, 0, nice)
-except OSError:
-    pass  # no privilege: normal priority
+fd, cancels, rt_priority, spin_limit_us, nice = (int(arg) for arg in sys.argv[1:6])
+try:  # console/priority.py enter_realtime, inlined: this process imports nothing it can do without
+    import resource
+    resource.setrlimit(resource.RLIMIT_RTTIME, (spin_limit_us, spin_limit_us))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+except (OSError, AttributeError, ValueError, ImportError):
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:
+        pass  # no privilege: normal priority
 REQUEST, CANCEL, REPLY = struct.Struct("<QdI"), struct.Struct("<Q"), struct.Struct("<dB")
 WRITTEN, DROPPED, FAILED = 0, 1, 2
 inp, out = sys.stdin.buffer.raw, sys.stdout.buffer.raw
