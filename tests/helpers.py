@@ -101,3 +101,28 @@ class Block:
             raise OSError("PortAudio library not found")
 sys.meta_path.insert(0, Block())
 """
+
+
+def as_nobody(job: Callable[[], str]) -> str:
+    """``job()``'s text, run in a forked child that gave up root first (uid/gid 65534, "nobody").
+
+    CI runs as root, and root may do what an operator may not (open any port, run real-time): to see what an
+    ordinary user sees, the child drops its privileges exactly as a login outside those groups has none. Any
+    exception becomes the returned text, so the parent's assertion shows it.
+    """
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: no pytest machinery from here on, only os._exit
+        try:
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            text = job()
+        except BaseException as err:  # noqa: BLE001 - reported to the parent as the test's failure
+            text = f"unexpected {type(err).__name__}: {err}"
+        os.write(write_end, text.encode())
+        os._exit(0)
+    os.close(write_end)
+    os.waitpid(pid, 0)
+    with os.fdopen(read_end, "rb") as pipe:
+        return pipe.read().decode()

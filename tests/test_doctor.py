@@ -18,7 +18,9 @@ from console.arm.poses import PoseStore
 from console.doctor import DoctorOptions, Finding, all_ok, run_doctor
 from console.doctor import board as board_checks
 from console.doctor import port as port_checks
-from tests.helpers import REPO, WITHOUT_PORTAUDIO
+from console.doctor import timing as timing_checks
+from tests.helpers import REPO, WITHOUT_PORTAUDIO, as_nobody
+from tests.test_priority import permitted
 
 LINK_CHECKS = ("board answers VER", "protocol", "firmware version")
 
@@ -66,7 +68,7 @@ def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_fa
     findings = json.loads(result.stdout)
     assert result.returncode == 0, findings
     assert [f["check"] for f in findings] == [
-        "serial port", *LINK_CHECKS, "PortAudio", "microphone", "microphone level", "recognizer", "config",
+        "serial port", *LINK_CHECKS, "frame timing", "PortAudio", "microphone", "microphone level", "recognizer", "config",
         "pose file"]
     assert all(f["ok"] and set(f) >= {"check", "ok", "detail", "fix"} for f in findings)
     by = {f["check"]: f for f in findings}
@@ -74,6 +76,32 @@ def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_fa
     assert by["protocol"]["detail"] == "this project's firmware: binary frames answered (STATUS)"
     assert "dBFS" in by["microphone level"]["detail"]
     assert arm.process.poll() is None and arm.debug_lines() == [], "no output ever changed: nothing moved"
+
+
+def test_frame_timing_says_whether_the_writer_may_run_real_time_and_how_to_allow_it(tmp_path):
+    timing = doctor(write_config(tmp_path))["frame timing"]
+    assert timing.ok, "never a failure: the arm moves either way"
+    if permitted():
+        assert timing.status == "ok" and timing.detail.startswith("real-time scheduling permitted")
+    else:
+        assert timing.status == "info" and "@dialout - rtprio 10" in timing.fix
+        assert "/etc/security/limits.d/" in timing.fix
+
+
+def test_a_user_without_real_time_rights_is_told_the_line_to_add():
+    """As "nobody" where the suite runs as root (an operator's login without CAP_SYS_NICE or an rtprio limit)."""
+
+    def finding() -> str:
+        found = timing_checks.timing_finding()
+        return json.dumps(found.to_json())
+
+    found = json.loads(as_nobody(finding) if os.geteuid() == 0 else finding())
+    if os.geteuid() == 0 or not permitted():
+        assert found["ok"] and found["status"] == "info", found
+        assert found["fix"] == ("add the line `@dialout - rtprio 10` to /etc/security/limits.d/armconsole.conf, "
+                                "then log out and in again")
+    else:  # a login that was given the rights
+        assert found["status"] == "ok", found
 
 
 def test_a_board_at_9600_is_found_and_named(tmp_path, sim_arm_factory):

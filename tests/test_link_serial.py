@@ -17,7 +17,7 @@ import pytest
 
 from console.errors import UserError
 from console.link.serial_link import ArmLink, LinkState
-from tests.helpers import wait_until_async
+from tests.helpers import as_nobody, wait_until_async
 from tests.link_helpers import frames_pass, status_when, trace_shows
 from tests.link_helpers import running_link as running
 
@@ -206,30 +206,16 @@ async def test_a_missing_port_is_a_clear_error(tmp_path):
 
 
 def _open_error_as_nobody(path: str) -> str:
-    """Run ArmLink.run() on ``path`` in a forked child that dropped root, and return its UserError text.
+    """ArmLink.run() on ``path`` as "nobody", exactly as an operator outside the dialout group: its UserError."""
 
-    CI runs as root, and root opens any file: to provoke a real EACCES the child gives up its privileges
-    (uid/gid 65534, "nobody") before the open, exactly as an operator outside the dialout group would be.
-    """
-    read_end, write_end = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: no pytest machinery from here on, only os._exit
-        message = "no error"
+    def run() -> str:
         try:
-            os.setgroups([])
-            os.setgid(65534)
-            os.setuid(65534)
             asyncio.run(ArmLink(path, 115200).run())
         except UserError as err:
-            message = str(err)
-        except BaseException as err:  # noqa: BLE001 - reported to the parent as the test's failure
-            message = f"unexpected {type(err).__name__}: {err}"
-        os.write(write_end, message.encode())
-        os._exit(0)
-    os.close(write_end)
-    os.waitpid(pid, 0)
-    with os.fdopen(read_end, "rb") as pipe:
-        return pipe.read().decode()
+            return str(err)
+        return "no error"
+
+    return as_nobody(run)
 
 
 async def test_a_port_without_permission_names_the_dialout_group():

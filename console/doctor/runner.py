@@ -1,7 +1,7 @@
 """The doctor's checks in the order a user fixes them, each bounded in time, as one list of findings.
 
-The order follows the path of a command: the port, the board behind it (baud, protocol, firmware), the
-microphone, the recognizer, then the two files. The config is read first, quietly, because the others need
+The order follows the path of a command: the port, the board behind it (baud, protocol, firmware), whether
+frames can be scheduled on time, the microphone, the recognizer, then the two files. The config is read first, quietly, because the others need
 its port, baud, board and device; its finding is reported in its place near the end.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from console.config import Config
 from console.doctor import board as board_checks
-from console.doctor import files, port as port_checks, voice
+from console.doctor import files, port as port_checks, timing, voice
 from console.doctor.findings import Finding, bounded, failed, info, skipped
 
 PORT_TIMEOUT_S = 5.0
@@ -20,6 +20,7 @@ BOARD_TIMEOUT_S = 10.0  # three rates, VER and STATUS each, with margin for a lo
 MIC_TIMEOUT_S = 15.0  # the first block may take MicrophoneSource.FIRST_BLOCK_S (PulseAudio, Bluetooth)
 RECOGNIZER_TIMEOUT_S = 120.0  # a large vosk model takes seconds to load
 FILE_TIMEOUT_S = 10.0
+TIMING_TIMEOUT_S = 30.0  # one throwaway process
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ def run_doctor(options: DoctorOptions, on_finding: Callable[[Finding], None] | N
     config, config_finding = files.load(options.config)
     unreadable = not config_finding.ok and config.source is None  # the defaults stand in for the file
     add(*link_findings(config, options.port, config_unreadable=unreadable))
+    add(bounded(timing.CHECK, TIMING_TIMEOUT_S, timing.timing_finding,
+                on_timeout="the machine is too busy to start a process: try again"))
     portaudio = bounded("PortAudio", MIC_TIMEOUT_S, voice.check_portaudio,
                         on_timeout="PortAudio hangs at start-up: check the sound server (PulseAudio, PipeWire)")
     add(portaudio)
