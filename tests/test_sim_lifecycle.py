@@ -16,11 +16,9 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
+import serial
 
 from tests.helpers import REPO, wait_until
-
-serial = pytest.importorskip("serial")
 
 GONE_TIMEOUT_S = 10.0  # generous: the machine is shared; armsim normally exits within one 20 ms frame
 
