@@ -299,8 +299,21 @@ def says_stop(clip: Clip, grammar) -> bool:
     return clip.kind == "stop" or bool(clip.text and intents.stop_word(clip.text, grammar))
 
 
-def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group=default_group) -> dict[str, Score]:
-    """Per ``group(clip)`` (default: kind and condition): right, wrong, rejected, wrong motions, false stops."""
+@dataclass
+class Judgement:
+    """What the console would have done with one clip: the finals it acted on (intent key, final, whether it
+    would have asked first), whether it stopped unasked, and the outcome: "right", "wrong" or "rejected"."""
+
+    accepted: list
+    outcome: str
+    false_stop: bool | None  # None: the clip says a stop word, so no stop on it is false
+    wrong_motion: bool = False  # a motion intent other than the one said, done without asking
+    read_back: bool = False  # ... where the console would have asked first (an amount with a twin)
+
+
+def judge(clip: Clip, out: dict, policy: Policy, grammar) -> Judgement:
+    """One clip through the policy and the grammar, as the console would act on it (``score`` adds them up;
+    ``voice_enroll_report.print_misses`` lists the ones that went wrong)."""
     from console.voice import intents
     from console.voice.amount_twins import twin_question
     from console.voice.recognizers.pocketsphinx_backend import _same_command
@@ -308,36 +321,47 @@ def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group
     def parse(text):
         return intents.parse(text, grammar)
 
-    def same(a, b):
-        return _same_command(a, b, parse)
+    accepted = []
+    for final in out["finals"]:
+        if policy.accepts(final, lambda a, b: _same_command(a, b, parse)):
+            parsed = parse(final["text"])
+            if isinstance(parsed, intents.Intent):
+                accepted.append((key_of(parsed), final, twin_question(final["text"], parsed.slots) is not None))
+    false_stop = None
+    if not says_stop(clip, grammar):
+        false_stop = bool(out.get("stopped") or any(key[0] in STOP_INTENTS for key, _, _ in accepted))
+    if not accepted:
+        return Judgement(accepted, "rejected", false_stop)
+    if clip.kind == "command" and all(key == clip.expected for key, _, _ in accepted):
+        return Judgement(accepted, "right", false_stop)
+    moved = [(key, asked) for key, _, asked in accepted if key[0] in MOTION_INTENTS and key != clip.expected]
+    return Judgement(accepted, "wrong", false_stop, wrong_motion=any(not asked for _, asked in moved),
+                     read_back=bool(moved) and all(asked for _, asked in moved))
 
+
+def score(clips: list[Clip], outputs: list[dict], policy: Policy, grammar, group=default_group) -> dict[str, Score]:
+    """Per ``group(clip)`` (default: kind and condition): right, wrong, rejected, wrong motions, false stops."""
     table: dict[str, Score] = {}
     for clip, out in zip(clips, outputs):
         if clip.kind == "stop":
             continue
         s = table.setdefault(group(clip), Score())
         s.n += 1
-        accepted = []
-        for final in out["finals"]:
-            if policy.accepts(final, same):
-                parsed = parse(final["text"])
-                if isinstance(parsed, intents.Intent):
-                    asked = twin_question(final["text"], parsed.slots) is not None
-                    accepted.append((key_of(parsed), final["latency"], final.get("latency_cpu"), asked))
-        if not says_stop(clip, grammar):
+        verdict = judge(clip, out, policy, grammar)
+        if verdict.false_stop is not None:
             s.quiet += 1
-            s.false_stops += bool(out.get("stopped") or any(a[0][0] in STOP_INTENTS for a in accepted))
-        if not accepted:
+            s.false_stops += verdict.false_stop
+        if verdict.outcome == "rejected":
             s.rejected += 1
-        elif clip.kind == "command" and all(a[0] == clip.expected for a in accepted):
+        elif verdict.outcome == "right":
             s.correct += 1
-            s.latencies.append(accepted[-1][1])
-            s.latencies_cpu.append(accepted[-1][2])
+            last = verdict.accepted[-1][1]
+            s.latencies.append(last["latency"])
+            s.latencies_cpu.append(last.get("latency_cpu"))
         else:
             s.wrong += 1
-            moved = [a for a in accepted if a[0][0] in MOTION_INTENTS and a[0] != clip.expected]
-            s.wrong_motion += any(not a[3] for a in moved)  # the console asks before an amount with a twin
-            s.read_back += bool(moved) and all(a[3] for a in moved)
+            s.wrong_motion += verdict.wrong_motion
+            s.read_back += verdict.read_back
     return table
 
 

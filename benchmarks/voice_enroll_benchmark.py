@@ -223,9 +223,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report", metavar="FILE", nargs="+",
                         help="print the tables of --dump files again, decoding nothing (the columns of several "
                              "runs on the same clips together; the first file's enrollment and start-up figures)")
+    parser.add_argument("--misses", action="store_true",
+                        help="with --report: also list every clip that went wrong (wrong motions, false stops, "
+                             "right commands refused) with what both decoders heard")
     args = parser.parse_args(argv)
     if args.report:
-        return report_dump(args.report)
+        return report_dump(args.report, misses=args.misses)
 
     from console.voice import grammar as grammar_module
 
@@ -271,10 +274,10 @@ def save(path: str, measured: dict) -> None:
     os.replace(path + ".tmp", path)
 
 
-def report_dump(paths: list[str]) -> int:
+def report_dump(paths: list[str], misses: bool = False) -> int:
     import pickle
 
-    from benchmarks.voice_enroll_report import print_report
+    from benchmarks.voice_enroll_report import print_misses, print_report
     from console.voice import grammar as grammar_module
 
     dumps = []
@@ -286,6 +289,8 @@ def report_dump(paths: list[str]) -> int:
     startup = next((d["startup"] for d in dumps if d["startup"]), {})
     print_report(grammar_module.load_grammar(), first["args"], first["enrolled"], startup, results,
                  [x for d in dumps for x in d["loads"]], max(d["elapsed"] for d in dumps))
+    if misses:
+        print_misses(grammar_module.load_grammar(), results)
     return 0
 
 

@@ -48,6 +48,30 @@ def tables(g: Any, results: dict) -> dict[str, dict[str, vb.Score]]:
     return out
 
 
+def print_misses(g: Any, results: dict) -> None:
+    """Every clip that went wrong, per column, as docs/voice.md discusses them: wrong motions, false stops, and
+    right commands the recognizer refused (with its reason), each with what both decoders heard."""
+    from console.voice import intents
+
+    for column, (tasks, outputs) in results.items():
+        print(f"\n## Misses: {column}\n")
+        for (voice, clip), out in zip(tasks, outputs):
+            if clip.kind == "stop":
+                continue
+            verdict = vb.judge(clip, out, VERDICT, g)
+            refused = [f for f in out["finals"] if f["rejected"] is not None and clip.kind == "command"
+                       and isinstance(parsed := intents.parse(f["text"], g), intents.Intent)
+                       and vb.key_of(parsed) == clip.expected]
+            what = [name for name, hit in (("wrong motion", verdict.wrong_motion), ("false stop", verdict.false_stop),
+                                           ("right but refused", refused and verdict.outcome != "right")) if hit]
+            if not what:
+                continue
+            heard = "; ".join(f"{f['text']!r} (second opinion {f['details'].get('ngram_text')!r}, phone gap "
+                              f"{f['details'].get('phone_gap', float('nan')):.2f}"
+                              f"{', refused: ' + f['rejected'] if f['rejected'] else ''})" for f in out["finals"])
+            print(f"- {', '.join(what)}: {voice} {clip.kind} {clip.condition}, said {clip.text!r}, heard {heard or 'nothing'}")
+
+
 def cell(s: vb.Score | None) -> str:
     if s is None or not s.n:
         return "-"
