@@ -20,7 +20,7 @@ from console.doctor import board as board_checks
 from console.doctor import port as port_checks
 from console.doctor import timing as timing_checks
 from tests.helpers import REPO, WITHOUT_PORTAUDIO, as_nobody
-from tests.test_priority import permitted
+from tests.test_priority import realtime_possible
 
 LINK_CHECKS = ("board answers VER", "protocol", "firmware version")
 
@@ -81,7 +81,7 @@ def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_fa
 def test_frame_timing_says_whether_the_writer_may_run_real_time_and_how_to_allow_it(tmp_path):
     timing = doctor(write_config(tmp_path))["frame timing"]
     assert timing.ok, "never a failure: the arm moves either way"
-    if permitted():
+    if realtime_possible():
         assert timing.status == "ok" and timing.detail.startswith("real-time scheduling permitted")
     else:
         assert timing.status == "info" and "@dialout - rtprio 10" in timing.fix
@@ -96,7 +96,7 @@ def test_a_user_without_real_time_rights_is_told_the_line_to_add():
         return json.dumps(found.to_json())
 
     found = json.loads(as_nobody(finding) if os.geteuid() == 0 else finding())
-    if os.geteuid() == 0 or not permitted():
+    if os.geteuid() == 0 or not realtime_possible():
         assert found["ok"] and found["status"] == "info", found
         assert found["fix"] == ("add the line `@dialout - rtprio 10` to /etc/security/limits.d/armconsole.conf, "
                                 "then log out and in again")

@@ -16,7 +16,7 @@ import pytest
 from console.link.frame_writer import (CANCEL, REQUEST, WRITER_NICE, WRITER_RT_PRIORITY, FrameDropped,
                                        FrameWriter, WriterGone, start_frame_writer)
 from console.priority import RT_SPIN_LIMIT_US
-from tests.test_priority import permitted
+from tests.test_priority import realtime_possible
 from tests.helpers import wait_until
 
 
@@ -154,7 +154,7 @@ def test_the_writer_runs_real_time_where_permitted_and_bounded_by_a_spin_limit(p
     """SCHED_FIFO where the kernel allows it (root in CI), else the streamer's nice value, else normal; in every
     case under RLIMIT_RTTIME, so a writer that ever spun would be ended by the kernel, not starve the host."""
     _, write_end = pipe
-    may_be_realtime = permitted()  # CAP_SYS_NICE lets a task lower its nice value and enter SCHED_FIFO alike
+    may_be_realtime = realtime_possible()
     writer = FrameWriter(write_end)
     try:
         writer.write_at(b"x", time.monotonic())  # answered: the writer has set itself up

@@ -30,6 +30,14 @@ def permitted() -> bool:
     return got[0]
 
 
+def realtime_possible() -> bool:
+    """Whether a process here may enter SCHED_FIFO at the writer's priority: asked of a bare child with no
+    console code in it, so the oracle is independent of what it checks (a kernel may refuse even root, where
+    a cgroup has no real-time budget)."""
+    code = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority.WRITER_RT_PRIORITY}))"
+    return subprocess.run([sys.executable, "-I", "-S", "-c", code], capture_output=True).returncode == 0
+
+
 def nice_of(tid: int, pid: int | None = None) -> int:
     """Field 19 of /proc/PID/task/TID/stat: the thread's nice value."""
     path = f"/proc/{pid or os.getpid()}/task/{tid}/stat"
@@ -64,4 +72,4 @@ def test_a_real_time_process_that_never_sleeps_is_ended_by_the_kernel() -> None:
     """The frame writer's safety belt: a SCHED_FIFO task that spins (a bug) must not hold a core for ever."""
     spin = "import sys\nfrom console import priority\nif not priority.enter_realtime(): sys.exit(3)\nwhile True: pass"
     ended = subprocess.run([sys.executable, "-c", spin], timeout=60)
-    assert ended.returncode == (-signal.SIGKILL if permitted() else 3)  # soft limit = hard limit: SIGKILL
+    assert ended.returncode == (-signal.SIGKILL if realtime_possible() else 3)  # soft limit = hard limit: SIGKILL
