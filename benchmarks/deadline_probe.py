@@ -10,7 +10,7 @@ nothing else at that moment, so
   and a sender process of its own (issue 10) could win back the difference;
 * the streamer's p99 near the probe's is the host's: no design inside the console can go below it.
 
-    python benchmarks/deadline_probe.py [SECONDS]    # one JSON line: n, p50, p99, max (ms), niced, realtime
+    python benchmarks/deadline_probe.py [SECONDS]    # one JSON line: n, p50, p99, max (ms), scheduling
 
 Without SECONDS it runs until SIGTERM (tui_benchmark stops it when its stream phase ends).
 """
@@ -34,9 +34,9 @@ PERIOD_S = 0.02
 FRAME_BYTES = 20  # a binary setpoint frame for six servos is about this long
 
 
-def probe(seconds: float | None) -> tuple[list[float], bool, bool]:
+def probe(seconds: float | None) -> tuple[list[float], str]:
     """Deviation of each interval between two writes from 20 ms, in ms (``seconds`` None: until SIGTERM),
-    whether the probe got the streamer's nice value and whether it got the writer's real-time scheduling."""
+    and the scheduling the probe got (``priority.schedule_for_deadlines``: the frame writer's)."""
     stopped = False
 
     def stop(_signum: int, _frame: object) -> None:
@@ -44,9 +44,8 @@ def probe(seconds: float | None) -> tuple[list[float], bool, bool]:
         stopped = True
 
     signal.signal(signal.SIGTERM, stop)
-    # False when not permitted: then neither is it for the frame writer, so the comparison still holds
-    realtime = priority.enter_realtime()
-    niced = realtime or priority.raise_thread_priority(priority.STREAMER_NICE)
+    # what the frame writer gets, whatever the kernel permits: the comparison holds either way
+    scheduling = priority.schedule_for_deadlines()
     sink = os.open(os.devnull, os.O_WRONLY)
     frame = b"\x00" * FRAME_BYTES
     start = time.monotonic() + PERIOD_S
@@ -61,12 +60,12 @@ def probe(seconds: float | None) -> tuple[list[float], bool, bool]:
         os.write(sink, frame)
         written.append(time.monotonic())
     os.close(sink)
-    return [abs(b - a - PERIOD_S) * 1000.0 for a, b in zip(written, written[1:])], niced, realtime
+    return [abs(b - a - PERIOD_S) * 1000.0 for a, b in zip(written, written[1:])], scheduling
 
 
-def summary(jitter_ms: list[float], niced: bool, realtime: bool) -> dict[str, float | int | bool]:
+def summary(jitter_ms: list[float], scheduling: str) -> dict[str, float | int | str]:
     return {"n": len(jitter_ms), "p50": percentile(jitter_ms, 0.5), "p99": percentile(jitter_ms, 0.99),
-            "max": max(jitter_ms, default=float("nan")), "niced": niced, "realtime": realtime}
+            "max": max(jitter_ms, default=float("nan")), "scheduling": scheduling}
 
 
 if __name__ == "__main__":

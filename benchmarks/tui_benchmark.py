@@ -123,8 +123,7 @@ async def main(seconds: float, size: tuple[int, int], refresh_hz: float) -> None
         print("setpoint stream at 50 Hz with the TUI repainting, deviation of each interval from 20 ms:")
         report_planned("planned motions", planned)
         report_planned("held jog key", held)
-        scheduling = "real-time" if floor.get("realtime") else "niced" if floor["niced"] else "normal priority"
-        print(f"  host floor: a bare process on 20 ms deadlines beside it ({scheduling})"
+        print(f"  host floor: a bare process on 20 ms deadlines beside it ({floor['scheduling']})"
               f"  jitter p50 {floor['p50']:5.2f} ms  p99 {floor['p99']:5.2f} ms  max {floor['max']:5.2f} ms")
         print("CPU with the TUI up, % of one core (console process, all threads | armsim):")
         print(f"  idle, link heartbeats only          {idle_console:5.1f} %  | {idle_sim:5.1f} %")

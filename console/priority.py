@@ -12,10 +12,11 @@ than a console should ask for.
 The one exception is the frame writer (console/link/frame_writer.py), a process of its own that only sleeps
 until a deadline and writes a few bytes. At nice -10 it still woke up to 15.8 ms late on a busy 2-vCPU host,
 because the kernel's fair scheduler lets a woken task wait for a running one's slice; a SCHED_FIFO task
-preempts every normal task at once. It asks for ``WRITER_RT_PRIORITY`` with ``enter_realtime`` (the writer has
-its own copy of those few lines, since it imports nothing to start fast), under ``RLIMIT_RTTIME``: should it
-ever spin instead of sleeping, the kernel ends it within ``RT_SPIN_LIMIT_US`` of CPU time, the console sees
-the writer gone (the session is lost, the arm holds), and no other process is starved.
+preempts every normal task at once. The console sets it on the writer's process from outside
+(``schedule_for_deadlines(pid)``: the writer imports nothing, to start fast): ``WRITER_RT_PRIORITY`` with
+``enter_realtime``, under ``RLIMIT_RTTIME``: should it ever spin instead of sleeping, the kernel ends it within
+``RT_SPIN_LIMIT_US`` of CPU time, the console sees the writer gone (the session is lost, the arm holds), and no
+other process is starved. Where real-time is not permitted it gets the streamer's nice value instead.
 
 PURE: the standard library only.
 """
@@ -38,34 +39,52 @@ WRITER_RT_PRIORITY = 10
 RT_SPIN_LIMIT_US = 200_000
 
 
-def raise_thread_priority(nice: int) -> bool:
-    """Ask for ``nice`` for the calling thread; False when the kernel does not permit it (or not Linux)."""
+def raise_thread_priority(nice: int, tid: int | None = None) -> bool:
+    """Ask for ``nice`` for the calling thread (or thread ``tid``: a single-threaded child's is its pid); False
+    when the kernel does not permit it (or not Linux)."""
     try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id() if tid is None else tid, nice)
     except (OSError, AttributeError):
         return False
     return True
 
 
-def enter_realtime(rt_priority: int = WRITER_RT_PRIORITY, spin_limit_us: int = RT_SPIN_LIMIT_US) -> bool:
-    """Make the calling process SCHED_FIFO at ``rt_priority``, ended by the kernel if it runs ``spin_limit_us``
-    without sleeping; False (and nothing changed but the limit) when not permitted or not Linux."""
+def enter_realtime(pid: int = 0, rt_priority: int = WRITER_RT_PRIORITY,
+                   spin_limit_us: int = RT_SPIN_LIMIT_US) -> bool:
+    """Make process ``pid`` (0: the caller) SCHED_FIFO at ``rt_priority``, ended by the kernel if it runs
+    ``spin_limit_us`` without sleeping; False (and nothing changed but the limit) when not permitted or not
+    Linux."""
     try:
         import resource
 
-        resource.setrlimit(resource.RLIMIT_RTTIME, (spin_limit_us, spin_limit_us))
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+        resource.prlimit(pid, resource.RLIMIT_RTTIME, (spin_limit_us, spin_limit_us))
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(rt_priority))
     except (OSError, AttributeError, ValueError, ImportError):
         return False
     return True
 
 
+def schedule_for_deadlines(pid: int = 0) -> str:
+    """Give process ``pid`` (0: the caller) the frame writer's scheduling, the best the kernel permits:
+    "real-time", else "niced" (the streamer's nice value), else "normal"."""
+    if enter_realtime(pid):
+        return "real-time"
+    if raise_thread_priority(STREAMER_NICE, pid or None):
+        return "niced"
+    return "normal"
+
+
 def realtime_permitted() -> bool:
-    """Whether a process of this user may run the frame writer real-time: asked of a throwaway child, so the
-    caller's own scheduling is untouched (``armconsole doctor`` reports it)."""
-    code = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({WRITER_RT_PRIORITY}))"
+    """Whether a process of this user may run the frame writer real-time: tried on a throwaway child exactly as
+    on the writer, so the caller's own scheduling is untouched (``armconsole doctor`` reports it)."""
     try:
-        child = subprocess.run([sys.executable, "-I", "-S", "-c", code], capture_output=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired):
+        child = subprocess.Popen([sys.executable, "-I", "-S", "-c", "import sys; sys.stdin.read()"],
+                                 stdin=subprocess.PIPE)
+    except OSError:
         return False
-    return child.returncode == 0
+    try:
+        return enter_realtime(child.pid)
+    finally:
+        assert child.stdin is not None
+        child.stdin.close()  # it reads to the end of its input, then exits
+        child.wait()

@@ -10,12 +10,12 @@ import os
 import re
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
-from console.link.frame_writer import (CANCEL, REQUEST, WRITER_NICE, WRITER_RT_PRIORITY, FrameDropped,
-                                       FrameWriter, WriterGone, start_frame_writer)
-from console.priority import RT_SPIN_LIMIT_US
+from console.link.frame_writer import CANCEL, REQUEST, FrameDropped, FrameWriter, WriterGone, start_frame_writer
+from console.priority import RT_SPIN_LIMIT_US, STREAMER_NICE, WRITER_RT_PRIORITY
 from tests.test_priority import realtime_possible
 from tests.helpers import wait_until
 
@@ -146,7 +146,7 @@ def test_a_writer_whose_console_stopped_listening_exits_quietly(pipe, capfd):
 
 def scheduling_of(pid: int) -> tuple[int, int]:
     """The policy (field 41) and nice value (field 19) of /proc/PID/stat."""
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return int(fields[38]), int(fields[16])
 
 
@@ -157,13 +157,15 @@ def test_the_writer_runs_real_time_where_permitted_and_bounded_by_a_spin_limit(p
     may_be_realtime = realtime_possible()
     writer = FrameWriter(write_end)
     try:
-        writer.write_at(b"x", time.monotonic())  # answered: the writer has set itself up
+        writer.write_at(b"x", time.monotonic())  # the writer works at the scheduling it was given
         policy, nice = scheduling_of(writer.pid)
         if may_be_realtime:
             assert policy == os.SCHED_FIFO and os.sched_getparam(writer.pid).sched_priority == WRITER_RT_PRIORITY
+            assert writer.scheduling == "real-time"
         else:
-            assert policy == os.SCHED_OTHER and nice in (WRITER_NICE, os.getpriority(os.PRIO_PROCESS, 0))
-        limits = open(f"/proc/{writer.pid}/limits").read()
+            assert policy == os.SCHED_OTHER and nice in (STREAMER_NICE, os.getpriority(os.PRIO_PROCESS, 0))
+            assert writer.scheduling == ("niced" if nice == STREAMER_NICE else "normal")
+        limits = Path(f"/proc/{writer.pid}/limits").read_text()
         assert re.search(rf"Max realtime timeout\s+{RT_SPIN_LIMIT_US}\s+{RT_SPIN_LIMIT_US}\s+us", limits)
     finally:
         writer.close()

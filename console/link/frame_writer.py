@@ -48,10 +48,6 @@ REPLY = struct.Struct("<dB")
 WRITTEN, DROPPED, FAILED = 0, 1, 2
 #: How long ``write_at`` waits past a frame's deadline for the writer's answer: the port's write timeout.
 ANSWER_GRACE_S = 2.0
-#: The writer asks the kernel for real-time scheduling, or else the streamer's nice value (where it may: see
-#: console/priority.py, which says why this one process and no thread of the console's).
-WRITER_RT_PRIORITY = priority.WRITER_RT_PRIORITY
-WRITER_NICE = priority.STREAMER_NICE
 
 
 class FrameDropped(Exception):
@@ -69,12 +65,13 @@ class FrameWriter:
         cancel_read, self._cancel = os.pipe()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(cancel_read), str(WRITER_RT_PRIORITY),
-                 str(priority.RT_SPIN_LIMIT_US), str(WRITER_NICE)],
+                [sys.executable, "-I", "-S", "-c", _CHILD, str(fd), str(cancel_read)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd, cancel_read), close_fds=True,
             )
         finally:
             os.close(cancel_read)
+        # real-time where permitted, else niced (console/priority.py says why this one process, and no thread)
+        self.scheduling = priority.schedule_for_deadlines(self._proc.pid)
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._to, self._from = self._proc.stdin.fileno(), self._proc.stdout.fileno()
         self._lock = threading.Lock()  # one frame at a time (the session's write lock already ensures it)
@@ -192,16 +189,7 @@ def _read_exactly(fd: int, size: int, give_up_at: float) -> bytes:
 #: The writer itself, run by ``python -I -S -c`` so it imports nothing but what it uses (starts in ~20 ms).
 _CHILD = r"""
 import os, select, struct, sys, time
-fd, cancels, rt_priority, spin_limit_us, nice = (int(arg) for arg in sys.argv[1:6])
-try:  # console/priority.py enter_realtime, inlined: this process imports nothing it can do without
-    import resource
-    resource.setrlimit(resource.RLIMIT_RTTIME, (spin_limit_us, spin_limit_us))
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
-except (OSError, AttributeError, ValueError, ImportError):
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
-    except OSError:
-        pass  # no privilege: normal priority
+fd, cancels = int(sys.argv[1]), int(sys.argv[2])  # its scheduling is set by the console
 REQUEST, CANCEL, REPLY = struct.Struct("<QdI"), struct.Struct("<Q"), struct.Struct("<dB")
 WRITTEN, DROPPED, FAILED = 0, 1, 2
 inp, out = sys.stdin.buffer.raw, sys.stdout.buffer.raw
