@@ -66,10 +66,16 @@ def print_misses(g: Any, results: dict) -> None:
                                            ("right but refused", refused and verdict.outcome != "right")) if hit]
             if not what:
                 continue
-            heard = "; ".join(f"{f['text']!r} (second opinion {f['details'].get('ngram_text')!r}, phone gap "
-                              f"{f['details'].get('phone_gap', float('nan')):.2f}"
-                              f"{', refused: ' + f['rejected'] if f['rejected'] else ''})" for f in out["finals"])
+            heard = "; ".join(_heard(final) for final in out["finals"])
             print(f"- {', '.join(what)}: {voice} {clip.kind} {clip.condition}, said {clip.text!r}, heard {heard or 'nothing'}")
+
+
+def _heard(final: dict) -> str:
+    """One final as the misses list shows it: both decoders' words, the phone-loop gap, the refusal."""
+    details, gap = final["details"], final["details"].get("phone_gap")
+    fit = "" if gap is None else f", phone gap {gap:.2f}"  # vosk and Whisper have none
+    refused = f", refused: {final['rejected']}" if final["rejected"] else ""
+    return f"{final['text']!r} (second opinion {details.get('ngram_text')!r}{fit}{refused})"
 
 
 def cell(s: vb.Score | None) -> str:

@@ -68,8 +68,8 @@ def test_the_all_good_case_against_armsim_exits_0_with_json(tmp_path, sim_arm_fa
     findings = json.loads(result.stdout)
     assert result.returncode == 0, findings
     assert [f["check"] for f in findings] == [
-        "serial port", *LINK_CHECKS, "frame timing", "PortAudio", "microphone", "microphone level", "recognizer", "config",
-        "pose file"]
+        "serial port", *LINK_CHECKS, "frame timing", "PortAudio", "microphone", "microphone level", "recognizer",
+        "config", "pose file"]
     assert all(f["ok"] and set(f) >= {"check", "ok", "detail", "fix"} for f in findings)
     by = {f["check"]: f for f in findings}
     assert "ARMFW 1.2.0+" in by["board answers VER"]["detail"] and "115200" in by["board answers VER"]["detail"]

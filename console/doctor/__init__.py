@@ -2,8 +2,8 @@
 
 Checks, in order: the serial port (exists, may be opened, nobody else holds it), the board behind it (answers
 ``VER``, at which baud, which protocol, which firmware version), real-time scheduling for the frame writer,
-PortAudio and the microphone, the recognizer
-and voice profile, the config and the pose file. Each finding is one line with one actionable fix.
+PortAudio and the microphone, the recognizer and voice profile, the config and the pose file. Each finding is
+one line with one actionable fix.
 
 Nothing here moves the arm (only ``VER`` and one binary STATUS_REQ are sent) and nothing hangs (every check
 has a deadline). No Textual: the doctor must work where the TUI does not.

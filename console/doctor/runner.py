@@ -1,8 +1,9 @@
 """The doctor's checks in the order a user fixes them, each bounded in time, as one list of findings.
 
 The order follows the path of a command: the port, the board behind it (baud, protocol, firmware), whether
-frames can be scheduled on time, the microphone, the recognizer, then the two files. The config is read first, quietly, because the others need
-its port, baud, board and device; its finding is reported in its place near the end.
+frames can be scheduled on time, the microphone, the recognizer, then the two files. The config is read
+first, quietly, because the others need its port, baud, board and device; its finding is reported in its place
+near the end.
 """
 
 from __future__ import annotations
