@@ -146,27 +146,49 @@ def decode_all(voice: str, clips: list[Clip], profile: str | None, root: str | N
     return out
 
 
-def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float, plain_hold: float) -> dict:
+def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float, plain_hold: float,
+           pause_hold: float | None = None, clip_path: str | None = None) -> dict:
     """The stop decision of a recorded trace again, through the recognizer's own ``StopGuard`` with other holds:
-    decoding does not depend on the stop rule, so one decoding run scores every rule. Latency: audio time only."""
+    decoding does not depend on the stop rule, so one decoding run scores every rule. Latency: audio time only.
+    The speaker's silence for ``pause_hold`` is found again from the clip's audio, by the recognizer's own
+    ``UtteranceDetector`` (it is deterministic, so older dumps can be scored with the pause rule too)."""
     from console.voice import intents
     from console.voice.recognizers.stop_guard import StopGuard
 
-    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold, plain_hold)
+    def is_stop_command(text: str) -> bool:
+        return getattr(intents.parse(text, grammar), "name", None) in ("stop", "emergency_stop")
+
+    quiet = quiet_by_frame(clip_path) if pause_hold is not None and clip_path else {}
+    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold, plain_hold, pause_hold)
     for audio_time, _, grammar_text, ngram_text, results in decoded["trace"]:
         final = any(kind == "final" for kind, *_ in results)
-        words = {"grammar": intents.stop_word(grammar_text, grammar) if grammar_text else None,
-                 "ngram": intents.stop_word(ngram_text, grammar) if ngram_text else None}
-        if words["ngram"] and getattr(intents.parse(ngram_text, grammar), "name", None) not in ("stop", "emergency_stop"):
+        texts = {"grammar": grammar_text, "ngram": ngram_text}
+        words = {name: intents.stop_word(text, grammar) if text else None for name, text in texts.items()}
+        complete = {name for name, text in texts.items() if words[name] and is_stop_command(text)}
+        if words["ngram"] and "ngram" not in complete:
             words["ngram"] = None
-        source = guard.observe(words, audio_time, final)
+        source = guard.observe(words, audio_time, final, quiet=quiet.get(round(audio_time * 16000 / 480), 0.0),
+                               complete=complete)
         if source is not None:
-            text = grammar_text if source == "grammar" else ngram_text
-            return {"stopped": f"{'final' if final else 'partial'}: {text}", "latency": audio_time, "trace": []}
+            return {"stopped": f"{'final' if final else 'partial'}: {texts[source]}", "latency": audio_time, "trace": []}
     # The interpreter also acts on a stop word in any final, accepted or not (the live run counts those too).
     finals = [text for *_, results in decoded["trace"] for kind, text, *_ in results if kind == "final" and text]
     said = next((text for text in finals if intents.stop_word(text, grammar)), None)
     return {"stopped": f"final: {said}" if said else None, "latency": None, "trace": []}
+
+
+def quiet_by_frame(path: str) -> dict[int, float]:
+    """Frames seen -> how long the speaker had been silent then, as the live recognizer's detector saw it."""
+    from console.voice.audio import read_wav
+    from console.voice.recognizers.endpointing import SpeechFrame, UtteranceDetector
+
+    detector, quiet = UtteranceDetector(), {}
+    samples = read_wav(path)
+    for start in range(0, samples.size, 480):
+        for event in detector.accept(samples[start:start + 480]):
+            if isinstance(event, SpeechFrame):
+                quiet[round(event.audio_time * 16000 / 480)] = event.quiet
+    return quiet
 
 
 def enroll(voice: str, maker: ClipMaker, grammar, root: Path) -> tuple[str, float]:
@@ -250,10 +272,12 @@ def rescore(args, grammar) -> int:
     import pickle
 
     from console.voice import intents
-    from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_HOLD_ALONE_S, STOP_HOLD_S
+    from console.voice.recognizers.pocketsphinx_backend import (PLAIN_STOP_HOLD_S, STOP_AFTER_PAUSE_S,
+                                                                 STOP_HOLD_ALONE_S, STOP_HOLD_S)
 
     agree = STOP_HOLD_S if args.stop_hold is None else args.stop_hold
     alone = STOP_HOLD_ALONE_S if args.stop_hold_alone is None else args.stop_hold_alone
+    pause = STOP_AFTER_PAUSE_S if args.stop_after_pause is None else (args.stop_after_pause or None)
     plain = PLAIN_STOP_HOLD_S if args.plain_stop_hold is None else args.plain_stop_hold
     with open(args.rescore, "rb") as dump:
         runs = pickle.load(dump)
@@ -269,15 +293,15 @@ def rescore(args, grammar) -> int:
                 if c.says_stop or isinstance(intents.parse(c.text, grammar), intents.Intent)]
         clips, decoded = [clips[i] for i in kept], [decoded[i] for i in kept]
         for clip, d in zip(clips, decoded):
-            r = replay(d, grammar, agree, alone, plain)
+            r = replay(d, grammar, agree, alone, plain, pause, clip.path)
             if r["latency"] is not None:
-                r["latency"] = r["latency"] - clip.speech_end if r["stopped"].startswith("partial") else None
+                r["latency"] = r["latency"] - clip.speech_end  # from a partial or the end of the utterance, as live
             again.append(r)
         f = score(clips, again)
         latencies += f.latencies
         rows += report(voice, profile, f, args.verbose)
     print(f"all: stop latency p50 {1000 * percentile(latencies, .5):.0f} ms, p95 {1000 * percentile(latencies, .95):.0f} ms "
-          f"over {len(latencies)} stops heard from partials")
+          f"over {len(latencies)} stops heard (a partial or the end of the utterance)")
     confusion(grammar, rows)
     return 0
 
@@ -293,6 +317,8 @@ def main() -> int:
     parser.add_argument("--plain-stop-hold", type=float, default=None, help="--rescore: the hold of a plain stop "
                         "(default: the recognizer's)")
     parser.add_argument("--stop-hold-alone", type=float, default=None, help="pocketsphinx stop_hold_alone (s)")
+    parser.add_argument("--stop-after-pause", type=float, default=None,
+                        help="--rescore: the silence after a whole stop sentence that lets it act (s; 0: never)")
     parser.add_argument("--rescore", metavar="FILE", help="score a --dump file again through StopGuard with the "
                         "holds given (default: the recognizer's), without decoding")
     parser.add_argument("--grammar", metavar="TOML", help="--rescore with this grammar's stop words instead (e.g. "

@@ -124,6 +124,23 @@ def test_partials_grow_while_speaking_and_the_final_comes_at_the_end_of_speech(c
     assert partials[-1].audio_time <= final.audio_time
 
 
+def test_the_detector_counts_the_speakers_silence_frame_by_frame_before_the_utterance_ends(clips):
+    """``SpeechFrame.quiet`` (what lets a stop act at the first pause) is 0 while the word is spoken and grows
+    by one 30 ms frame at a time in the silence after it, well before the endpointer closes the utterance."""
+    from console.voice.recognizers.endpointing import SpeechEnd, SpeechFrame, UtteranceDetector
+
+    samples = read_wav(clips.clip("stop", "flite:slt"))
+    events = list(UtteranceDetector().accept(samples))
+    frames = [e for e in events if isinstance(e, SpeechFrame)]
+    end = next(e for e in events if isinstance(e, SpeechEnd))
+    quiet = [round(f.quiet, 3) for f in frames]
+    assert 0.0 in quiet
+    tail = quiet[len(quiet) - 1 - quiet[::-1].index(0.0):]  # from the last frame of speech on
+    assert tail == [round(0.03 * i, 3) for i in range(len(tail))], quiet
+    assert tail[-1] >= 0.12  # a pause of STOP_AFTER_PAUSE_S is seen before the utterance ends
+    assert frames[-1].audio_time == end.audio_time
+
+
 def test_two_commands_in_one_stream_are_two_utterances(clips, recognizer, grammar):
     a = read_wav(clips.clip("open the gripper", "flite:slt"))
     b = read_wav(clips.clip("close the gripper", "flite:slt"))

@@ -14,7 +14,7 @@ import pytest
 
 from console.voice import intents, recognizers
 from console.voice.interpreter import STOP_INTENTS
-from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_HOLD_S
+from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_AFTER_PAUSE_S, STOP_HOLD_S
 from console.voice.recognizers.stop_guard import StopGuard
 from tests.fixtures.audio import read_clip
 from tests.helpers import require_tool
@@ -160,13 +160,36 @@ def test_every_stop_word_acts_from_a_partial_within_the_latency_goal(clips, reco
     assert stops[0].audio_time - word_end(path) < STOP_LATENCY_S  # audio time: the same on every machine
 
 
-def test_e_stop_stops_by_the_end_of_the_utterance(clips, recognizer, grammar):
-    """"e stop" (flite slt): the n-gram does not hear it together with the grammar, so it acts with the end of
-    speech (about 0.3 s after the word), not from an early partial: heard, but outside the latency goal."""
-    events = decode(recognizer, grammar, clips.clip("e stop", "flite:slt"))
+def test_a_stop_only_the_grammar_hears_acts_at_the_first_pause_not_at_the_end_of_the_utterance(
+        clips, recognizer, grammar):
+    """"e stop" (flite slt): the n-gram does not hear it, so neither decoder agreement nor the long hold of one
+    decoder alone lets it act. It used to wait for the end of the utterance, 0.3 s after the word; now it acts
+    once the speaker has been silent for ``STOP_AFTER_PAUSE_S``, before the final and within the latency goal.
+    Without the pause rule the same clip stops only with the end of speech: it is the pause that decides."""
+    path = clips.clip("e stop", "flite:slt")
+    events = decode(recognizer, grammar, path)
     stops = stops_of(events)
     final = next(e for e in events if e.type == "final")
-    assert [e.name for e in stops] == ["emergency_stop"] and events.index(stops[0]) < events.index(final)
+    assert [e.name for e in stops] == ["emergency_stop"], [e.to_json() for e in events if e.type != "partial"]
+    assert stops[0].audio_time < final.audio_time - STOP_AFTER_PAUSE_S / 2
+    assert STOP_AFTER_PAUSE_S <= stops[0].audio_time - word_end(path) < STOP_LATENCY_S
+
+    unpaused = recognizers.create("pocketsphinx", grammar, stop_after_pause=None)
+    events = decode(unpaused, grammar, path)
+    stops = stops_of(events)
+    final = next(e for e in events if e.type == "final")
+    assert [e.name for e in stops] == ["emergency_stop"] and stops[0].audio_time >= final.audio_time - 1e-9
+
+
+def test_a_pause_lets_only_a_whole_stop_sentence_act():
+    """The pause rule must not turn a command's prefix into a stop: "add a step" paused on the grammar's "stop
+    the" (espeak accents) and stopped. Only a source whose whole hypothesis is a stop command may act on it."""
+    guard = StopGuard(lambda text: "stop" if "stop" in text.split() else None, 0.03, 0.6, 0.09, pause_hold=0.12)
+    guard.start()
+    assert guard.observe({"grammar": "stop", "ngram": None}, 1.0, quiet=0.5, complete=()) is None
+    assert guard.observe({"grammar": "stop", "ngram": None}, 1.03, quiet=0.09, complete={"grammar"}) is None
+    assert guard.observe({"grammar": "stop", "ngram": None}, 1.06, quiet=0.12, complete={"grammar"}) == "grammar"
+    assert guard.reported == "stop"
 
 
 def test_the_guard_is_what_keeps_an_unconfirmed_stop_from_the_interpreter(clips, grammar):
@@ -174,7 +197,7 @@ def test_the_guard_is_what_keeps_an_unconfirmed_stop_from_the_interpreter(clips,
     (from its last hypothesis), and no partial showed the interpreter the stop word before that."""
     assert 0 < STOP_HOLD_S < STOP_LATENCY_S
     patient = recognizers.create("pocketsphinx", grammar, stop_hold=60.0, stop_hold_alone=60.0,
-                                 plain_stop_hold=60.0)
+                                 plain_stop_hold=60.0, stop_after_pause=None)
     path = clips.clip("stop", "flite:slt")
     events = decode(patient, grammar, path)
     final = next(e for e in events if e.type == "final")

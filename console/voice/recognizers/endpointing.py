@@ -39,10 +39,13 @@ class SpeechStart:
 
 @dataclass(frozen=True)
 class SpeechFrame:
-    """Samples inside an utterance, to be decoded; ``audio_time`` is the stream time at the end of input seen."""
+    """Samples inside an utterance, to be decoded; ``audio_time`` is the stream time at the end of input seen;
+    ``quiet`` is how long the speaker has been silent up to it (s; 0 while speaking), frame by frame, long
+    before the endpointer's window decides that the utterance is over."""
 
     samples: np.ndarray
     audio_time: float
+    quiet: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -71,10 +74,12 @@ class UtteranceDetector:
 
     def __init__(self, vad_mode: int = 2, window: float = VAD_WINDOW_S, ratio: float = 0.9,
                  noise_floor_rms: float = NOISE_FLOOR_RMS, seed: int = 1) -> None:
-        from pocketsphinx import Endpointer
+        from pocketsphinx import Endpointer, Vad
 
         self._endpointer = Endpointer(window=window, ratio=ratio, vad_mode=vad_mode, sample_rate=RATE)
+        self._vad = Vad(vad_mode, RATE, self._endpointer.frame_length)  # per frame, for SpeechFrame.quiet
         self.frame = self._endpointer.frame_bytes // 2
+        self._quiet_frames = 0
         self._ring: deque[np.ndarray] = deque(maxlen=int(round(window / self._endpointer.frame_length)) + 2)
         self._buffer = np.zeros(0, dtype=np.int16)
         self._rng = np.random.default_rng(seed)
@@ -109,18 +114,23 @@ class UtteranceDetector:
 
     def _step(self, frame: np.ndarray) -> Iterator[Event]:
         ep = self._endpointer
-        ep.process(frame.tobytes())
+        data = frame.tobytes()
+        ep.process(data)
+        self._quiet_frames = 0 if self._vad.is_speech(data) else self._quiet_frames + 1
         self._ring.append(frame)
         if ep.in_speech and not self._in_speech:
             self._in_speech = True
             yield SpeechStart(ep.speech_start)
-            yield SpeechFrame(np.concatenate(list(self._ring)), self.audio_time)
+            yield SpeechFrame(np.concatenate(list(self._ring)), self.audio_time, self._quiet())
             return
         if self._in_speech:
-            yield SpeechFrame(frame, self.audio_time)
+            yield SpeechFrame(frame, self.audio_time, self._quiet())
             if not ep.in_speech:
                 self._in_speech = False
                 yield SpeechEnd(ep.speech_end, self.audio_time)
+
+    def _quiet(self) -> float:
+        return self._quiet_frames * self._endpointer.frame_length
 
     def flush(self) -> Iterator[Event]:
         """End of input: close an open utterance with whatever speech is left."""

@@ -23,7 +23,8 @@ else comes back as a final with ``rejected`` set. Every utterance starts from th
 (``CMN_PRIOR``) and a fresh noise estimate (``forget_noise_estimate``), so no verdict depends on what was
 decoded before. Stop words are different: they act from partials, before the utterance ends, reported as
 a partial once ``StopGuard`` (stop_guard.py) lets them: when both word decoders have carried the stop for
-``STOP_HOLD_S`` (a plain "stop" ``PLAIN_STOP_HOLD_S``), one alone for ``STOP_HOLD_ALONE_S``, or the
+``STOP_HOLD_S`` (a plain "stop" ``PLAIN_STOP_HOLD_S``), one alone for ``STOP_HOLD_ALONE_S``, one whose
+whole hypothesis is a stop command once the speaker has paused for ``STOP_AFTER_PAUSE_S``, or the
 utterance ends with it; a safety word must not depend on one fragile path, but a stop word one decoder only
 passes through ("start recording" as "stop it") is no stop. Until then a grammar partial with the stop word
 is held back (the interpreter acts on any stop word it is shown). From the n-gram decoder only when its whole
@@ -65,6 +66,15 @@ stop that was said, clean or at 20 dB, for 14 ms more latency (p95). The emergen
 STOP_HOLD_ALONE_S = 0.6
 """... or once one word decoder alone has carried it this long (the n-gram missed "please e stop"). The longest
 false stop of one decoder measured was 0.54 s (grammar: "start recording" as "stop it")."""
+
+STOP_AFTER_PAUSE_S = 0.12
+"""... or once a word decoder's whole hypothesis is a stop command and the speaker has been silent this long
+(four 30 ms frames of the voice-activity detector): a stop only one decoder heard waited for the end of the
+utterance, 0.27-0.32 s after the word (most stops of the espeak accents without a profile). On the stop
+benchmark's decodings (7 voices x 66 command and 12 stop clips, with and without a profile, clean and 20 dB)
+it added no false stop and brought stop latency p95 from 270 to 180 ms clean; 90 ms of silence gave 159 ms,
+but a person pauses inside a command more often than these voices do. Figures: docs/voice.md, "Stop at the
+first pause"."""
 
 DEFAULT_MAX_PHONE_GAP = 0.15
 """Accept a final only if log(phone-loop score) - log(grammar score) is at most this.
@@ -225,6 +235,7 @@ class PocketsphinxRecognizer:
                  fresh_features: bool = True, profile: str | None = None,
                  profiles_root: str | None = None, stop_hold: float = STOP_HOLD_S,
                  stop_hold_alone: float = STOP_HOLD_ALONE_S, plain_stop_hold: float | None = PLAIN_STOP_HOLD_S,
+                 stop_after_pause: float | None = STOP_AFTER_PAUSE_S,
                  max_sound_disagreement: float | None = MAX_SOUND_DISAGREEMENT) -> None:
         self.grammar = grammar
         self.cmn_prior = cmn_prior
@@ -251,7 +262,7 @@ class PocketsphinxRecognizer:
             self._build_with_profile(grammar, sentences, model_path, dictionary, tmp, profile, profiles_root)
 
         self._stop_word = _stop_word_detector(grammar)
-        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone, plain_stop_hold)
+        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone, plain_stop_hold, stop_after_pause)
         self._parse = _intent_parser(grammar)
         self._frames = 0
         self._last_partial = ""
@@ -367,7 +378,7 @@ class PocketsphinxRecognizer:
                 decoder.process_raw(data)
             self._frames += 1
             if self._frames % self.partial_every == 0:
-                return self._partials(event.audio_time)
+                return self._partials(event.audio_time, event.quiet)
             return []
         if isinstance(event, SpeechEnd):
             return self._final(event)
@@ -378,9 +389,9 @@ class PocketsphinxRecognizer:
         hyp = decoder.hyp() if decoder is not None else None
         return _normalize(hyp.hypstr) if hyp is not None else ""
 
-    def _partials(self, audio_time: float) -> list[SpeechResult]:
+    def _partials(self, audio_time: float, quiet: float = 0.0) -> list[SpeechResult]:
         results = []
-        stop = self._stop_from_any(audio_time)
+        stop = self._stop_from_any(audio_time, quiet=quiet)
         text = self._hyp_text(GRAMMAR)
         if text and text != self._last_partial and not self._stop_guard.withholds(text):
             self._last_partial = text
@@ -391,15 +402,17 @@ class PocketsphinxRecognizer:
             results.append(stop)
         return results
 
-    def _stop_from_any(self, audio_time: float, final: bool = False) -> SpeechResult | None:
+    def _stop_from_any(self, audio_time: float, final: bool = False, quiet: float = 0.0) -> SpeechResult | None:
         """A stop that ``StopGuard`` lets act now, from either word decoder, reported as a partial (once per
         utterance, again only for a stronger one). From the n-gram only when its whole hypothesis is a stop
-        command: it wanders through "stop" inside other sentences."""
+        command: it wanders through "stop" inside other sentences. ``quiet``: how long the speaker has been
+        silent (``STOP_AFTER_PAUSE_S``)."""
         texts = {name: self._hyp_text(name) for name in (GRAMMAR, NGRAM) if name in self.decoders}
         words = {name: self._stop_word(text) if text else None for name, text in texts.items()}
-        if words.get(NGRAM) is not None and not self._is_stop_command(texts[NGRAM]):
+        complete = {name for name, text in texts.items() if words[name] is not None and self._is_stop_command(text)}
+        if words.get(NGRAM) is not None and NGRAM not in complete:
             words[NGRAM] = None
-        source = self._stop_guard.observe(words, audio_time, final)
+        source = self._stop_guard.observe(words, audio_time, final, quiet=quiet, complete=complete)
         if source is None:
             return None
         return SpeechResult("partial", texts[source], 0.5, audio_time, details={"decoder": source})

@@ -11,6 +11,13 @@ partials"). A plain stop must be carried together a little longer than an emerge
 (``plain_stop_hold``): "stop" begins like "start" and "status", and a longer hold on the emergency words cost
 stops said in noise.
 
+A stop only one decoder hears (the n-gram rarely hears an accent's "stop") used to wait for the end of the
+utterance, which the endpointer decides only after about 0.2 s of silence: 0.27-0.32 s after the word. The
+speaker falling silent says the same much sooner: when a decoder's *whole* hypothesis is a stop command
+("stop", "please e stop") and the speaker has been quiet for ``pause_hold``, the stop is the last thing said
+and acts. A stop word a decoder passes through mid-command is rarely followed by a pause, and when it is, it
+is seldom a whole stop sentence ("add a step" paused on "stop the").
+
 The guard keeps no audio, only when each source's current stop-word streak began; one guard per utterance
 stream, ``start()`` at every utterance.
 
@@ -19,7 +26,7 @@ PURE: standard library only.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 __all__ = ["STOP_STRENGTH", "StopGuard", "stronger"]
 
@@ -36,11 +43,12 @@ class StopGuard:
     the rule that turns those streaks into a stop that acts (``observe``)."""
 
     def __init__(self, stop_word: Callable[[str], str | None], agree_hold: float, alone_hold: float,
-                 plain_stop_hold: float | None = None) -> None:
+                 plain_stop_hold: float | None = None, pause_hold: float | None = None) -> None:
         self.stop_word = stop_word
         self.agree_hold = float(agree_hold)
         self.alone_hold = float(alone_hold)
         self.plain_stop_hold = self.agree_hold if plain_stop_hold is None else float(plain_stop_hold)
+        self.pause_hold = pause_hold  # None: no stop acts on a pause
         self._since: dict[str, tuple[str, float]] = {}
         self.reported: str | None = None  # the strongest stop reported in this utterance
 
@@ -49,21 +57,25 @@ class StopGuard:
         self._since.clear()
         self.reported = None
 
-    def observe(self, words: dict[str, str | None], audio_time: float, final: bool = False) -> str | None:
+    def observe(self, words: dict[str, str | None], audio_time: float, final: bool = False, *,
+                quiet: float = 0.0, complete: Collection[str] = ()) -> str | None:
         """Record each source's stop word now (None: its hypothesis carries none); return the source whose stop
         acts now, if any, and remember it as reported.
 
         A stop acts when every source has carried it for ``agree_hold`` (``plain_stop_hold`` for a plain stop;
         two decoders that search differently rarely pass through a stop word together), or one source alone
         for ``alone_hold`` (so a stop one decoder never hears still acts from a partial), or the utterance ends
-        with it (``final``). Only a stop stronger than the one already reported counts: an emergency stop
-        after a plain stop escalates.
+        with it (``final``), or the source's whole hypothesis is a stop command (it is in ``complete``) and
+        the speaker has been ``quiet`` for ``pause_hold``. Only a stop stronger than the one already reported
+        counts: an emergency stop after a plain stop escalates.
         """
         held = {source: self._held(source, word, audio_time) for source, word in words.items()}
         live = {source: held[source] for source, word in words.items() if word is not None and stronger(word, self.reported)}
         if not live:
             return None
         acting = next(iter(live)) if final else None
+        if acting is None and self.pause_hold is not None and quiet >= self.pause_hold - 1e-9:
+            acting = next((source for source in live if source in complete), None)
         if acting is None and len(live) == len(words) and all(
                 h >= self._agree_hold(words[source]) - 1e-9 for source, h in live.items()):
             acting = next(iter(live))
