@@ -89,6 +89,11 @@ def enroll(voice: str) -> dict:
             "seconds": report.seconds, "adaptation_seconds": report.details["adaptation_seconds"]}
 
 
+STARTUP_REPEATS = 5
+"""Start-ups per voice and kind: one start-up of the base recognizer varied 0.76-1.27 s CPU in one run, more
+than the 0.3 s a profile may add, so a single pair measured the machine, not the profile (-0.28 to +0.42 s)."""
+
+
 def startup_seconds(voice: str, repeats: int = 1) -> dict[str, float]:
     """Recognizer start-up without and with ``voice``'s profile, wall and CPU seconds (the minimum of
     ``repeats``, alternating). CPU time is what a quiet machine would wait: the benchmark shares its cores."""
@@ -244,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"enrolled {e['voice']}: {e['used']}/{e['prompts']} takes used, adaptation {e['adaptation_seconds']:.1f} s,"
               f" whole build {e['seconds']:.1f} s" + "".join(f"\n  rejected {r['id']}: {r['reason']}" for r in e["rejected"]),
               flush=True)
-    startup = {voice: startup_seconds(voice) for voice in args.voices} if "profile" in args.columns else {}
+    startup = {voice: startup_seconds(voice, STARTUP_REPEATS) for voice in args.voices} if "profile" in args.columns else {}
     loads.append(os.getloadavg()[0])
 
     columns = [COLUMN_NAMES[c] for c in args.columns]
