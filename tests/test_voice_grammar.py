@@ -293,8 +293,8 @@ def test_a_grammar_without_sentences_is_refused(tmp_path) -> None:
 
 def test_names_known_only_at_run_time_join_a_list() -> None:
     """Saved pose names become speakable: the matcher, the JSGF and the vocabulary all learn them."""
-    assert grammar_module.name_values(["tray_2", "Pick-Spot", "7", "kitchen", "#!"]) == {
-        "tray two": "tray_2", "pick spot": "Pick-Spot", "kitchen": "kitchen"}
+    assert grammar_module.name_values(["tray_2", "Pick-Spot", "7", "kitchen", "#!", "P-1"]) == {
+        "tray two": "tray_2", "pick spot": "Pick-Spot", "kitchen": "kitchen", "p one": "P-1"}  # no sign in a name
     named = load_grammar(names={"pose_name": ["tray_2", "kitchen", "7"]})
     assert intents.parse("go to tray two", named).slots == {"pose": "tray_2"}
     assert intents.parse("save this as pose kitchen", named).slots == {"pose": "kitchen"}

@@ -257,6 +257,21 @@ def test_word_salad_is_rejected_or_a_well_formed_intent(words: list[str]) -> Non
         assert result.reason
 
 
+@pytest.mark.parametrize("typed", [
+    "move to x 100 y -50 z 200", "move to x 100 y-50 z 200", "move to x 100 y - 50 z 200",
+    "move to x 100 y minus 50 z 200", "Move to x100, y-50, z200.", "move to x 100 y minus fifty z 200",
+])
+def test_a_minus_sign_is_never_lost_however_it_is_typed(typed: str) -> None:
+    """The hyphen rule for words ("tray-2" is "tray 2") took the sign of "y-50": the arm would have gone to
+    y = +50. Whisper writes coordinates that way, and so might a person on the command line."""
+    got = parse(typed)
+    assert isinstance(got, Intent) and (got.name, got.slots) == ("move_to", {"x": 100, "y": -50, "z": 200}), got
+
+
+def test_hyphens_between_words_still_separate_them() -> None:
+    assert default_grammar().normalize("E-stop! tray-2 x-ray") == "e stop tray 2 x ray"
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.text(max_size=60))
 def test_any_typed_text_gives_an_answer(text: str) -> None:
