@@ -171,7 +171,8 @@ def test_beyond_loopback_the_token_is_checked_before_any_console_starts(tmp_path
         base = f"http://127.0.0.2:{server.port}"
         assert server.url == f"{base}/?token={token}", "the full URL, printed once"
         assert sum("token=" in line for line in server.lines) == 1
-        for path in ("/", "/ws?width=80&height=24", "/static/js/textual.js", f"/?token={token[:-1]}x"):
+        wrong = token[:-1] + ("y" if token.endswith("x") else "x")  # one character off; never the token itself
+        for path in ("/", "/ws?width=80&height=24", "/static/js/textual.js", f"/?token={wrong}"):
             assert _status(base + path) == 403, path
         browser.open(f"{base}/")  # the page without the token: refused, and no console
         assert "403" in browser.driver.title or "access token" in browser.driver.page_source
