@@ -153,22 +153,16 @@ def replay(decoded: dict, grammar, agree_hold: float, alone_hold: float, plain_h
     The speaker's silence for ``pause_hold`` is found again from the clip's audio, by the recognizer's own
     ``UtteranceDetector`` (it is deterministic, so older dumps can be scored with the pause rule too)."""
     from console.voice import intents
-    from console.voice.recognizers.stop_guard import StopGuard
-
-    def is_stop_command(text: str) -> bool:
-        return getattr(intents.parse(text, grammar), "name", None) in ("stop", "emergency_stop")
+    from console.voice.recognizers.stop_guard import StopGuard, stop_command_test
 
     quiet = quiet_by_frame(clip_path) if pause_hold is not None and clip_path else {}
-    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold, plain_hold, pause_hold)
+    guard = StopGuard(lambda text: intents.stop_word(text, grammar), agree_hold, alone_hold, plain_hold, pause_hold,
+                      is_stop_command=stop_command_test(lambda text: intents.parse(text, grammar)),
+                      whole_only={"ngram"})
     for audio_time, _, grammar_text, ngram_text, results in decoded["trace"]:
         final = any(kind == "final" for kind, *_ in results)
         texts = {"grammar": grammar_text, "ngram": ngram_text}
-        words = {name: intents.stop_word(text, grammar) if text else None for name, text in texts.items()}
-        complete = {name for name, text in texts.items() if words[name] and is_stop_command(text)}
-        if words["ngram"] and "ngram" not in complete:
-            words["ngram"] = None
-        source = guard.observe(words, audio_time, final, quiet=quiet.get(round(audio_time * 16000 / 480), 0.0),
-                               complete=complete)
+        source = guard.hear(texts, audio_time, final, quiet.get(frames_seen(audio_time), 0.0))
         if source is not None:
             return {"stopped": f"{'final' if final else 'partial'}: {texts[source]}", "latency": audio_time, "trace": []}
     # The interpreter also acts on a stop word in any final, accepted or not (the live run counts those too).
@@ -187,8 +181,13 @@ def quiet_by_frame(path: str) -> dict[int, float]:
     for start in range(0, samples.size, 480):
         for event in detector.accept(samples[start:start + 480]):
             if isinstance(event, SpeechFrame):
-                quiet[round(event.audio_time * 16000 / 480)] = event.quiet
+                quiet[frames_seen(event.audio_time)] = event.quiet
     return quiet
+
+
+def frames_seen(audio_time: float) -> int:
+    """30 ms frames of audio up to ``audio_time``: the key that matches a trace's block to the detector's frame."""
+    return round(audio_time * 16000 / 480)
 
 
 def enroll(voice: str, maker: ClipMaker, grammar, root: Path) -> tuple[str, float]:

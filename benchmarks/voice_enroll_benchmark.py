@@ -94,7 +94,7 @@ STARTUP_REPEATS = 5
 than the 0.3 s a profile may add, so a single pair measured the machine, not the profile (-0.28 to +0.42 s)."""
 
 
-def startup_seconds(voice: str, repeats: int = 1) -> dict[str, float]:
+def startup_seconds(voice: str, repeats: int = STARTUP_REPEATS) -> dict[str, float]:
     """Recognizer start-up without and with ``voice``'s profile, wall and CPU seconds (the minimum of
     ``repeats``, alternating). CPU time is what a quiet machine would wait: the benchmark shares its cores."""
     from console.voice import grammar as grammar_module, recognizers
@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"enrolled {e['voice']}: {e['used']}/{e['prompts']} takes used, adaptation {e['adaptation_seconds']:.1f} s,"
               f" whole build {e['seconds']:.1f} s" + "".join(f"\n  rejected {r['id']}: {r['reason']}" for r in e["rejected"]),
               flush=True)
-    startup = {voice: startup_seconds(voice, STARTUP_REPEATS) for voice in args.voices} if "profile" in args.columns else {}
+    startup = {voice: startup_seconds(voice) for voice in args.voices} if "profile" in args.columns else {}
     loads.append(os.getloadavg()[0])
 
     columns = [COLUMN_NAMES[c] for c in args.columns]

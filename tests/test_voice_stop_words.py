@@ -15,7 +15,7 @@ import pytest
 from console.voice import intents, recognizers
 from console.voice.interpreter import STOP_INTENTS
 from console.voice.recognizers.pocketsphinx_backend import PLAIN_STOP_HOLD_S, STOP_AFTER_PAUSE_S, STOP_HOLD_S
-from console.voice.recognizers.stop_guard import StopGuard
+from console.voice.recognizers.stop_guard import StopGuard, stop_command_test
 from tests.fixtures.audio import read_clip
 from tests.helpers import require_tool
 from tests.voice_decoding import decode, grammar, recognizer  # noqa: F401 - fixtures
@@ -181,15 +181,26 @@ def test_a_stop_only_the_grammar_hears_acts_at_the_first_pause_not_at_the_end_of
     assert [e.name for e in stops] == ["emergency_stop"] and stops[0].audio_time >= final.audio_time - 1e-9
 
 
-def test_a_pause_lets_only_a_whole_stop_sentence_act():
+def test_a_pause_lets_only_a_whole_stop_sentence_act(grammar):
     """The pause rule must not turn a command's prefix into a stop: "add a step" paused on the grammar's "stop
-    the" (espeak accents) and stopped. Only a source whose whole hypothesis is a stop command may act on it."""
-    guard = StopGuard(lambda text: "stop" if "stop" in text.split() else None, 0.03, 0.6, 0.09, pause_hold=0.12)
-    guard.start()
-    assert guard.observe({"grammar": "stop", "ngram": None}, 1.0, quiet=0.5, complete=()) is None
-    assert guard.observe({"grammar": "stop", "ngram": None}, 1.03, quiet=0.09, complete={"grammar"}) is None
-    assert guard.observe({"grammar": "stop", "ngram": None}, 1.06, quiet=0.12, complete={"grammar"}) == "grammar"
+    the" (espeak accents) and stopped. Only a source whose whole hypothesis is a stop command, read by the
+    grammar, may act on it; the n-gram's "stop" inside another sentence is no stop at all."""
+    def recognizers_guard() -> StopGuard:  # as the pocketsphinx recognizer builds it, with this grammar
+        guard = StopGuard(lambda text: intents.stop_word(text, grammar), 0.03, 0.6, 0.09, pause_hold=0.12,
+                          is_stop_command=stop_command_test(lambda text: intents.parse(text, grammar)),
+                          whole_only={"ngram"})
+        guard.start()
+        return guard
+
+    guard = recognizers_guard()
+    assert guard.hear({"grammar": "stop the", "ngram": "stop the arm up"}, 1.0, quiet=0.5) is None
+    assert guard.hear({"grammar": "please stop", "ngram": ""}, 1.03, quiet=0.09) is None
+    assert guard.hear({"grammar": "please stop", "ngram": ""}, 1.06, quiet=0.12) == "grammar"
     assert guard.reported == "stop"
+
+    guard = recognizers_guard()  # both decoders hold "stop" past the plain hold, but the n-gram's is no stop
+    for t in (2.0, 2.06, 2.12, 2.18):
+        assert guard.hear({"grammar": "stop", "ngram": "stop the arm up"}, t) is None
 
 
 def test_the_guard_is_what_keeps_an_unconfirmed_stop_from_the_interpreter(clips, grammar):

@@ -44,7 +44,7 @@ import numpy as np
 
 from console.voice.amount_twins import AMOUNT_SLOTS
 from console.voice.recognizers import ModelUnavailable, SpeechResult
-from console.voice.recognizers.stop_guard import StopGuard
+from console.voice.recognizers.stop_guard import StopGuard, stop_command_test
 from console.voice.recognizers.endpointing import (VAD_WINDOW_S, SpeechEnd, SpeechFrame, SpeechStart,
                                                      UtteranceDetector)
 
@@ -262,8 +262,9 @@ class PocketsphinxRecognizer:
             self._build_with_profile(grammar, sentences, model_path, dictionary, tmp, profile, profiles_root)
 
         self._stop_word = _stop_word_detector(grammar)
-        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone, plain_stop_hold, stop_after_pause)
         self._parse = _intent_parser(grammar)
+        self._stop_guard = StopGuard(self._stop_word, stop_hold, stop_hold_alone, plain_stop_hold, stop_after_pause,
+                                     is_stop_command=stop_command_test(self._parse), whole_only={NGRAM})
         self._frames = 0
         self._last_partial = ""
         self._vad = (vad_mode, vad_window)
@@ -408,19 +409,10 @@ class PocketsphinxRecognizer:
         command: it wanders through "stop" inside other sentences. ``quiet``: how long the speaker has been
         silent (``STOP_AFTER_PAUSE_S``)."""
         texts = {name: self._hyp_text(name) for name in (GRAMMAR, NGRAM) if name in self.decoders}
-        words = {name: self._stop_word(text) if text else None for name, text in texts.items()}
-        complete = {name for name, text in texts.items() if words[name] is not None and self._is_stop_command(text)}
-        if words.get(NGRAM) is not None and NGRAM not in complete:
-            words[NGRAM] = None
-        source = self._stop_guard.observe(words, audio_time, final, quiet=quiet, complete=complete)
+        source = self._stop_guard.hear(texts, audio_time, final, quiet)
         if source is None:
             return None
         return SpeechResult("partial", texts[source], 0.5, audio_time, details={"decoder": source})
-
-    def _is_stop_command(self, text: str) -> bool:
-        """With this recognizer's grammar: a user's stop word ("cease") is a stop command only in theirs."""
-        parsed = self._parse(text) if self._parse is not None else None
-        return getattr(parsed, "name", None) in ("stop", "emergency_stop")
 
     def _final(self, event: SpeechEnd) -> list[SpeechResult]:
         for decoder in self.decoders.values():

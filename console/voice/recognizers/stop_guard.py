@@ -28,9 +28,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection
 
-__all__ = ["STOP_STRENGTH", "StopGuard", "stronger"]
+__all__ = ["STOP_STRENGTH", "StopGuard", "stop_command_test", "stronger"]
 
-STOP_STRENGTH = ("stop", "emergency_stop")  # weakest first, as the interpreter orders them
+STOP_STRENGTH = ("stop", "emergency_stop")  # the stop intents, weakest first, as the interpreter orders them
+
+
+def stop_command_test(parse: Callable[[str], object] | None) -> Callable[[str], bool]:
+    """``text -> bool``: does ``parse`` (a grammar's; a user's stop word is a stop command only in theirs) read
+    the whole text as a stop or an emergency stop?"""
+    if parse is None:
+        return lambda text: False
+    return lambda text: getattr(parse(text), "name", None) in STOP_STRENGTH
 
 
 def stronger(word: str, than: str | None) -> bool:
@@ -43,8 +51,12 @@ class StopGuard:
     the rule that turns those streaks into a stop that acts (``observe``)."""
 
     def __init__(self, stop_word: Callable[[str], str | None], agree_hold: float, alone_hold: float,
-                 plain_stop_hold: float | None = None, pause_hold: float | None = None) -> None:
+                 plain_stop_hold: float | None = None, pause_hold: float | None = None, *,
+                 is_stop_command: Callable[[str], bool] = lambda text: False,
+                 whole_only: Collection[str] = ()) -> None:
         self.stop_word = stop_word
+        self.is_stop_command = is_stop_command  # is this whole hypothesis a stop command (``hear``)?
+        self.whole_only = frozenset(whole_only)  # sources whose stop word counts only in a whole stop command
         self.agree_hold = float(agree_hold)
         self.alone_hold = float(alone_hold)
         self.plain_stop_hold = self.agree_hold if plain_stop_hold is None else float(plain_stop_hold)
@@ -56,6 +68,16 @@ class StopGuard:
         """A new utterance: no streaks, nothing reported."""
         self._since.clear()
         self.reported = None
+
+    def hear(self, texts: dict[str, str], audio_time: float, final: bool = False, quiet: float = 0.0) -> str | None:
+        """Each source's hypothesis now -> the source whose stop acts now (``observe``). A source in
+        ``whole_only`` (the n-gram decoder, which wanders through "stop" inside other sentences) carries a stop
+        only when its whole hypothesis is a stop command, and only a whole stop command acts on a pause."""
+        words = {source: self.stop_word(text) if text else None for source, text in texts.items()}
+        complete = {source for source, text in texts.items() if words[source] and self.is_stop_command(text)}
+        for source in self.whole_only & (words.keys() - complete):
+            words[source] = None
+        return self.observe(words, audio_time, final, quiet=quiet, complete=complete)
 
     def observe(self, words: dict[str, str | None], audio_time: float, final: bool = False, *,
                 quiet: float = 0.0, complete: Collection[str] = ()) -> str | None:
